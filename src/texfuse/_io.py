@@ -1,0 +1,70 @@
+"""Atomic output: every file texfuse writes goes to a temporary file first.
+
+A reader never sees a half-written file, and an interrupted run leaves the old
+file (or nothing) in place.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .errors import TexfuseError
+
+
+def check_output_path(path, what="output") -> Path:
+    """Return ``path`` as a Path after checking that its folder exists and is writable."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise TexfuseError(f"{what} '{path}': folder '{parent}' does not exist")
+    if not os.access(parent, os.W_OK):
+        raise TexfuseError(f"{what} '{path}': folder '{parent}' is not writable")
+    if path.is_dir():
+        raise TexfuseError(f"{what} '{path}' is a folder, not a file")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_path(path, what="output"):
+    """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
+
+    On any exception the temporary file is removed and ``path`` is untouched.
+    """
+    path = check_output_path(path, what)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent or ".")
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def save_image(path, image, what="output image") -> Path:
+    """Write an (H, W) or (H, W, 3|4) uint8 image atomically; the format follows the suffix."""
+    from PIL import Image
+
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        image = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    path = Path(path)
+    fmt = Image.registered_extensions().get(path.suffix.lower())
+    if fmt is None:
+        raise TexfuseError(f"{what} '{path}': unknown image format '{path.suffix}' (use .png, .jpg, .tif or .bmp)")
+    with atomic_path(path, what) as tmp:
+        Image.fromarray(np.ascontiguousarray(image)).save(tmp, format=fmt)
+    return path
+
+
+def save_text(path, text: str, what="output") -> Path:
+    """Write a text file atomically."""
+    with atomic_path(path, what) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
