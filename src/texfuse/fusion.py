@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .errors import TexfuseError
+from .glcm import RegionIndex, _check, offsets, quantise
+from .images import gray_u8, load_images
+from .pixel_fusion import RULES, SEEDS, _prepare, fuse_stack
+from .progress import ensure
+from .region_fusion import SELECTS, choose_regions, fused_texture
+from .segmentation import METHODS, segment
 
 
 @dataclass
@@ -48,3 +58,112 @@ class FusionResult:
     def count(self) -> int:
         """Number of regions R."""
         return int(self.choice.shape[0])
+
+
+MODES = ("paper", "quality")
+
+
+def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "max",
+         seg_method: str = "arrows", smooth_passes: int = 2, seg_levels: int = 20,
+         arrow_threshold: int = 2, dam_width: int = 1, min_region: int | None = None,
+         glcm_levels: int = 256, distances=(1,), angles=(0.0,), select: str = "both",
+         feather: float = 0.0, allow_single: bool = False, progress=None) -> FusionResult:
+    """Fuse K texture images of one surface into one texture (SPEC stages 1-4).
+
+    1. pixel fusion (``variance_fuse``) -> the intermediate fused (IF) image;
+    2. watershed segmentation (``segment``) of the IF image's gray version;
+    3. GLCM contrast and entropy (``glcm_features``) of every region in every
+       input's 8-bit gray image;
+    4. each region taken, in colour, from the input with the best score
+       (``region_fusion.choose_regions``).
+
+    Parameters
+    ----------
+    images : sequence of K >= 2 images or image paths
+        (H, W) / (H, W, 3) / (H, W, 4) uint8 or uint16 arrays, all the same
+        size, or paths for ``load_images``.
+    mode : {"paper"}
+        ``"paper"`` is the method above. ``"quality"`` is reserved for an
+        improved mode beyond the paper and is not available yet.
+    pixel_rule, seed : see ``variance_fuse`` (``rule``, ``seed``).
+    seg_method, smooth_passes, seg_levels, arrow_threshold, dam_width, min_region :
+        see ``segment`` (``method``, ..., ``levels``, ...).
+    glcm_levels, distances, angles : see ``glcm_features``.
+    select : {"both", "contrast", "entropy"}
+        Score of stage 4, see ``region_fusion.choose_regions``.
+    feather : float
+        0 (default) pastes regions as they are; > 0 blends across region
+        borders with a Gaussian of that sigma (pixels).
+    allow_single : bool
+        Accept one image (it then passes through unchanged).
+    progress : optional
+        A progress object (``texfuse.progress``); one stage per step.
+
+    Returns
+    -------
+    FusionResult
+        Every intermediate, ``.fused`` (H, W, 3) uint8 and ``.timings``.
+
+    Examples
+    --------
+    >>> from skimage import data, filters  # doctest: +SKIP
+    >>> a = data.camera(); b = filters.gaussian(a, 3, preserve_range=True)  # doctest: +SKIP
+    >>> fuse([a, b]).fused.shape  # doctest: +SKIP
+    (512, 512, 3)
+    """
+    if mode not in MODES:
+        raise TexfuseError(f"`mode` must be 'paper' or 'quality', got {mode!r}")
+    if mode == "quality":
+        raise TexfuseError("`mode='quality'` is not available yet; use mode='paper'")
+    for name, value, allowed in (("pixel_rule", pixel_rule, RULES), ("seed", seed, SEEDS),
+                                 ("seg_method", seg_method, METHODS), ("select", select, SELECTS)):
+        if value not in allowed:
+            raise TexfuseError(f"`{name}` must be one of {', '.join(allowed)}, got {value!r}")
+    offs = offsets(distances, angles)
+    if not np.isfinite(feather) or feather < 0:
+        raise TexfuseError(f"`feather` must be >= 0, got {feather!r}")
+    progress = ensure(progress)
+    params = dict(mode=mode, pixel_rule=pixel_rule, seed=seed, seg_method=seg_method,
+                  smooth_passes=smooth_passes, seg_levels=seg_levels, arrow_threshold=arrow_threshold,
+                  dam_width=dam_width, min_region=min_region, glcm_levels=glcm_levels,
+                  distances=[float(d) for d in np.atleast_1d(distances)],
+                  angles=[float(a) for a in np.atleast_1d(angles)], select=select, feather=float(feather))
+    timings = {}
+
+    @contextlib.contextmanager
+    def timed(name):
+        with progress.stage(name):
+            t0 = time.perf_counter()
+            yield
+            timings[name] = time.perf_counter() - t0
+
+    with timed("prepare"):
+        images = list(images)
+        if images and all(isinstance(im, (str, bytes)) or hasattr(im, "__fspath__") for im in images):
+            images = load_images(images, allow_single=allow_single)
+        gray, colour = _prepare(images, allow_single=allow_single)
+        del images
+    with timed("pixel fusion"):
+        intermediate, source_map, if_gray = fuse_stack(gray, colour, pixel_rule, seed)
+    with timed("segmentation"):
+        seg = segment(if_gray, method=seg_method, smooth_passes=smooth_passes, levels=seg_levels,
+                      arrow_threshold=arrow_threshold, dam_width=dam_width, min_region=min_region)
+        del if_gray
+    with timed("glcm"):
+        index = RegionIndex(seg.labels)
+        K = gray.shape[0]
+        contrast = np.empty((K, seg.count))
+        entropy = np.empty((K, seg.count))
+        for k in range(K):
+            g = gray_u8(gray[k])
+            _check(g, seg.labels, glcm_levels)
+            feats = index.features(quantise(g, glcm_levels), glcm_levels, offs)
+            contrast[k], entropy[k] = feats.contrast, feats.entropy
+        del index, gray
+    with timed("region choice"):
+        choice = choose_regions(contrast, entropy, select)
+        fused = fused_texture(colour, seg.labels, choice, feather)
+    timings["total"] = sum(timings.values())
+    return FusionResult(intermediate=intermediate, source_map=source_map, labels=seg.labels, dams=seg.dams,
+                        choice=choice, contrast=contrast, entropy=entropy, fused=fused,
+                        timings=timings, params=params)

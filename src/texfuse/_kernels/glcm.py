@@ -1,0 +1,79 @@
+"""Kernels of stage 3: per-region GLCM contrast and entropy without an R x L x L array."""
+
+import numpy as np
+from numba import prange
+
+from . import ngjit, parjit
+
+
+@ngjit
+def group_pixels(labels, n_regions, starts, order):
+    """Counting sort of the flat pixel indices by label.
+
+    Region r's pixels are ``order[starts[r]:starts[r + 1]]``, in raster order.
+    """
+    flat = labels.ravel()
+    for r in range(n_regions + 1):
+        starts[r] = 0
+    for p in range(flat.size):
+        starts[flat[p] + 1] += 1
+    for r in range(n_regions):
+        starts[r + 1] += starts[r]
+    fill = starts[:n_regions].copy()
+    for p in range(flat.size):
+        r = flat[p]
+        order[fill[r]] = p
+        fill[r] += 1
+
+
+@parjit
+def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, contrast, entropy):
+    """Contrast and entropy of each region's GLCM for the offset (dr, dc).
+
+    For region r, the matrix counts the pairs (p, p + (dr, dc)) with both
+    pixels in r (not symmetric) and is normalised to probabilities P. Then
+    contrast = sum (i - j)^2 P(i, j) and entropy = -sum P ln P over P > 0;
+    a region with no pair gets 0 and 0. One L x L count matrix per chunk of
+    regions is reused: only the cells a region touched are read and cleared.
+    """
+    H, W = labels.shape
+    n_regions = starts.size - 1
+    max_area = 0
+    for r in range(n_regions):
+        max_area = max(max_area, starts[r + 1] - starts[r])
+    for c in prange(n_chunks):
+        hist = np.zeros(levels * levels, dtype=np.int64)
+        touched = np.empty(max(max_area, 1), dtype=np.int64)
+        for r in range(c, n_regions, n_chunks):
+            n_touched = 0
+            n_pairs = 0
+            csum = 0.0
+            for t in range(starts[r], starts[r + 1]):
+                p = order[t]
+                i = p // W
+                j = p - i * W
+                ii = i + dr
+                jj = j + dc
+                if ii < 0 or ii >= H or jj < 0 or jj >= W or labels[ii, jj] != r:
+                    continue
+                a = np.int64(g[i, j])
+                b = np.int64(g[ii, jj])
+                cell = a * levels + b
+                if hist[cell] == 0:
+                    touched[n_touched] = cell
+                    n_touched += 1
+                hist[cell] += 1
+                n_pairs += 1
+                csum += (a - b) * (a - b)
+            if n_pairs == 0:
+                contrast[r] = 0.0
+                entropy[r] = 0.0
+                continue
+            inv = 1.0 / n_pairs
+            e = 0.0
+            for t in range(n_touched):
+                pr = hist[touched[t]] / n_pairs
+                e -= pr * np.log(pr)
+                hist[touched[t]] = 0
+            contrast[r] = csum * inv
+            entropy[r] = e

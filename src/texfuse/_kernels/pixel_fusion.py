@@ -1,0 +1,74 @@
+"""Kernels of stage 1: the sequential variance scan and the colour gather."""
+
+from numba import prange
+
+from . import ngjit, parjit
+
+
+@ngjit
+def variance_scan(gray, use_max, fused, source):
+    """Fill ``fused`` (H, W) float64 and ``source`` (H, W) int32 by the raster scan.
+
+    gray : (K, H, W) float64, the inputs' gray images.
+    use_max : True for the ``max`` seed (ties to the larger value), False for ``min``.
+
+    Seed: fused = max (min) over k, source = the lowest such k. Then each pixel p,
+    in raster order, takes the G_k(p) nearest to the mean m of its in-image
+    8-neighbours' current values; minimising |G_k - m| is the same as
+    minimising the variance of the neighbours together with G_k. The test
+    ``|n G_k - S|`` (S the neighbours' sum, n their count) avoids a division.
+    """
+    K, H, W = gray.shape
+    # seed: pixel-level max (min) fusion
+    for i in range(H):
+        for j in range(W):
+            best = gray[0, i, j]
+            bk = 0
+            for k in range(1, K):
+                g = gray[k, i, j]
+                if (g > best) if use_max else (g < best):
+                    best = g
+                    bk = k
+            fused[i, j] = best
+            source[i, j] = bk
+    # scan, row by row, left to right
+    for i in range(H):
+        for j in range(W):
+            s = 0.0
+            n = 0
+            for di in range(-1, 2):
+                ii = i + di
+                if ii < 0 or ii >= H:
+                    continue
+                for dj in range(-1, 2):
+                    jj = j + dj
+                    if (di == 0 and dj == 0) or jj < 0 or jj >= W:
+                        continue
+                    s += fused[ii, jj]
+                    n += 1
+            if n == 0:  # a 1 x 1 image keeps its seed
+                continue
+            bk = 0
+            bg = gray[0, i, j]
+            bd = abs(n * bg - s)
+            for k in range(1, K):
+                g = gray[k, i, j]
+                d = abs(n * g - s)
+                # nearer wins; on a tie the seed rule (larger / smaller value), then lowest k
+                if d < bd or (d == bd and ((g > bg) if use_max else (g < bg))):
+                    bd = d
+                    bg = g
+                    bk = k
+            fused[i, j] = bg
+            source[i, j] = bk
+
+
+@parjit
+def gather(stack, index, out):
+    """out[i, j] = stack[index[i, j], i, j] for a (K, H, W, C) stack."""
+    K, H, W, C = stack.shape
+    for i in prange(H):
+        for j in range(W):
+            k = index[i, j]
+            for c in range(C):
+                out[i, j, c] = stack[k, i, j, c]

@@ -1,0 +1,146 @@
+"""Stage 3: GLCM contrast (paper eq. 3) and entropy (eq. 4) of every region.
+
+Each region's co-occurrence matrix counts only the pixel pairs that lie wholly
+inside the region (SPEC stage 3). The work is linear in the pixel count: the
+pixels are grouped by region once, and one L x L count matrix per worker is
+reused, so no R x L x L array is ever made.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from ._kernels import glcm as _k
+from .errors import TexfuseError
+
+
+@dataclass
+class GLCMFeatures:
+    """GLCM features of R regions.
+
+    Attributes
+    ----------
+    contrast : (R,) float64
+        ``sum (i - j)^2 P(i, j)`` (paper eq. 3), averaged over the offsets.
+    entropy : (R,) float64
+        ``-sum P ln P`` over the non-zero entries (paper eq. 4 with the usual
+        minus sign, natural log), averaged over the offsets.
+    """
+
+    contrast: np.ndarray
+    entropy: np.ndarray
+
+
+def offsets(distances=(1,), angles=(0.0,)) -> list[tuple[int, int]]:
+    """(row, column) offsets of scikit-image's ``graycomatrix`` for each distance and angle.
+
+    ``row = round(sin(angle) * distance)``, ``col = round(cos(angle) * distance)``,
+    the pixel pair being (r, c) and (r + row, c + col); angle 0 is the right
+    neighbour.
+    """
+    distances = np.atleast_1d(np.asarray(distances, dtype=np.float64))
+    angles = np.atleast_1d(np.asarray(angles, dtype=np.float64))
+    if distances.size == 0 or angles.size == 0:
+        raise TexfuseError("`distances` and `angles` must each hold at least one value")
+    if not (np.all(np.isfinite(distances)) and np.all(np.isfinite(angles))) or np.any(distances < 0):
+        raise TexfuseError("`distances` must be finite and >= 0, `angles` finite")
+    # C's round() (half away from zero), as scikit-image's kernel uses
+    rnd = lambda x: int(math.copysign(math.floor(abs(x) + 0.5), x))  # noqa: E731
+    return [(rnd(math.sin(a) * d), rnd(math.cos(a) * d)) for d in distances for a in angles]
+
+
+class RegionIndex:
+    """The pixels of each region, grouped once and reused for every input and offset."""
+
+    def __init__(self, labels: np.ndarray):
+        labels = np.asarray(labels)
+        if labels.ndim != 2 or not np.issubdtype(labels.dtype, np.integer):
+            raise TexfuseError(f"`labels` must be an (H, W) integer array, got {labels.dtype} shape {labels.shape}")
+        if labels.size and labels.min() < 0:
+            raise TexfuseError("`labels` must be >= 0")
+        self.labels = np.ascontiguousarray(labels, dtype=np.int32)
+        self.count = int(self.labels.max()) + 1 if labels.size else 0
+        self.starts = np.empty(self.count + 1, dtype=np.int64)
+        self.order = np.empty(self.labels.size, dtype=np.int64)
+        _k.group_pixels(self.labels, self.count, self.starts, self.order)
+
+    def features(self, g: np.ndarray, levels: int, offs) -> GLCMFeatures:
+        contrast = np.zeros(self.count, dtype=np.float64)
+        entropy = np.zeros(self.count, dtype=np.float64)
+        c = np.empty(self.count, dtype=np.float64)
+        e = np.empty(self.count, dtype=np.float64)
+        n_chunks = max(1, min(self.count, 4 * numba.get_num_threads()))
+        for dr, dc in offs:
+            _k.region_glcm_features(g, self.labels, self.starts, self.order, dr, dc, levels, n_chunks, c, e)
+            contrast += c
+            entropy += e
+        contrast /= len(offs)
+        entropy /= len(offs)
+        return GLCMFeatures(contrast=contrast, entropy=entropy)
+
+
+def quantise(gray_u8: np.ndarray, levels: int) -> np.ndarray:
+    """``g = floor(G * levels / 256)`` of an 8-bit gray image, as uint8 (uint16 if levels > 256)."""
+    g = np.asarray(gray_u8)
+    if levels == 256:
+        return np.ascontiguousarray(g, dtype=np.uint8)
+    return (g.astype(np.int64) * levels // 256).astype(np.uint8 if levels <= 256 else np.uint16)
+
+
+def _check(gray_u8, labels, levels):
+    gray_u8 = np.asarray(gray_u8)
+    labels = np.asarray(labels)
+    if gray_u8.dtype != np.uint8 or gray_u8.ndim != 2:
+        raise TexfuseError(f"`gray_u8` must be an (H, W) uint8 image, got {gray_u8.dtype} shape {gray_u8.shape}")
+    if labels.shape != gray_u8.shape:
+        raise TexfuseError(f"`labels` (shape {labels.shape}) must have same shape as `gray_u8` (shape {gray_u8.shape})")
+    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 2 <= levels <= 256:
+        raise TexfuseError(f"`levels` must be an integer in 2..256, got {levels!r}")
+    return gray_u8, labels
+
+
+def glcm_features(gray_u8, labels, levels: int = 256, distances=(1,), angles=(0.0,)) -> GLCMFeatures:
+    """GLCM contrast and entropy of every region of one image.
+
+    Parameters
+    ----------
+    gray_u8 : (H, W) uint8
+        8-bit gray image; it is quantised to ``levels`` levels,
+        ``g = floor(G * levels / 256)``.
+    labels : (H, W) int
+        Region of every pixel, 0..R-1.
+    levels : int
+        Gray levels of the matrix, 2..256.
+    distances : sequence of float
+        Pixel pair distances.
+    angles : sequence of float
+        Pixel pair angles in radians, as in scikit-image (0 is the right
+        neighbour). Features are averaged over every (distance, angle).
+
+    Returns
+    -------
+    GLCMFeatures
+        ``.contrast`` and ``.entropy``, (R,) float64. For region r the matrix
+        counts the pairs (p, p + offset) with both pixels in r, is not made
+        symmetric and is normalised; a region with no pair gets 0 and 0. The
+        values equal scikit-image's ``graycomatrix(symmetric=False,
+        normed=True)`` + ``graycoprops`` on the region alone.
+
+    References
+    ----------
+    Al-Asadi and Baqer, eq. 3-4; Haralick, Shanmugam and Dinstein (1973).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> g = np.array([[0, 1], [1, 0]], np.uint8)
+    >>> f = glcm_features(g, np.zeros((2, 2), int)); f.contrast.tolist(), round(float(f.entropy[0]), 4)
+    ([1.0], 0.6931)
+    """
+    gray_u8, labels = _check(gray_u8, labels, levels)
+    offs = offsets(distances, angles)
+    return RegionIndex(labels).features(quantise(gray_u8, levels), levels, offs)

@@ -1,0 +1,120 @@
+"""Stage 1: pixel-level "variance" fusion -> the intermediate fused (IF) image.
+
+The paper: "select the maximum (or minimum) gray level value from input images
+and then take values from input images that make variance of each pixel with
+its neighbouring pixel less until the last pixel in image". SPEC stage 1 fixes
+the reading implemented here as ``rule="scan"``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._kernels import pixel_fusion as _k
+from .errors import TexfuseError
+from .images import as_image, check_count, to_gray, to_rgb8
+
+RULES = ("scan", "max", "min", "mean")
+SEEDS = ("max", "min")
+
+
+def _prepare(images, allow_single=False):
+    """Check the inputs; return the (K, H, W) float64 gray stack and (K, H, W, 3) uint8 colour stack."""
+    if isinstance(images, np.ndarray) and images.ndim < 3:
+        raise TexfuseError(f"`images` must be a sequence of images or a (K, H, W[, 3]) stack, got shape {images.shape}")
+    images = list(images)  # a (K, H, W) or (K, H, W, 3) stack is K images
+    check_count(len(images), allow_single)
+    images = [as_image(im, f"images[{k}]") for k, im in enumerate(images)]
+    shapes = {im.shape[:2] for im in images}
+    if len(shapes) > 1:
+        listing = ", ".join(f"images[{k}] {im.shape[1]}x{im.shape[0]}" for k, im in enumerate(images))
+        raise TexfuseError(f"images differ in size: {listing}")
+    gray = np.stack([to_gray(im) for im in images])
+    colour = np.stack([to_rgb8(im) for im in images])
+    return gray, colour
+
+
+def gather(colour: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Colour image taking pixel (i, j) from input ``index[i, j]``.
+
+    colour : (K, H, W, 3) uint8; index : (H, W) int. Returns (H, W, 3) uint8.
+    """
+    out = np.empty(colour.shape[1:], dtype=colour.dtype)
+    _k.gather(colour, np.ascontiguousarray(index, dtype=np.int32), out)
+    return out
+
+
+def scan_gray(gray: np.ndarray, seed: str = "max"):
+    """The ``scan`` rule on a (K, H, W) float64 gray stack.
+
+    Returns
+    -------
+    fused_gray : (H, W) float64
+    source : (H, W) int32
+    """
+    K, H, W = gray.shape
+    fused = np.empty((H, W), dtype=np.float64)
+    source = np.empty((H, W), dtype=np.int32)
+    _k.variance_scan(np.ascontiguousarray(gray, dtype=np.float64), seed == "max", fused, source)
+    return fused, source
+
+
+def variance_fuse(images, rule: str = "scan", seed: str = "max"):
+    """Pixel-level fusion of K images into the intermediate fused (IF) image.
+
+    Parameters
+    ----------
+    images : sequence of K >= 2 (H, W) or (H, W, 3) uint8 / uint16 arrays
+        All the same height and width.
+    rule : {"scan", "max", "min", "mean"}
+        ``scan`` (the paper's variance fusion, SPEC stage 1): start from the
+        pixel-level max (``seed="max"``) or min fusion of the BT.601 gray
+        images, then visit the pixels once in raster order and set each to the
+        input value G_k(p) that makes the variance of p's in-image 8-neighbours'
+        current values together with G_k(p) least. Ties go to the seed rule
+        (larger value for max, smaller for min), then to the lowest k.
+        ``max`` / ``min``: the input with the largest / smallest gray value
+        (ties: lowest k). ``mean``: the mean of the inputs' colours.
+    seed : {"max", "min"}
+        Seed and tie rule of ``scan``.
+
+    Returns
+    -------
+    intermediate : (H, W, 3) uint8
+        The IF image, each pixel's colour taken from its chosen input (gray
+        inputs are replicated to 3 channels, 16-bit inputs divided by 257).
+    source_map : (H, W) int32
+        The input each pixel came from; for ``mean`` it is all -1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.array([[10, 200]], np.uint8); b = np.array([[100, 100]], np.uint8)
+    >>> _, src = variance_fuse([a, b]); src.tolist()
+    [[1, 1]]
+    """
+    if rule not in RULES:
+        raise TexfuseError(f"`rule` must be one of {', '.join(RULES)}, got {rule!r}")
+    if seed not in SEEDS:
+        raise TexfuseError(f"`seed` must be 'max' or 'min', got {seed!r}")
+    gray, colour = _prepare(images)
+    intermediate, source, _ = fuse_stack(gray, colour, rule, seed)
+    return intermediate, source
+
+
+def fuse_stack(gray, colour, rule="scan", seed="max"):
+    """Stage 1 on prepared stacks; also returns the IF image's gray values.
+
+    gray : (K, H, W) float64; colour : (K, H, W, 3) uint8.
+    Returns (intermediate (H, W, 3) uint8, source_map (H, W) int32, if_gray (H, W) float64).
+    """
+    if rule == "mean":
+        mean = np.rint(colour.mean(axis=0, dtype=np.float64)).astype(np.uint8)
+        return mean, np.full(gray.shape[1:], -1, dtype=np.int32), gray.mean(axis=0)
+    if rule == "scan":
+        if_gray, source = scan_gray(gray, seed)
+    else:
+        # argmax / argmin return the first (lowest) k on ties
+        source = (np.argmax(gray, axis=0) if rule == "max" else np.argmin(gray, axis=0)).astype(np.int32)
+        if_gray = np.take_along_axis(gray, source[None].astype(np.intp), axis=0)[0]
+    return gather(colour, source), source, if_gray

@@ -1,0 +1,115 @@
+"""Stage 4: choose an input for each region by its GLCM features -> the fused texture."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._kernels import segmentation as _seg
+from .errors import TexfuseError
+from .pixel_fusion import gather
+
+SELECTS = ("both", "contrast", "entropy")
+
+
+def _normalised(feature: np.ndarray) -> np.ndarray:
+    """feature / its max over the inputs, per region; 0 where that max is 0."""
+    top = feature.max(axis=0, keepdims=True)
+    return np.divide(feature, top, out=np.zeros_like(feature, dtype=np.float64), where=top > 0)
+
+
+def choose_regions(contrast: np.ndarray, entropy: np.ndarray, select: str = "both") -> np.ndarray:
+    """The input with the best score for each region.
+
+    Parameters
+    ----------
+    contrast, entropy : (K, R) float64
+        GLCM features of every region in every input.
+    select : {"both", "contrast", "entropy"}
+        ``both``: score_k = C_k / max_j C_j + E_k / max_j E_j (a term is 0
+        where its max is 0); the others use one feature. Ties: lowest k.
+
+    Returns
+    -------
+    choice : (R,) int64
+    """
+    if select not in SELECTS:
+        raise TexfuseError(f"`select` must be one of {', '.join(SELECTS)}, got {select!r}")
+    if select == "contrast":
+        score = contrast
+    elif select == "entropy":
+        score = entropy
+    else:
+        score = _normalised(contrast) + _normalised(entropy)
+    return np.argmax(score, axis=0).astype(np.int64)  # first maximum: lowest k
+
+
+def fused_texture(colour: np.ndarray, labels: np.ndarray, choice: np.ndarray, feather: float = 0.0) -> np.ndarray:
+    """The fused texture: each region's pixels, in colour, from its chosen input.
+
+    Parameters
+    ----------
+    colour : (K, H, W, 3) uint8
+    labels : (H, W) int32
+    choice : (R,) int
+    feather : float
+        0 (default) pastes regions as they are. A positive value blends
+        across region borders: each input's weight is its decision mask
+        smoothed by a Gaussian of that standard deviation in pixels.
+
+    Returns
+    -------
+    fused : (H, W, 3) uint8
+    """
+    decision = np.asarray(choice, dtype=np.int32)[labels]
+    if feather <= 0:
+        return gather(colour, decision)
+    from scipy.ndimage import gaussian_filter
+
+    acc = np.zeros(colour.shape[1:], dtype=np.float32)
+    total = np.zeros(colour.shape[1:3], dtype=np.float32)
+    for k in range(colour.shape[0]):
+        w = gaussian_filter((decision == k).astype(np.float32), feather, mode="nearest")
+        acc += w[:, :, None] * colour[k]
+        total += w
+    return np.clip(np.rint(acc / np.maximum(total, 1e-12)[:, :, None]), 0, 255).astype(np.uint8)
+
+
+def region_table(labels: np.ndarray, choice: np.ndarray, contrast: np.ndarray, entropy: np.ndarray) -> dict:
+    """Per-region table: area, bounding box, centroid, chosen input and all features.
+
+    Returns
+    -------
+    dict of column name -> (R,) array
+        ``region``, ``area``, ``row0``, ``col0``, ``row1``, ``col1`` (bounding
+        box, exclusive ends), ``centroid_row``, ``centroid_col``, ``choice``,
+        ``contrast_k`` and ``entropy_k`` for every input k.
+    """
+    R = len(choice)
+    area = np.empty(R, dtype=np.int64)
+    bbox = np.empty((R, 4), dtype=np.int64)
+    moments = np.empty((R, 5), dtype=np.float64)
+    _seg.region_stats(np.ascontiguousarray(labels, dtype=np.int32), R, area, bbox, moments)
+    table = {
+        "region": np.arange(R),
+        "area": area,
+        "row0": bbox[:, 0], "col0": bbox[:, 1], "row1": bbox[:, 2], "col1": bbox[:, 3],
+        "centroid_row": moments[:, 0] / np.maximum(area, 1),
+        "centroid_col": moments[:, 1] / np.maximum(area, 1),
+        "choice": np.asarray(choice),
+    }
+    for k in range(contrast.shape[0]):
+        table[f"contrast_{k}"] = contrast[k]
+    for k in range(entropy.shape[0]):
+        table[f"entropy_{k}"] = entropy[k]
+    return table
+
+
+def table_csv(table: dict) -> str:
+    """The region table as CSV text (header row, then one row per region)."""
+    names = list(table)
+    cols = [table[n] for n in names]
+    lines = [",".join(names)]
+    fmt = [("{:.10g}" if np.issubdtype(np.asarray(c).dtype, np.floating) else "{}") for c in cols]
+    for row in zip(*cols):
+        lines.append(",".join(f.format(v) for f, v in zip(fmt, row)))
+    return "\n".join(lines) + "\n"
