@@ -1,0 +1,377 @@
+"""Stage 5: mesh charts (groups of faces) and their features.
+
+A chart is a connected set of faces: the paper's "suitable triangle" when
+``method="triangles"`` (every face its own chart), or a near-planar patch
+grown over edge-adjacent faces when ``method="planar"`` (the default).
+Each chart has the features the paper matches segments by: its 3D area, its
+direction (mean normal), its extents along x, y and z ("max length in all 3
+directions") and its face count ("complexity"), plus the footprint on its
+mean plane that stage 6 lays onto a segment.
+
+Faces with non-finite vertices, zero area, or the same three (welded)
+vertices as an earlier face are skipped and counted, never a crash.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import TexfuseError
+from .mesh import Mesh
+
+#: chart methods
+CHART_METHODS = ("planar", "triangles")
+#: elongations are capped here (a footprint with no width)
+MAX_ELONGATION = 1e6
+
+
+@dataclass
+class Charts:
+    """The charts of a mesh and their features (SPEC stage 5).
+
+    Attributes
+    ----------
+    face_chart : (F,) int64
+        Chart of every face, -1 for a skipped face.
+    skipped : dict[str, int]
+        Skipped faces by reason: ``non_finite``, ``zero_area``, ``duplicate``.
+    area : (C,) float64
+        3D area of each chart.
+    normal : (C, 3) float64
+        Unit area-weighted mean normal (the chart's "direction").
+    extents : (C, 3) float64
+        Size of the chart's bounding box along x, y and z.
+    face_count : (C,) int64
+        Number of faces (the chart's "complexity").
+    origin : (C, 3) float64
+        Footprint centroid, a point on the chart's mean plane.
+    e1, e2 : (C, 3) float64
+        Footprint basis: e1 its principal axis, ``(e1, e2, normal)``
+        right-handed, so ``e2 = normal x e1``.
+    elongation : (C,) float64
+        sqrt(major / minor eigenvalue) of the footprint's second moments,
+        >= 1, capped at ``MAX_ELONGATION``.
+    footprint_min, footprint_max : (C, 2) float64
+        Bounding box of the chart's vertices in (e1, e2) coordinates about
+        ``origin``.
+    method : str
+    chart_angle : float
+    """
+
+    face_chart: np.ndarray
+    skipped: dict
+    area: np.ndarray
+    normal: np.ndarray
+    extents: np.ndarray
+    face_count: np.ndarray
+    origin: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    elongation: np.ndarray
+    footprint_min: np.ndarray
+    footprint_max: np.ndarray
+    method: str = "planar"
+    chart_angle: float = 30.0
+    params: dict = field(default_factory=dict)
+
+    @property
+    def count(self) -> int:
+        """Number of charts C."""
+        return int(self.area.shape[0])
+
+    @property
+    def skipped_faces(self) -> int:
+        """Total number of skipped faces."""
+        return int(sum(self.skipped.values()))
+
+    def footprint(self, points: np.ndarray, chart: np.ndarray) -> np.ndarray:
+        """(N, 2) coordinates of 3D ``points (N, 3)`` in the (e1, e2) frame of ``chart (N,)``."""
+        d = points - self.origin[chart]
+        return np.stack([np.einsum("ij,ij->i", d, self.e1[chart]),
+                         np.einsum("ij,ij->i", d, self.e2[chart])], axis=1)
+
+
+def face_geometry(vertices: np.ndarray, faces: np.ndarray):
+    """Corners, doubled-area vectors, areas and a skip mask of every face.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+
+    Returns
+    -------
+    corners : (F, 3, 3) float64
+        Vertex positions of each face's corners.
+    cross : (F, 3) float64
+        (b - a) x (c - a): normal times twice the area.
+    area : (F,) float64
+    non_finite, zero_area : (F,) bool
+        A corner is NaN or infinite; the face has no area (its cross product
+        is below 1e-12 of its longest edge squared, or exactly zero).
+    """
+    corners = vertices[faces]
+    with np.errstate(invalid="ignore", over="ignore"):
+        non_finite = ~np.all(np.isfinite(corners), axis=(1, 2))
+        cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        cross[non_finite] = 0.0
+        twice = np.linalg.norm(cross, axis=1)
+        edges = corners - np.roll(corners, 1, axis=1)
+        longest2 = np.max(np.einsum("fij,fij->fi", edges, edges), axis=1)
+        longest2[non_finite] = 0.0
+    zero_area = ~non_finite & ((twice == 0.0) | (twice <= 1e-12 * longest2))
+    return corners, cross, 0.5 * twice, non_finite, zero_area
+
+
+def weld(vertices: np.ndarray) -> np.ndarray:
+    """(V,) int64 id of every vertex, equal for vertices at exactly the same position.
+
+    Non-finite vertices are all given one id of their own.
+    """
+    v = np.where(np.isfinite(vertices), vertices, np.inf)
+    _, inverse = np.unique(v, axis=0, return_inverse=True)
+    return inverse.reshape(-1).astype(np.int64)
+
+
+def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
+    """CSR adjacency of valid faces that share an edge (on welded vertices).
+
+    An edge shared by more than two faces (non-manifold) links them in a
+    chain, in face order, so they stay connected.
+
+    Parameters
+    ----------
+    welded_faces : (F, 3) int64
+        Faces on welded vertex ids.
+    valid : (F,) bool
+
+    Returns
+    -------
+    nbr_ptr : (F + 1,) int64
+    nbr_idx : (E,) int64
+    """
+    n_faces = welded_faces.shape[0]
+    ids = np.flatnonzero(valid)
+    f = welded_faces[ids]
+    a = f[:, [0, 1, 2]].ravel()
+    b = f[:, [1, 2, 0]].ravel()
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    n_ids = int(welded_faces.max(initial=0)) + 1
+    key = lo * n_ids + hi
+    owner = np.repeat(ids, 3)
+    order = np.argsort(key, kind="stable")
+    key, owner = key[order], owner[order]
+    same = np.flatnonzero(key[1:] == key[:-1])
+    src, dst = owner[same], owner[same + 1]
+    keep = src != dst
+    src, dst = src[keep], dst[keep]
+    s = np.concatenate([src, dst])
+    d = np.concatenate([dst, src])
+    order = np.argsort(s, kind="stable")
+    nbr_idx = np.ascontiguousarray(d[order], dtype=np.int64)
+    nbr_ptr = np.zeros(n_faces + 1, dtype=np.int64)
+    np.cumsum(np.bincount(s, minlength=n_faces), out=nbr_ptr[1:])
+    return nbr_ptr, nbr_idx
+
+
+def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0, progress=None) -> Charts:
+    """Group the faces of ``mesh`` into charts and compute their features (SPEC stage 5).
+
+    Parameters
+    ----------
+    mesh : Mesh
+        Vertices (V, 3), faces (F, 3). Not modified.
+    method : {"planar", "triangles"}
+        ``"planar"`` grows charts, seeded in face order, over edge-adjacent
+        faces (vertices welded by position) whose normals stay within
+        ``chart_angle`` of the seed face's normal; ``"triangles"`` makes
+        every face a chart.
+    chart_angle : float
+        Degrees, in [0, 180].
+    progress : optional
+        A ``texfuse.progress`` object.
+
+    Returns
+    -------
+    Charts
+
+    Notes
+    -----
+    Skipped faces (checked in this order): a non-finite corner; zero area;
+    the same welded vertex triple as an earlier face (either orientation),
+    the first one kept. They get chart -1 and are counted in ``skipped``.
+
+    The footprint frame: the chart's vertices are projected onto the plane
+    through its area-weighted centroid with normal ``normal``; the second
+    moments of the projected faces (each weighted by its 3D area) give the
+    principal axis e1 (angle in (-90, 90] degrees from a fixed in-plane axis
+    made from ``normal``, so the choice is deterministic) and the elongation.
+
+    Examples
+    --------
+    >>> from texfuse.mesh import primitive
+    >>> charts = compute_charts(primitive("cube"))
+    >>> charts.count, charts.area.round(6).tolist()
+    (6, [4.0, 4.0, 4.0, 4.0, 4.0, 4.0])
+    """
+    from .progress import ensure
+    from ._kernels.charts import grow_planar_charts
+
+    # validate
+    if method not in CHART_METHODS:
+        raise TexfuseError(f"`charts` must be one of {', '.join(CHART_METHODS)}, got {method!r}")
+    try:
+        chart_angle = float(chart_angle)
+    except (TypeError, ValueError):
+        raise TexfuseError(f"`chart_angle` must be a number of degrees, got {chart_angle!r}") from None
+    if not 0.0 <= chart_angle <= 180.0:
+        raise TexfuseError(f"`chart_angle` must be in [0, 180] degrees, got {chart_angle}")
+    if not isinstance(mesh, Mesh):
+        raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
+    progress = ensure(progress)
+
+    with progress.stage("charts"):
+        # coerce
+        vertices = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
+        faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+        n_faces = faces.shape[0]
+        corners, cross, area, non_finite, zero_area = face_geometry(vertices, faces)
+        welded = weld(vertices)[faces] if n_faces else faces.copy()
+        duplicate = np.zeros(n_faces, dtype=bool)
+        ok = ~(non_finite | zero_area)
+        if ok.any():
+            ids = np.flatnonzero(ok)
+            _, first = np.unique(np.sort(welded[ids], axis=1), axis=0, return_index=True)
+            duplicate[ids] = True
+            duplicate[ids[first]] = False
+        valid = ok & ~duplicate
+        skipped = {"non_finite": int(non_finite.sum()), "zero_area": int(zero_area.sum()),
+                   "duplicate": int(duplicate.sum())}
+
+        normals = np.zeros((n_faces, 3))
+        normals[valid] = cross[valid] / (2.0 * area[valid, None])
+
+        # allocate + kernel
+        face_chart = np.full(n_faces, -1, dtype=np.int64)
+        if method == "triangles":
+            face_chart[valid] = np.arange(int(valid.sum()))
+            count = int(valid.sum())
+        else:
+            nbr_ptr, nbr_idx = edge_adjacency(welded, valid)
+            queue = np.empty(n_faces, dtype=np.int64)
+            cos_limit = np.cos(np.deg2rad(chart_angle)) - 1e-12
+            count = int(grow_planar_charts(nbr_ptr, nbr_idx, normals, valid, cos_limit, face_chart, queue))
+
+        features = chart_features(corners[valid], cross[valid], area[valid], face_chart[valid], count)
+    return Charts(face_chart=face_chart, skipped=skipped, method=method, chart_angle=chart_angle,
+                  params={"charts": method, "chart_angle": chart_angle}, **features)
+
+
+def chart_features(corners, cross, area, chart, count):
+    """Features of ``count`` charts from their valid faces.
+
+    Parameters
+    ----------
+    corners : (N, 3, 3) float64
+    cross : (N, 3) float64
+        Doubled-area normal vectors.
+    area : (N,) float64
+    chart : (N,) int64
+        Chart of each face, 0..count-1; every chart has a face.
+    count : int
+
+    Returns
+    -------
+    dict
+        The feature fields of :class:`Charts`.
+    """
+    c_area = np.bincount(chart, area, minlength=count).astype(np.float64)
+    face_count = np.bincount(chart, minlength=count).astype(np.int64)
+    normal = np.stack([np.bincount(chart, cross[:, k], minlength=count) for k in range(3)], axis=1).astype(np.float64)
+    length = np.linalg.norm(normal, axis=1)
+    first = np.full(count, -1, dtype=np.int64)
+    first[chart[::-1]] = np.arange(len(chart))[::-1]
+    flat = length <= 1e-12 * np.maximum(c_area, 1e-300)  # normals cancel (not within a planar chart)
+    normal[flat] = cross[first[flat]]
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+
+    # extents along x, y, z: per-chart min and max over the corners
+    order = np.argsort(chart, kind="stable")
+    starts = np.searchsorted(chart[order], np.arange(count))
+    if count:
+        lo = np.minimum.reduceat(corners[order].min(axis=1), starts, axis=0)
+        hi = np.maximum.reduceat(corners[order].max(axis=1), starts, axis=0)
+    else:
+        lo = hi = np.zeros((0, 3))
+    extents = hi - lo
+
+    # a fixed in-plane basis (t1, t2) from the normal: t1 = normalise(axis x normal) for the
+    # coordinate axis least aligned with the normal, t2 = normal x t1
+    axis = np.eye(3)[np.argmin(np.abs(normal), axis=1)]
+    t1 = np.cross(axis, normal)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(normal, t1)
+    centre = np.stack([np.bincount(chart, area * corners[:, :, k].mean(axis=1), minlength=count)
+                       for k in range(3)], axis=1) / np.maximum(c_area, 1e-300)[:, None]
+
+    # footprint moments: integral of q q^T over each projected triangle is A/12 (sum q_i q_i^T + s s^T)
+    d = corners - centre[chart][:, None, :]
+    q1 = np.einsum("fij,fj->fi", d, t1[chart])
+    q2 = np.einsum("fij,fj->fi", d, t2[chart])
+    s1, s2 = q1.sum(axis=1), q2.sum(axis=1)
+    w = area / 12.0
+    m11 = np.bincount(chart, w * ((q1 * q1).sum(axis=1) + s1 * s1), minlength=count)
+    m22 = np.bincount(chart, w * ((q2 * q2).sum(axis=1) + s2 * s2), minlength=count)
+    m12 = np.bincount(chart, w * ((q1 * q2).sum(axis=1) + s1 * s2), minlength=count)
+    c1 = np.bincount(chart, area * s1 / 3.0, minlength=count)
+    c2 = np.bincount(chart, area * s2 / 3.0, minlength=count)
+    inv = 1.0 / np.maximum(c_area, 1e-300)
+    c1, c2 = c1 * inv, c2 * inv
+    cxx, cyy, cxy = m11 * inv - c1 * c1, m22 * inv - c2 * c2, m12 * inv - c1 * c2
+    phi, elongation = principal_axis(cxx, cyy, cxy)
+
+    e1 = np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2
+    e2 = np.cross(normal, e1)
+    origin = centre + c1[:, None] * t1 + c2[:, None] * t2
+    d = corners - origin[chart][:, None, :]
+    p1 = np.einsum("fij,fj->fi", d, e1[chart])
+    p2 = np.einsum("fij,fj->fi", d, e2[chart])
+    if count:
+        fmin = np.stack([np.minimum.reduceat(p1[order].min(axis=1), starts),
+                         np.minimum.reduceat(p2[order].min(axis=1), starts)], axis=1)
+        fmax = np.stack([np.maximum.reduceat(p1[order].max(axis=1), starts),
+                         np.maximum.reduceat(p2[order].max(axis=1), starts)], axis=1)
+    else:
+        fmin = fmax = np.zeros((0, 2))
+    return {"area": c_area, "normal": normal, "extents": extents, "face_count": face_count,
+            "origin": origin, "e1": e1, "e2": e2, "elongation": elongation,
+            "footprint_min": fmin, "footprint_max": fmax}
+
+
+def principal_axis(cxx, cyy, cxy):
+    """Angle and elongation of 2 x 2 second-moment matrices.
+
+    Parameters
+    ----------
+    cxx, cyy, cxy : (N,) float64
+        Central second moments.
+
+    Returns
+    -------
+    angle : (N,) float64
+        Radians in (-pi/2, pi/2], of the major axis from the first axis toward
+        the second.
+    elongation : (N,) float64
+        sqrt(major / minor eigenvalue), >= 1, capped at ``MAX_ELONGATION``.
+    """
+    angle = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
+    angle = np.where(angle <= -np.pi / 2, angle + np.pi, angle)
+    mean = 0.5 * (cxx + cyy)
+    radius = np.hypot(0.5 * (cxx - cyy), cxy)
+    major, minor = mean + radius, np.maximum(mean - radius, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        elongation = np.sqrt(major / minor)
+    elongation = np.where(np.isfinite(elongation), elongation, MAX_ELONGATION)
+    return angle, np.clip(elongation, 1.0, MAX_ELONGATION)

@@ -1,0 +1,133 @@
+"""Stage 5: charts and their features, against hand-made meshes and a slow reference."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from naive_mapping import naive_planar_charts
+from texfuse import TexfuseError
+from texfuse.charts import compute_charts
+from texfuse.mesh import Mesh, primitive
+
+
+def test_cube_has_six_planar_charts():
+    charts = compute_charts(primitive("cube", size=2.0))
+    assert charts.count == 6
+    assert np.allclose(charts.area, 4.0)
+    assert np.array_equal(charts.face_count, [2] * 6)
+    # normals are the six axis directions, each once
+    assert np.allclose(np.sort(charts.normal, axis=0), np.sort(np.vstack([np.eye(3), -np.eye(3)]), axis=0))
+    assert np.allclose(np.abs(charts.normal).sum(axis=1), 1.0)
+    for n, ext in zip(charts.normal, charts.extents):
+        # extent 0 along the normal, 2 along the other two axes
+        assert np.allclose(ext, 2.0 * (1 - np.abs(n)))
+        assert np.allclose(charts.origin[charts.normal.tolist().index(n.tolist())], n)
+    assert np.allclose(charts.elongation, 1.0)
+    assert np.allclose(charts.footprint_min, -1.0) and np.allclose(charts.footprint_max, 1.0)
+    assert charts.skipped == {"non_finite": 0, "zero_area": 0, "duplicate": 0}
+
+
+def test_cube_with_split_vertices_welds():
+    tm = trimesh.creation.box(extents=(2, 2, 2))
+    v = tm.vertices[tm.faces].reshape(-1, 3)  # 36 vertices, none shared (as in STL)
+    charts = compute_charts(Mesh(v, np.arange(36).reshape(12, 3)))
+    assert charts.count == 6 and np.allclose(charts.area, 4.0)
+
+
+def test_triangles_mode():
+    charts = compute_charts(primitive("cube"), method="triangles")
+    assert charts.count == 12 and np.allclose(charts.area, 2.0)
+    assert np.array_equal(charts.face_chart, np.arange(12))
+
+
+def test_frame_is_right_handed_and_principal_axis():
+    # a 4 x 1 rectangle, tilted: elongation 4, e1 along the long side
+    rot = trimesh.transformations.rotation_matrix(0.7, [1, 2, 3])[:3, :3]
+    corners = np.array([[0, 0, 0], [4, 0, 0], [4, 1, 0], [0, 1, 0]], float) @ rot.T + [1, 2, 3]
+    mesh = Mesh(corners, [[0, 1, 2], [0, 2, 3]])
+    charts = compute_charts(mesh)
+    assert charts.count == 1
+    assert charts.area[0] == pytest.approx(4.0)
+    assert charts.elongation[0] == pytest.approx(4.0)
+    assert np.allclose(charts.normal[0], rot @ [0, 0, 1])
+    assert abs(charts.e1[0] @ (rot @ [1, 0, 0])) == pytest.approx(1.0)
+    assert np.allclose(np.cross(charts.e1[0], charts.e2[0]), charts.normal[0])
+    assert np.allclose(charts.origin[0], rot @ [2, 0.5, 0] + [1, 2, 3])
+    assert np.allclose(np.sort(np.abs(charts.footprint_max[0])), [0.5, 2.0])
+    assert np.allclose(charts.footprint(corners, np.zeros(4, int))[:, 0] ** 2, 4.0)
+
+
+def test_angle_limits():
+    sphere = primitive("sphere", subdivisions=2)
+    assert compute_charts(sphere, chart_angle=180).count == 1
+    assert compute_charts(sphere, chart_angle=0).count == len(sphere.faces)
+    a, b = compute_charts(sphere, chart_angle=20).count, compute_charts(sphere, chart_angle=45).count
+    assert a > b > 1
+
+
+@pytest.mark.parametrize("angle", [10.0, 30.0, 60.0])
+@pytest.mark.parametrize("name", ["torus", "cylinder", "noisy"])
+def test_planar_matches_naive(name, angle):
+    if name == "noisy":
+        mesh = primitive("sphere", subdivisions=2)
+        rng = np.random.default_rng(1)
+        mesh = Mesh(mesh.vertices + rng.normal(0, 0.03, mesh.vertices.shape), mesh.faces)
+    else:
+        mesh = primitive(name, **({"major_sections": 24, "minor_sections": 12} if name == "torus" else {}))
+    charts = compute_charts(mesh, chart_angle=angle)
+    expected, count = naive_planar_charts(mesh.vertices, mesh.faces, np.ones(len(mesh.faces), bool), angle)
+    assert charts.count == count
+    assert np.array_equal(charts.face_chart, expected)
+    # features agree with per-chart sums
+    for c in range(0, count, max(1, count // 7)):
+        f = mesh.faces[expected == c]
+        tri = mesh.vertices[f]
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        assert charts.area[c] == pytest.approx(0.5 * np.linalg.norm(cross, axis=1).sum())
+        n = cross.sum(axis=0)
+        assert np.allclose(charts.normal[c], n / np.linalg.norm(n))
+        assert np.allclose(charts.extents[c], np.ptp(tri.reshape(-1, 3), axis=0))
+        assert charts.face_count[c] == len(f)
+        assert np.all(charts.normal[c] @ (cross / np.linalg.norm(cross, axis=1)[:, None]).T
+                      >= np.cos(np.deg2rad(2 * angle)) - 1e-9)
+
+
+def test_bad_faces_are_skipped_and_counted():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0], [np.nan, 0, 0], [1, 1, 0], [0, 0, np.inf]], float)
+    faces = np.array([[0, 1, 2],   # good
+                      [0, 1, 3],   # collinear: zero area
+                      [0, 1, 4],   # NaN vertex
+                      [1, 5, 2],   # good, shares an edge with face 0
+                      [2, 0, 1],   # duplicate of face 0 (rotated)
+                      [0, 2, 1],   # duplicate of face 0 (flipped)
+                      [0, 0, 1],   # repeated index: zero area
+                      [6, 1, 2]])  # inf vertex
+    v_before, f_before = v.copy(), faces.copy()
+    mesh = Mesh(v, faces)
+    charts = compute_charts(mesh)
+    assert charts.skipped == {"non_finite": 2, "zero_area": 2, "duplicate": 2}
+    assert charts.skipped_faces == 6
+    assert np.array_equal(charts.face_chart, [0, -1, -1, 0, -1, -1, -1, -1])
+    assert charts.area[0] == pytest.approx(1.0)
+    assert np.array_equal(mesh.vertices, v_before, equal_nan=True) and np.array_equal(mesh.faces, f_before)
+
+
+def test_empty_and_all_bad():
+    empty = compute_charts(Mesh(np.zeros((0, 3)), np.zeros((0, 3), int)))
+    assert empty.count == 0 and empty.skipped_faces == 0
+    bad = compute_charts(Mesh(np.zeros((3, 3)), [[0, 1, 2]]))
+    assert bad.count == 0 and bad.skipped == {"non_finite": 0, "zero_area": 1, "duplicate": 0}
+
+
+def test_input_not_modified():
+    mesh = primitive("torus")
+    v, f = mesh.vertices.copy(), mesh.faces.copy()
+    compute_charts(mesh)
+    assert np.array_equal(mesh.vertices, v) and np.array_equal(mesh.faces, f)
+
+
+@pytest.mark.parametrize("kwargs", [{"method": "quads"}, {"chart_angle": -1}, {"chart_angle": 200},
+                                    {"chart_angle": "wide"}])
+def test_bad_parameters(kwargs):
+    with pytest.raises(TexfuseError):
+        compute_charts(primitive("cube"), **kwargs)
