@@ -1,0 +1,379 @@
+"""Stage 6: segment features, matching, atlas and UVs."""
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_bipartite_matching
+from skimage import data, segmentation
+
+from naive_mapping import naive_greedy, naive_segment_features, naive_tile
+from texfuse import TexfuseError
+from texfuse.charts import compute_charts
+from texfuse.fusion import FusionResult
+from texfuse.mapping import map_texture, match_segments, segment_features
+from texfuse.mesh import Mesh, primitive
+
+
+def fusion_of(image, labels):
+    """A FusionResult made by hand: two inputs, input 0 chosen everywhere."""
+    labels = labels.astype(np.int32)
+    r = int(labels.max()) + 1
+    rng = np.random.default_rng(0)
+    return FusionResult(intermediate=image, source_map=np.zeros(labels.shape, np.int64), labels=labels,
+                        dams=np.zeros(labels.shape, bool), choice=np.zeros(r, np.int64),
+                        contrast=rng.random((2, r)), entropy=rng.random((2, r)), fused=image)
+
+
+@pytest.fixture(scope="module")
+def astronaut():
+    image = data.astronaut()[::2, ::2].copy()
+    labels = segmentation.slic(image, n_segments=120, start_label=0, compactness=20)
+    return fusion_of(image, labels)
+
+
+def grid_fusion(h=64, w=96, rows=4, cols=6):
+    """Rectangular regions of a smooth colour ramp: every region a known box."""
+    image = np.zeros((h, w, 3), np.uint8)
+    image[..., 0] = np.linspace(0, 255, w)[None, :]
+    image[..., 1] = np.linspace(0, 255, h)[:, None]
+    image[..., 2] = 128
+    labels = (np.arange(h)[:, None] * rows // h) * cols + (np.arange(w)[None, :] * cols // w)
+    return fusion_of(image, labels)
+
+
+# --- segment features -------------------------------------------------------
+
+def test_segment_features_match_naive(astronaut):
+    segs = segment_features(astronaut.labels)
+    ref = naive_segment_features(astronaut.labels)
+    assert segs.count == len(ref)
+    for r, e in enumerate(ref):
+        assert segs.area[r] == e["area"]
+        assert tuple(segs.bbox[r]) == e["bbox"]
+        assert np.allclose(segs.centroid[r], e["centroid"])
+        assert segs.elongation[r] == pytest.approx(e["elongation"], rel=1e-6)
+        if e["elongation"] > 1.01:  # the axis is defined
+            d = (segs.angle[r] - e["angle"] + np.pi / 2) % np.pi - np.pi / 2
+            assert abs(d) < 1e-6
+
+
+def test_segment_features_hand_worked():
+    labels = np.zeros((4, 8), np.int32)
+    labels[1, 1:7] = 1  # a 1 x 6 bar: axis 0 (horizontal)
+    labels[0, 7] = 2
+    labels[1:, 7] = 3   # a 3 x 1 bar: vertical
+    segs = segment_features(labels)
+    assert segs.area.tolist() == [32 - 6 - 4, 6, 1, 3]
+    assert segs.bbox[1].tolist() == [1, 1, 2, 7]
+    assert np.allclose(segs.centroid[1], [4.0, 1.5])
+    assert segs.angle[1] == pytest.approx(0.0)
+    assert segs.angle[3] == pytest.approx(np.pi / 2)
+    # variances (35/12 + 1/12) / (1/12) for the 6-pixel bar
+    assert segs.elongation[1] == pytest.approx(6.0)
+    assert segs.elongation[2] == pytest.approx(1.0)
+
+
+# --- matching ----------------------------------------------------------------
+
+def _brute_force(seg, chart, seg_e, chart_e, tol):
+    """Best (count, -cost) over all one-to-one assignments of a tiny instance."""
+    best = (0, 0.0)
+    n_s, n_c = len(seg), len(chart)
+    for k in range(min(n_s, n_c), 0, -1):
+        for ss in itertools.combinations(range(n_s), k):
+            for cc in itertools.permutations(range(n_c), k):
+                r = chart[list(cc)] / seg[list(ss)]
+                if np.all(np.abs(np.log(r)) <= np.log(tol) + 1e-12):
+                    cost = np.sum(np.abs(np.log(r)) + 0.25 * np.abs(np.log(chart_e[list(cc)] / seg_e[list(ss)])))
+                    if best[0] < k or (best[0] == k and cost < -best[1]):
+                        best = (k, -cost)
+        if best[0] == k:
+            return best
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_exact_matching_is_optimal(seed):
+    rng = np.random.default_rng(seed)
+    seg = np.exp(rng.normal(0, 1.2, 5))
+    chart = np.exp(rng.normal(0, 1.2, 4))
+    seg_e, chart_e = 1 + rng.random(5) * 3, 1 + rng.random(4) * 3
+    s, c, method = match_segments(seg, seg_e, chart, chart_e, tol=2.0)
+    assert method == "exact"
+    assert len(set(s)) == len(s) and len(set(c)) == len(c)
+    ratio = chart[c] / seg[s]
+    assert np.all((ratio >= 0.5 - 1e-12) & (ratio <= 2.0 + 1e-12))
+    count, neg_cost = _brute_force(seg, chart, seg_e, chart_e, 2.0)
+    assert len(s) == count
+    cost = np.sum(np.abs(np.log(ratio)) + 0.25 * np.abs(np.log(chart_e[c] / seg_e[s])))
+    assert cost == pytest.approx(-neg_cost)
+
+
+def test_exact_matching_count_is_maximal_on_larger_inputs():
+    rng = np.random.default_rng(7)
+    seg, chart = np.exp(rng.normal(0, 1.5, 60)), np.exp(rng.normal(0, 1.5, 45))
+    s, c, _ = match_segments(seg, np.ones(60), chart, np.ones(45), tol=1.5)
+    ok = np.abs(np.log(chart[None, :] / seg[:, None])) <= np.log(1.5)
+    best = (maximum_bipartite_matching(csr_matrix(ok), perm_type="column") >= 0).sum()
+    assert len(s) == best
+    assert np.all(ok[s, c])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_greedy_matches_naive(seed):
+    rng = np.random.default_rng(seed)
+    seg, chart = np.exp(rng.normal(0, 1, 300)), np.exp(rng.normal(0, 1, 200))
+    chart[:20] = chart[20]  # ties in chart area
+    s, c, method = match_segments(seg, np.ones(300), chart, np.ones(200), tol=1.3, exact_limit=0)
+    assert method == "greedy"
+    expected = naive_greedy(chart, seg, 1.3)
+    assert sorted(expected) == s.tolist()
+    assert len(set(c)) == len(c)
+    assert np.all(np.abs(np.log(chart[c] / seg[s])) <= np.log(1.3) + 1e-12)
+    # the same nearest distances (which of two equally near charts may differ)
+    for a, b in zip(s, c):
+        assert abs(np.log(chart[b] / seg[a])) == pytest.approx(abs(np.log(chart[expected[a]] / seg[a])))
+
+
+def test_greedy_edge_cases():
+    s, c, _ = match_segments(np.array([1.0]), np.ones(1), np.array([100.0]), np.ones(1), 2.0, exact_limit=0)
+    assert len(s) == 0
+    s, c, _ = match_segments(np.ones(5), np.ones(5), np.ones(3), np.ones(3), 2.0, exact_limit=0)
+    assert len(s) == 3 and sorted(c) == [0, 1, 2]
+
+
+# --- the atlas and UVs --------------------------------------------------------
+
+def _texel_coords(uvs, shape):
+    """(..., 2) atlas texel coordinates (x right, y down, continuous) of UVs."""
+    h, w = shape[:2]
+    return np.stack([uvs[..., 0] * w, (1 - uvs[..., 1]) * h], axis=-1)
+
+
+def _signed_area(p):
+    """Signed area, counter-clockwise positive with y up, of (N, 3, 2) triangles in (x, y-down)."""
+    a, b, c = p[:, 0], p[:, 1], p[:, 2]
+    return -0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+@pytest.mark.parametrize("name", ["cube", "cylinder", "torus"])
+def test_matched_charts_lie_in_their_tiles(astronaut, name):
+    mesh = primitive(name)
+    textured, report = map_texture(mesh, astronaut, padding=5)
+    charts = compute_charts(mesh)
+    assert len(report.matched) > 0
+    tex = _texel_coords(textured.uvs, textured.texture.shape)
+    tiles = report.tiles
+    assert tiles[0].tolist()[:2] == [-1, -1] and tiles[0, 4:6].tolist() == list(astronaut.fused.shape[:2])
+    bbox = segment_features(astronaut.labels).bbox
+    for seg, chart, r, c, h, w, sr, sc in tiles[1:]:
+        p = tex[charts.face_chart == chart].reshape(-1, 2)
+        assert np.all((p[:, 0] >= c - 1e-9) & (p[:, 0] <= c + w + 1e-9))
+        assert np.all((p[:, 1] >= r - 1e-9) & (p[:, 1] <= r + h + 1e-9))
+        # the segment's bounding box patch is inside the window, the footprint too
+        bb = bbox[seg]
+        assert sr <= bb[0] and sc <= bb[1] and sr + h >= bb[2] and sc + w >= bb[3]
+    # every matched pair within the tolerance, one to one
+    for seg, chart, ratio in report.matched:
+        assert 0.5 <= ratio <= 2.0
+    assert len({m[0] for m in report.matched}) == len({m[1] for m in report.matched}) == len(report.matched)
+
+
+def test_tiles_hold_the_fused_texels_with_padding(astronaut):
+    textured, report = map_texture(primitive("torus"), astronaut, padding=4)
+    atlas, pad = textured.texture, 4
+    for seg, chart, r, c, h, w, sr, sc in report.tiles:
+        got = atlas[r - pad:r + h + pad, c - pad:c + w + pad]
+        expected = naive_tile(astronaut.fused, astronaut.labels, (sr, sc, h, w), seg, None, pad)
+        assert np.array_equal(got, expected)
+    # padded tiles do not overlap
+    used = np.zeros(atlas.shape[:2], int)
+    for seg, chart, r, c, h, w, sr, sc in report.tiles:
+        used[r - pad:r + h + pad, c - pad:c + w + pad] += 1
+    assert used.max() == 1
+
+
+def test_outside_color(astronaut):
+    textured, report = map_texture(primitive("cylinder"), astronaut, outside_color=(255, 0, 255))
+    for seg, chart, r, c, h, w, sr, sc in report.tiles[1:]:
+        got = textured.texture[r - 4:r + h + 4, c - 4:c + w + 4]
+        assert np.array_equal(got, naive_tile(astronaut.fused, astronaut.labels, (sr, sc, h, w), seg,
+                                              np.array([255, 0, 255]), 4))
+    assert np.array_equal(textured.texture[4:4 + 256, 4:4 + 256], astronaut.fused)
+
+
+def test_cube_footprint_scale_centre_and_winding():
+    fr = grid_fusion()
+    mesh = primitive("cube", size=2.0)
+    textured, report = map_texture(mesh, fr, texel_scale=0.125, tol=2.0)
+    s = report.texel_scale
+    assert s == 0.125
+    # a cube face (area 4) is 256 texels; a region 16 x 16 = 256 pixels: ratio 1, all six matched
+    assert len(report.matched) == 6 and all(r == pytest.approx(1.0) for _, _, r in report.matched)
+    charts = compute_charts(mesh)
+    segs = segment_features(fr.labels)
+    tex = _texel_coords(textured.uvs, textured.texture.shape)
+    area = _signed_area(tex)
+    assert np.all(area > 0)  # front faces stay counter-clockwise: no mirroring
+    assert np.allclose(area * s * s, 2.0)  # each triangle keeps its area at the texel scale
+    for seg, chart, r, c, h, w, sr, sc in report.tiles[1:]:
+        faces = charts.face_chart == chart
+        centre = (tex[faces].mean(axis=1) * area[faces, None]).sum(axis=0) / area[faces].sum()
+        # the footprint's centroid sits on the segment's centroid (tile -> image coordinates)
+        assert np.allclose(centre - [c, r] + [sc, sr], segs.centroid[seg])
+        # a square region's patch fills the tile from its top-left corner
+        assert (sr, sc) == tuple(segs.bbox[seg][:2]) and (h, w) == (16, 16)
+
+
+def test_footprint_axis_follows_segment_axis():
+    # a long 4 x 1 rectangle in 3D, and an image whose one elongated region is tilted by 30 degrees
+    h = w = 200
+    yy, xx = np.mgrid[0:h, 0:w] + 0.5
+    t = np.deg2rad(30.0)
+    a = (xx - 100) * np.cos(t) + (100 - yy) * np.sin(t)   # along the axis, v up
+    b = -(xx - 100) * np.sin(t) + (100 - yy) * np.cos(t)
+    labels = ((np.abs(a) < 80) & (np.abs(b) < 20)).astype(np.int32)
+    labels = 1 - labels  # region 0 the bar, region 1 the rest
+    image = np.full((h, w, 3), 100, np.uint8)
+    fr = fusion_of(image, labels)
+    mesh = Mesh([[0, 0, 0], [4, 0, 0], [4, 1, 0], [0, 1, 0]], [[0, 1, 2], [0, 2, 3]])
+    bar = np.count_nonzero(labels == 0)
+    textured, report = map_texture(mesh, fr, texel_scale=np.sqrt(4.0 / bar))
+    assert [m[:2] for m in report.matched] == [(0, 0)]
+    tex = _texel_coords(textured.uvs, textured.texture.shape)
+    long_edge = tex[0, 1] - tex[0, 0]  # vertex 0 -> 1: the rectangle's long side
+    angle = np.arctan2(-long_edge[1], long_edge[0])
+    seg_angle = segment_features(labels).angle[0]
+    assert abs(seg_angle - t) < 1e-3  # a pixelated bar: nearly 30 degrees
+    assert abs((angle - seg_angle + np.pi / 2) % np.pi - np.pi / 2) < 1e-9
+    assert np.linalg.norm(long_edge) == pytest.approx(4.0 / report.texel_scale)
+
+
+def test_unmatched_charts_are_box_projected_into_tile_0(astronaut):
+    mesh = primitive("sphere", subdivisions=3)
+    textured, report = map_texture(mesh, astronaut, charts="triangles", tol=1.05)
+    matched_charts = {m[1] for m in report.matched}
+    tex = _texel_coords(textured.uvs, textured.texture.shape)
+    off = np.array([f not in matched_charts for f in range(len(mesh.faces))])
+    assert off.sum() > 0
+    p = tex[off].reshape(-1, 2)
+    assert np.all((p >= 4 - 1e-9) & (p <= [4 + 256 + 1e-9, 4 + 256 + 1e-9]))
+    assert np.all(_signed_area(tex) > 0)
+    n_unmatched = sum(len(v) for v in report.unmatched_charts.values())
+    assert n_unmatched == off.sum() == report.charts - len(report.matched)
+    assert sum(len(v) for v in report.unmatched_segments.values()) == report.segments - len(report.matched)
+
+
+def test_report_is_json_and_counts(astronaut):
+    textured, report = map_texture(primitive("torus"), astronaut)
+    d = json.loads(json.dumps(report.to_dict()))
+    assert d["matched_count"] == len(d["matched"]) > 0
+    assert d["segments"] == astronaut.count and d["charts"] > 0
+    assert d["assignment"] == "exact"
+    assert d["atlas_size"] == list(textured.texture.shape[:2])
+    assert set(d["timings"]) >= {"charts", "matching", "atlas"}
+    for reason, ids in d["unmatched_charts"].items():
+        assert reason and all(isinstance(i, int) for i in ids)
+
+
+def test_skipped_faces_dropped_and_counted():
+    fr = grid_fusion()
+    cube = primitive("cube")
+    v = np.vstack([cube.vertices, [[np.nan, 0, 0]]])
+    faces = np.vstack([cube.faces, [[0, 1, 8]], [[0, 0, 1]], cube.faces[:1]])
+    mesh = Mesh(v, faces)
+    textured, report = map_texture(mesh, fr)
+    assert report.skipped_faces == {"non_finite": 1, "zero_area": 1, "duplicate": 1}
+    assert textured.faces.shape == (12, 3) and textured.vertices.shape == (8, 3)
+    assert np.all(np.isfinite(textured.vertices))
+    assert report.to_dict()["skipped_faces_total"] == 3
+
+
+def test_inputs_not_modified(astronaut):
+    mesh = primitive("torus")
+    before = (mesh.vertices.copy(), mesh.faces.copy(), astronaut.fused.copy(), astronaut.labels.copy())
+    map_texture(mesh, astronaut)
+    map_texture(mesh, astronaut, mapping="uv", projection="spherical")
+    after = (mesh.vertices, mesh.faces, astronaut.fused, astronaut.labels)
+    assert all(np.array_equal(a, b) for a, b in zip(before, after))
+
+
+def test_texel_scale_options(astronaut):
+    mesh = primitive("cube")
+    _, cover = map_texture(mesh, astronaut, texel_scale="cover")
+    assert cover.texel_scale == pytest.approx(np.sqrt(24.0 / (256 * 256)))
+    _, fixed = map_texture(mesh, astronaut, texel_scale=0.01)
+    assert fixed.texel_scale == 0.01
+    _, auto = map_texture(mesh, astronaut)
+    areas = np.bincount(astronaut.labels.ravel())
+    assert auto.texel_scale == pytest.approx(np.sqrt(4.0 / np.median(areas)))
+
+
+# --- mapping="uv" -------------------------------------------------------------
+
+def test_uv_mode_keeps_own_uvs():
+    fr = grid_fusion()
+    plane = primitive("plane", segments=3)
+    textured, report = map_texture(plane, fr, mapping="uv")
+    assert report.projection == "mesh"
+    assert np.array_equal(textured.uvs, plane.uvs) and np.array_equal(textured.texture, fr.fused)
+
+
+@pytest.mark.parametrize("projection", ["spherical", "cylindrical"])
+def test_uv_mode_seam_is_split(projection):
+    fr = grid_fusion()
+    mesh = primitive("sphere", subdivisions=3) if projection == "spherical" else primitive("cylinder")
+    textured, report = map_texture(mesh, fr, mapping="uv", projection=projection)
+    h, w = fr.fused.shape[:2]
+    wt = textured.texture.shape[1]
+    assert wt > w and np.array_equal(textured.texture[:, :w], fr.fused)
+    assert np.array_equal(textured.texture[:, w:], fr.fused[:, :wt - w])  # wrapped columns
+    u = textured.uvs[..., 0] * wt / w  # back in units of the fused texture's width
+    side = np.ones(len(mesh.faces), dtype=bool)
+    if projection == "cylindrical":  # the caps are degenerate in a cylindrical projection
+        normal = np.cross(*(mesh.vertices[mesh.faces[:, 1:]] - mesh.vertices[mesh.faces[:, :1]]).transpose(1, 0, 2))
+        side = np.abs(normal[:, 2]) < 1e-9
+    span = np.ptp(u, axis=1)[side]
+    assert span.max() < 0.2  # no face zigzags across the whole texture
+    assert u.min() >= 0 and textured.uvs[..., 0].max() <= 1.0 and np.all((textured.uvs[..., 1] >= 0)
+                                                                         & (textured.uvs[..., 1] <= 1))
+
+
+def test_uv_mode_box():
+    fr = grid_fusion()
+    textured, report = map_texture(primitive("torus"), fr, mapping="uv")
+    assert report.projection == "box"
+    assert textured.uvs.min() >= 0 and textured.uvs.max() <= 1 + 1e-12
+
+
+# --- bad input ----------------------------------------------------------------
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"mapping": "paste"}, "mapping"), ({"tol": 1.0}, "tol"), ({"tol": "x"}, "tol"),
+    ({"padding": 2}, "padding"), ({"projection": "conic"}, "projection"), ({"charts": "quads"}, "charts"),
+    ({"texel_scale": -1}, "texel_scale"), ({"texel_scale": "huge"}, "texel_scale"),
+    ({"mapping": "uv", "projection": "mesh"}, "UVs"), ({"outside_color": (1, 2)}, "outside_color"),
+])
+def test_bad_parameters(kwargs, message):
+    with pytest.raises(TexfuseError, match=message):
+        map_texture(primitive("torus"), grid_fusion(), **kwargs)
+
+
+def test_bad_meshes_and_fusion():
+    fr = grid_fusion()
+    with pytest.raises(TexfuseError, match="no usable face"):
+        map_texture(Mesh(np.zeros((3, 3)), [[0, 1, 2]]), fr)
+    with pytest.raises(TexfuseError, match="no usable face"):
+        map_texture(Mesh(np.zeros((0, 3)), np.zeros((0, 3), int)), fr)
+    with pytest.raises(TexfuseError, match="Mesh"):
+        map_texture("torus.obj", fr)
+    bad = grid_fusion()
+    bad.labels = bad.labels[:10]
+    with pytest.raises(TexfuseError, match="labels"):
+        map_texture(primitive("cube"), bad)
+    with pytest.raises(TexfuseError, match="fusion_result"):
+        map_texture(primitive("cube"), object())
