@@ -1,0 +1,168 @@
+"""Exporters of the textured mesh: OBJ + MTL + PNG, and binary glTF (GLB).
+
+Both take a :class:`~texfuse.mesh.TexturedMesh` (per-corner UVs, origin at the
+bottom-left of its one texture, SPEC section 9) and write every file
+atomically. OBJ stores v as it is; glTF stores v down from the top, so
+:func:`_gltf_uv` flips it, in this one place.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from ._io import atomic_path, check_output_path, save_image, save_text
+from .errors import TexfuseError
+from .mesh import TexturedMesh
+
+MATERIAL = "texfuse_atlas"
+
+
+def _check(textured) -> TexturedMesh:
+    if not isinstance(textured, TexturedMesh):
+        raise TexfuseError(f"`textured_mesh` must be a texfuse TexturedMesh, got {type(textured).__name__}")
+    if len(textured.faces) == 0:
+        raise TexfuseError("`textured_mesh` has no faces to export")
+    if not (np.all(np.isfinite(textured.vertices)) and np.all(np.isfinite(textured.uvs))):
+        raise TexfuseError("`textured_mesh` has non-finite vertices or UVs; map_texture drops such faces")
+    return textured
+
+
+def _corner_table(textured):
+    """Unique (vertex, u, v) corners: (N,) vertex ids, (N, 2) UVs and (F, 3) indices into them."""
+    vid = textured.faces.reshape(-1)
+    uv = textured.uvs.reshape(-1, 2)
+    table = np.column_stack([vid.astype(np.float64), uv])
+    unique, inverse = np.unique(table, axis=0, return_inverse=True)
+    return unique[:, 0].astype(np.int64), unique[:, 1:], inverse.reshape(-1, 3).astype(np.int64)
+
+
+def export_obj(textured_mesh, path) -> Path:
+    """Write ``path`` (.obj), its .mtl and the texture as .png beside it.
+
+    Parameters
+    ----------
+    textured_mesh : TexturedMesh
+    path : str or Path
+        The OBJ file; the MTL and PNG take its name with ``.mtl`` and
+        ``.png`` suffixes.
+
+    Returns
+    -------
+    Path
+        The OBJ path.
+
+    Notes
+    -----
+    One ``v`` per vertex, one ``vt`` per distinct UV, faces ``f v/vt``
+    (1-based), one material whose ``map_Kd`` is the PNG. The PNG and MTL
+    are written before the OBJ, each atomically.
+    """
+    textured = _check(textured_mesh)
+    path = check_output_path(path, "OBJ file")
+    mtl, png = path.with_suffix(".mtl"), path.with_suffix(".png")
+    for p in (mtl, png):
+        check_output_path(p, "OBJ companion file")
+
+    uv, uv_index = np.unique(textured.uvs.reshape(-1, 2), axis=0, return_inverse=True)
+    buf = io.StringIO()
+    buf.write(f"# texfuse textured mesh: {len(textured.vertices)} vertices, {len(textured.faces)} faces\n")
+    buf.write(f"mtllib {mtl.name}\no texfuse\n")
+    np.savetxt(buf, textured.vertices, fmt="v %.9g %.9g %.9g")
+    np.savetxt(buf, uv, fmt="vt %.9g %.9g")
+    buf.write(f"usemtl {MATERIAL}\ns off\n")
+    f = np.empty((len(textured.faces), 6), dtype=np.int64)
+    f[:, 0::2] = textured.faces + 1
+    f[:, 1::2] = uv_index.reshape(-1, 3) + 1
+    np.savetxt(buf, f, fmt="f %d/%d %d/%d %d/%d")
+
+    save_image(png, textured.texture, "OBJ texture")
+    save_text(mtl, f"newmtl {MATERIAL}\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nd 1\nillum 1\nmap_Kd {png.name}\n", "MTL file")
+    save_text(path, buf.getvalue(), "OBJ file")
+    return path
+
+
+def _gltf_uv(uv):
+    """glTF TEXCOORD_0 from OBJ/OpenGL UVs: v counts down from the top."""
+    return np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])
+
+
+def export_glb(textured_mesh, path) -> Path:
+    """Write a binary glTF 2.0 file (one mesh, one material, the texture embedded as PNG).
+
+    Parameters
+    ----------
+    textured_mesh : TexturedMesh
+    path : str or Path
+
+    Returns
+    -------
+    Path
+
+    Notes
+    -----
+    Vertices are split where a vertex has different UVs at different
+    corners (glTF attributes are per vertex). Positions and UVs are float32,
+    indices uint32, no normals (viewers then compute flat normals, as glTF
+    says). The sampler is linear without mipmaps, with clamp-to-edge wrap,
+    so atlas tiles do not bleed into each other. The file passes the Khronos
+    glTF validator (``tests/test_export.py``).
+    """
+    from PIL import Image
+
+    textured = _check(textured_mesh)
+    path = check_output_path(path, "GLB file")
+    vid, uv, indices = _corner_table(textured)
+    position = textured.vertices[vid].astype(np.float32)
+    texcoord = _gltf_uv(uv).astype(np.float32)
+    index = indices.reshape(-1).astype(np.uint32)
+    png = io.BytesIO()
+    Image.fromarray(textured.texture).save(png, format="PNG")
+
+    blobs, views = [], []
+    offset = 0
+    for data, target in ((position.tobytes(), 34962), (texcoord.tobytes(), 34962),
+                         (index.tobytes(), 34963), (png.getvalue(), None)):
+        view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
+        if target is not None:
+            view["target"] = target
+        views.append(view)
+        pad = (-len(data)) % 4
+        blobs.append(data + b"\0" * pad)
+        offset += len(data) + pad
+    binary = b"".join(blobs)
+
+    gltf = {
+        "asset": {"version": "2.0", "generator": "texfuse"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": "texfuse"}],
+        "meshes": [{"name": "texfuse", "primitives": [{
+            "attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0, "mode": 4}]}],
+        "materials": [{"name": MATERIAL, "pbrMetallicRoughness": {
+            "baseColorTexture": {"index": 0}, "metallicFactor": 0.0, "roughnessFactor": 1.0}}],
+        "textures": [{"sampler": 0, "source": 0}],
+        "samplers": [{"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}],
+        "images": [{"bufferView": 3, "mimeType": "image/png"}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": len(position), "type": "VEC3",
+             "min": position.min(axis=0).tolist(), "max": position.max(axis=0).tolist()},
+            {"bufferView": 1, "componentType": 5126, "count": len(texcoord), "type": "VEC2"},
+            {"bufferView": 2, "componentType": 5125, "count": len(index), "type": "SCALAR"},
+        ],
+        "bufferViews": views,
+        "buffers": [{"byteLength": len(binary)}],
+    }
+    text = json.dumps(gltf, separators=(",", ":")).encode("utf-8")
+    text += b" " * ((-len(text)) % 4)
+    total = 12 + 8 + len(text) + 8 + len(binary)
+    with atomic_path(path, "GLB file") as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(struct.pack("<4sII", b"glTF", 2, total))
+            fh.write(struct.pack("<I4s", len(text), b"JSON") + text)
+            fh.write(struct.pack("<I4s", len(binary), b"BIN\0") + binary)
+    return path

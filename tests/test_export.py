@@ -1,0 +1,120 @@
+"""OBJ + MTL + PNG and GLB export: files load back in trimesh; the GLB passes the Khronos validator."""
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from skimage import data, segmentation
+
+from texfuse import TexfuseError
+from texfuse.export import export_glb, export_obj
+from texfuse.fusion import FusionResult
+from texfuse.mapping import map_texture
+from texfuse.mesh import Mesh, TexturedMesh, load_mesh, primitive
+
+VALIDATOR_JS = Path(__file__).with_name("gltf_validate.js")
+
+
+def _validator():
+    """The gltf-validator package folder and node, or a skip reason."""
+    folder = Path(os.environ.get("TEXFUSE_GLTF_VALIDATOR")
+                  or Path(__file__).parents[1] / ".ci/node/node_modules/gltf-validator")
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node is not installed; the glTF validator cannot run")
+    if not (folder / "package.json").is_file():
+        pytest.skip(f"gltf-validator not found at {folder} (npm install --prefix .ci/node gltf-validator)")
+    return node, folder
+
+
+@pytest.fixture(scope="module")
+def textured():
+    image = data.astronaut()[::2, ::2].copy()
+    labels = segmentation.slic(image, n_segments=100, start_label=0).astype(np.int32)
+    r = int(labels.max()) + 1
+    fr = FusionResult(image, np.zeros(labels.shape, np.int64), labels, np.zeros(labels.shape, bool),
+                      np.zeros(r, np.int64), np.zeros((2, r)), np.ones((2, r)), image)
+    mesh, _ = map_texture(primitive("torus"), fr)
+    return mesh
+
+
+def _texture_of(tm):
+    material = tm.visual.material
+    image = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
+    return np.asarray(image.convert("RGB"))
+
+
+@pytest.mark.parametrize("kind", ["obj", "glb"])
+def test_round_trip_in_trimesh(tmp_path, textured, kind):
+    path = tmp_path / f"mesh.{kind}"
+    (export_obj if kind == "obj" else export_glb)(textured, path)
+    back = trimesh.load(path, process=False, force="mesh")
+    assert back.faces.shape == textured.faces.shape
+    # same corners in the same face order, same UVs per corner (v up in both)
+    assert np.allclose(back.vertices[back.faces], textured.vertices[textured.faces], atol=1e-6)
+    assert np.allclose(back.visual.uv[back.faces], textured.uvs, atol=1e-6)
+    assert np.array_equal(_texture_of(back), textured.texture)
+
+
+@pytest.mark.parametrize("kind", ["obj", "glb"])
+def test_round_trip_in_load_mesh(tmp_path, textured, kind):
+    path = tmp_path / f"mesh.{kind}"
+    (export_obj if kind == "obj" else export_glb)(textured, path)
+    mesh = load_mesh(path)
+    assert mesh.faces.shape == textured.faces.shape
+    assert np.allclose(mesh.uvs, textured.uvs, atol=1e-6)
+    assert np.array_equal(mesh.texture, textured.texture)
+
+
+def test_obj_files(tmp_path, textured):
+    export_obj(textured, tmp_path / "model.obj")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.mtl", "model.obj", "model.png"]
+    text = (tmp_path / "model.obj").read_text()
+    assert "mtllib model.mtl" in text and text.count("\nf ") == len(textured.faces)
+    assert "map_Kd model.png" in (tmp_path / "model.mtl").read_text()
+
+
+def test_glb_passes_the_khronos_validator(tmp_path, textured):
+    node, folder = _validator()
+    path = export_glb(textured, tmp_path / "model.glb")
+    out = subprocess.run([node, str(VALIDATOR_JS), str(folder), str(path)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
+    assert report["issues"]["numWarnings"] == 0, report["issues"]["messages"]
+
+
+def test_glb_of_a_small_mesh_validates(tmp_path):
+    node, folder = _validator()
+    mesh = TexturedMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], [[[0, 0], [1, 0], [0, 1]]],
+                        np.full((2, 3, 3), 200, np.uint8))
+    path = export_glb(mesh, tmp_path / "one.glb")
+    out = subprocess.run([node, str(VALIDATOR_JS), str(folder), str(path)], capture_output=True, text=True,
+                         timeout=120)
+    assert json.loads(out.stdout)["issues"]["numErrors"] == 0
+
+
+def test_input_not_modified(tmp_path, textured):
+    before = [a.copy() for a in (textured.vertices, textured.faces, textured.uvs, textured.texture)]
+    export_glb(textured, tmp_path / "a.glb")
+    export_obj(textured, tmp_path / "a.obj")
+    after = (textured.vertices, textured.faces, textured.uvs, textured.texture)
+    assert all(np.array_equal(a, b) for a, b in zip(before, after))
+
+
+def test_bad_input(tmp_path, textured):
+    with pytest.raises(TexfuseError, match="TexturedMesh"):
+        export_glb(Mesh(np.zeros((3, 3)), [[0, 1, 2]]), tmp_path / "a.glb")
+    with pytest.raises(TexfuseError, match="does not exist"):
+        export_obj(textured, tmp_path / "no" / "a.obj")
+    nan = TexturedMesh([[0, 0, np.nan], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], np.zeros((1, 3, 2)),
+                       np.zeros((1, 1, 3), np.uint8))
+    with pytest.raises(TexfuseError, match="non-finite"):
+        export_glb(nan, tmp_path / "a.glb")
+    assert not any(tmp_path.iterdir())  # nothing half-written
