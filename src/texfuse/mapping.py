@@ -364,6 +364,53 @@ def spherical_uvs(corners, centre, cylindrical=False, z_range=None):
 # ---------------------------------------------------------------------------
 # the public function
 
+def check_parameters(mapping="segments", charts="planar", chart_angle=30.0, texel_scale="auto", tol=2.0,
+                     projection="auto", padding=4, outside_color=None):
+    """Check the parameters of :func:`map_texture` (the CLI calls this before fusing).
+
+    Returns
+    -------
+    tol : float
+    outside_color : (3,) uint8 or None
+
+    Raises
+    ------
+    TexfuseError
+        Naming the first bad parameter.
+    """
+    from .charts import CHART_METHODS
+
+    if mapping not in MAPPINGS:
+        raise TexfuseError(f"`mapping` must be one of {', '.join(MAPPINGS)}, got {mapping!r}")
+    if charts not in CHART_METHODS:
+        raise TexfuseError(f"`charts` must be one of {', '.join(CHART_METHODS)}, got {charts!r}")
+    try:
+        angle = float(chart_angle)
+    except (TypeError, ValueError):
+        raise TexfuseError(f"`chart_angle` must be a number of degrees, got {chart_angle!r}") from None
+    if not 0.0 <= angle <= 180.0:
+        raise TexfuseError(f"`chart_angle` must be in [0, 180] degrees, got {chart_angle}")
+    if projection not in PROJECTIONS:
+        raise TexfuseError(f"`projection` must be one of {', '.join(PROJECTIONS)}, got {projection!r}")
+    if not (isinstance(texel_scale, str) and texel_scale in ("auto", "cover")):
+        texel_scale_for(texel_scale, None, None, None, None)
+    try:
+        tol = float(tol)
+    except (TypeError, ValueError):
+        raise TexfuseError(f"`tol` must be a number > 1, got {tol!r}") from None
+    if not (np.isfinite(tol) and tol > 1.0):
+        raise TexfuseError(f"`tol` must be a number > 1, got {tol!r}")
+    min_pad = 4 if mapping == "segments" else 0
+    if not isinstance(padding, (int, np.integer)) or isinstance(padding, bool) or padding < min_pad:
+        raise TexfuseError(f"`padding` must be an integer >= {min_pad}, got {padding!r}")
+    if outside_color is not None:
+        oc = np.asarray(outside_color)
+        if oc.shape != (3,) or not np.issubdtype(oc.dtype, np.number) or not np.all((oc >= 0) & (oc <= 255)):
+            raise TexfuseError(f"`outside_color` must be three values in 0..255, got {outside_color!r}")
+        outside_color = np.rint(oc).astype(np.uint8)
+    return tol, outside_color
+
+
 def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", chart_angle=30.0,
                 texel_scale="auto", tol=2.0, projection="auto", padding=4, outside_color=None,
                 exact_limit=EXACT_LIMIT, progress=None):
@@ -449,19 +496,9 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
     # validate
     if not isinstance(mesh, Mesh):
         raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
-    if mapping not in MAPPINGS:
-        raise TexfuseError(f"`mapping` must be one of {', '.join(MAPPINGS)}, got {mapping!r}")
-    if projection not in PROJECTIONS:
-        raise TexfuseError(f"`projection` must be one of {', '.join(PROJECTIONS)}, got {projection!r}")
-    try:
-        tol = float(tol)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`tol` must be a number > 1, got {tol!r}") from None
-    if not (np.isfinite(tol) and tol > 1.0):
-        raise TexfuseError(f"`tol` must be a number > 1, got {tol!r}")
-    min_pad = 4 if mapping == "segments" else 0
-    if not isinstance(padding, (int, np.integer)) or isinstance(padding, bool) or padding < min_pad:
-        raise TexfuseError(f"`padding` must be an integer >= {min_pad}, got {padding!r}")
+    tol, outside_color = check_parameters(mapping=mapping, charts=charts, chart_angle=chart_angle,
+                                          texel_scale=texel_scale, tol=tol, projection=projection,
+                                          padding=padding, outside_color=outside_color)
     fused = getattr(fusion_result, "fused", None)
     labels = getattr(fusion_result, "labels", None)
     if fused is None or labels is None:
@@ -477,11 +514,6 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
                            f"`fusion_result.fused` (shape {fused.shape[:2]})")
     if not np.issubdtype(labels.dtype, np.integer) or labels.min() < 0:
         raise TexfuseError("`fusion_result.labels` must hold integer region labels 0..R-1")
-    if outside_color is not None:
-        oc = np.asarray(outside_color)
-        if oc.shape != (3,) or not np.all((oc >= 0) & (oc <= 255)):
-            raise TexfuseError(f"`outside_color` must be three values in 0..255, got {outside_color!r}")
-        outside_color = oc.astype(np.uint8)
     progress = ensure(progress)
     params = {"mapping": mapping, "charts": charts, "chart_angle": chart_angle, "texel_scale": texel_scale,
               "tol": tol, "projection": projection, "padding": int(padding),
