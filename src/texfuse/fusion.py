@@ -9,12 +9,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import TexfuseError
-from .glcm import RegionIndex, _check, offsets, quantise
+from .glcm import RegionIndex, check_levels, offsets, quantise
 from .images import gray_u8, load_images
 from .pixel_fusion import RULES, SEEDS, _prepare, fuse_stack
 from .progress import ensure
 from .region_fusion import SELECTS, choose_regions, fused_texture
-from .segmentation import METHODS, segment
+from .segmentation import check_params, segment
 
 
 @dataclass
@@ -111,17 +111,10 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
     >>> fuse([a, b]).fused.shape  # doctest: +SKIP
     (512, 512, 3)
     """
-    if mode not in MODES:
-        raise TexfuseError(f"`mode` must be 'paper' or 'quality', got {mode!r}")
-    if mode == "quality":
-        raise TexfuseError("`mode='quality'` is not available yet; use mode='paper'")
-    for name, value, allowed in (("pixel_rule", pixel_rule, RULES), ("seed", seed, SEEDS),
-                                 ("seg_method", seg_method, METHODS), ("select", select, SELECTS)):
-        if value not in allowed:
-            raise TexfuseError(f"`{name}` must be one of {', '.join(allowed)}, got {value!r}")
-    offs = offsets(distances, angles)
-    if not np.isfinite(feather) or feather < 0:
-        raise TexfuseError(f"`feather` must be >= 0, got {feather!r}")
+    offs = check_fuse_params(mode=mode, pixel_rule=pixel_rule, seed=seed, seg_method=seg_method,
+                             smooth_passes=smooth_passes, seg_levels=seg_levels, arrow_threshold=arrow_threshold,
+                             dam_width=dam_width, min_region=min_region, glcm_levels=glcm_levels,
+                             distances=distances, angles=angles, select=select, feather=feather)
     progress = ensure(progress)
     params = dict(mode=mode, pixel_rule=pixel_rule, seed=seed, seg_method=seg_method,
                   smooth_passes=smooth_passes, seg_levels=seg_levels, arrow_threshold=arrow_threshold,
@@ -156,7 +149,6 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
         entropy = np.empty((K, seg.count))
         for k in range(K):
             g = gray_u8(gray[k])
-            _check(g, seg.labels, glcm_levels)
             feats = index.features(quantise(g, glcm_levels), glcm_levels, offs)
             contrast[k], entropy[k] = feats.contrast, feats.entropy
         del index, gray
@@ -167,3 +159,29 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
     return FusionResult(intermediate=intermediate, source_map=source_map, labels=seg.labels, dams=seg.dams,
                         choice=choice, contrast=contrast, entropy=entropy, fused=fused,
                         timings=timings, params=params)
+
+
+def check_fuse_params(mode="paper", pixel_rule="scan", seed="max", seg_method="arrows", smooth_passes=2,
+                      seg_levels=20, arrow_threshold=2, dam_width=1, min_region=None, glcm_levels=256,
+                      distances=(1,), angles=(0.0,), select="both", feather=0.0, allow_single=False):
+    """Check every parameter of ``fuse`` before any work; return the GLCM (row, col) offsets.
+
+    Raises TexfuseError naming the first bad parameter.
+    """
+    if mode not in MODES:
+        raise TexfuseError(f"`mode` must be 'paper' or 'quality', got {mode!r}")
+    if mode == "quality":
+        raise TexfuseError("`mode='quality'` is not available yet; use mode='paper'")
+    for name, value, allowed in (("pixel_rule", pixel_rule, RULES), ("seed", seed, SEEDS),
+                                 ("select", select, SELECTS)):
+        if value not in allowed:
+            raise TexfuseError(f"`{name}` must be one of {', '.join(allowed)}, got {value!r}")
+    try:
+        check_params(seg_method, smooth_passes, seg_levels, arrow_threshold, dam_width, min_region)
+    except TexfuseError as exc:  # name the parameter as fuse() calls it
+        raise TexfuseError(str(exc).replace("`method`", "`seg_method`").replace("`levels`", "`seg_levels`")) from None
+    check_levels(glcm_levels, "glcm_levels")
+    offs = offsets(distances, angles)
+    if not np.isfinite(feather) or feather < 0:
+        raise TexfuseError(f"`feather` must be >= 0, got {feather!r}")
+    return offs

@@ -98,9 +98,14 @@ def _check(gray_u8, labels, levels):
         raise TexfuseError(f"`gray_u8` must be an (H, W) uint8 image, got {gray_u8.dtype} shape {gray_u8.shape}")
     if labels.shape != gray_u8.shape:
         raise TexfuseError(f"`labels` (shape {labels.shape}) must have same shape as `gray_u8` (shape {gray_u8.shape})")
-    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 2 <= levels <= 256:
-        raise TexfuseError(f"`levels` must be an integer in 2..256, got {levels!r}")
+    check_levels(levels)
     return gray_u8, labels
+
+
+def check_levels(levels, name="levels") -> None:
+    """Raise TexfuseError unless ``levels`` is an integer in 2..256."""
+    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 2 <= levels <= 256:
+        raise TexfuseError(f"`{name}` must be an integer in 2..256, got {levels!r}")
 
 
 def glcm_features(gray_u8, labels, levels: int = 256, distances=(1,), angles=(0.0,)) -> GLCMFeatures:

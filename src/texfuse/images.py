@@ -159,11 +159,13 @@ def to_gray(image) -> np.ndarray:
     scale = 257.0 if arr.dtype == np.uint16 else 1.0
     if arr.ndim == 2:
         gray = arr.astype(np.float64)
+        if scale != 1.0:
+            gray /= scale
     else:
-        r, g, b = (arr[:, :, c].astype(np.float64) for c in range(3))
-        gray = LUMA[0] * r + LUMA[1] * g + LUMA[2] * b
-    if scale != 1.0:
-        gray /= scale
+        from ._kernels.pixel_fusion import luma
+
+        gray = np.empty(arr.shape[:2], dtype=np.float64)
+        luma(np.ascontiguousarray(arr[:, :, :3]), scale, gray)
     return gray
 
 

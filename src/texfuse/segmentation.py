@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy import ndimage as ndi
 
@@ -50,21 +51,36 @@ def _check_int(name, value, low, high=None):
     return int(value)
 
 
+def check_params(method="arrows", smooth_passes=2, levels=20, arrow_threshold=2, dam_width=1, min_region=None):
+    """Raise TexfuseError naming the first bad parameter of ``segment``."""
+    if method not in METHODS:
+        raise TexfuseError(f"`method` must be 'arrows' or 'marker', got {method!r}")
+    _check_int("smooth_passes", smooth_passes, 0)
+    _check_int("levels", levels, 1, 255)
+    _check_int("arrow_threshold", arrow_threshold, 0, 8)
+    _check_int("dam_width", dam_width, 0)
+    if min_region is not None:
+        _check_int("min_region", min_region, 0)
+
+
 def mean_filter(gray: np.ndarray, passes: int = 2) -> np.ndarray:
     """3 x 3 mean filter (paper eq. 1) repeated ``passes`` times, borders replicated.
 
     Returns a new (H, W) float64 array; ``gray`` is not modified.
     """
     out = np.array(gray, dtype=np.float64)
+    tmp = np.empty_like(out)
     for _ in range(passes):
-        out = ndi.uniform_filter(out, size=3, mode="nearest")
+        _k.mean3x3(out, tmp)
+        out, tmp = tmp, out
     return out
 
 
 def reduce_levels(smoothed: np.ndarray, levels: int = 20) -> np.ndarray:
     """Gray-level reduction (paper eq. 2): ``Q = floor(levels * P / 255 + 1e-9)`` as uint8."""
-    q = np.floor(levels * smoothed / 255.0 + 1e-9)
-    return np.clip(q, 0, 255).astype(np.uint8)
+    q = np.empty(smoothed.shape, dtype=np.uint8)
+    _k.reduce_levels(np.ascontiguousarray(smoothed, dtype=np.float64), float(levels), q)
+    return q
 
 
 def arrow_dams(reduced: np.ndarray, arrow_threshold: int = 2) -> np.ndarray:
@@ -81,8 +97,11 @@ def close_dams(dams: np.ndarray, dam_width: int = 1) -> np.ndarray:
     """Dilate the dam mask by a 3 x 3 square ``dam_width`` times (a (2 w + 1) square once)."""
     if dam_width == 0:
         return dams.copy()
-    size = 2 * dam_width + 1
-    return ndi.maximum_filter(dams.view(np.uint8), size=size, mode="constant", cval=0).view(np.bool_)
+    rows = np.empty_like(dams)
+    out = np.empty_like(dams)
+    _k.dilate_rows(dams, dam_width, rows)
+    _k.dilate_cols(rows, dam_width, out)
+    return out
 
 
 def renumber(labels: np.ndarray, n_labels: int) -> tuple[np.ndarray, int]:
@@ -98,7 +117,10 @@ def fill_regions(labels: np.ndarray, n_labels: int, min_region: int):
     """Give dam pixels (label 0) and pixels of regions under ``min_region`` the nearest kept region.
 
     ``labels`` holds 0 for dams and 1..n_labels for regions. Nearest is by the
-    Euclidean distance transform (ties as scipy breaks them). If no region is
+    Euclidean distance transform, computed by the two-pass algorithm of
+    Maurer et al. (2003) that ``scipy.ndimage.distance_transform_edt`` uses,
+    with its comparisons, hence its ties (and without its (2, H, W) index
+    array). If no region is
     kept, the largest is; with no region at all the image is one region.
     Returns the renumbered (H, W) int32 labels and their count.
     """
@@ -109,11 +131,13 @@ def fill_regions(labels: np.ndarray, n_labels: int, min_region: int):
         if n_labels == 0:
             return np.zeros(labels.shape, dtype=np.int32), 1
         keep[np.argmax(sizes)] = True
-    fill = ~keep[labels]
-    if fill.any():
-        rows, cols = ndi.distance_transform_edt(fill, return_distances=False, return_indices=True)
-        labels = labels[rows, cols]
-        del rows, cols
+    if not keep[labels].all():
+        feat = np.empty(labels.shape, dtype=np.int32)
+        filled = np.empty(labels.shape, dtype=np.int32)
+        _k.nearest_kept_rows(labels, keep, max(1, 4 * numba.get_num_threads()), feat)
+        _k.fill_from_nearest(labels, keep, feat, filled)
+        labels = filled
+        del feat
     return renumber(labels, n_labels + 1)
 
 
@@ -167,14 +191,9 @@ def segment(gray, method: str = "arrows", smooth_passes: int = 2, levels: int = 
         raise TexfuseError(f"`gray` must be a non-empty (H, W) image, got shape {gray.shape}")
     if not np.issubdtype(gray.dtype, np.number) or not np.all(np.isfinite(gray)):
         raise TexfuseError("`gray` must hold finite numbers")
-    if method not in METHODS:
-        raise TexfuseError(f"`method` must be 'arrows' or 'marker', got {method!r}")
-    smooth_passes = _check_int("smooth_passes", smooth_passes, 0)
-    levels = _check_int("levels", levels, 1, 255)
-    arrow_threshold = _check_int("arrow_threshold", arrow_threshold, 0, 8)
-    dam_width = _check_int("dam_width", dam_width, 0)
+    check_params(method, smooth_passes, levels, arrow_threshold, dam_width, min_region)
     H, W = gray.shape
-    min_region = max(16, H * W // 10000) if min_region is None else _check_int("min_region", min_region, 0)
+    min_region = max(16, H * W // 10000) if min_region is None else int(min_region)
 
     smoothed = mean_filter(gray, smooth_passes)
     reduced = reduce_levels(smoothed, levels)

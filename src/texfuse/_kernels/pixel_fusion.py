@@ -1,5 +1,6 @@
 """Kernels of stage 1: the sequential variance scan and the colour gather."""
 
+import numpy as np
 from numba import prange
 
 from . import ngjit, parjit
@@ -72,3 +73,13 @@ def gather(stack, index, out):
             k = index[i, j]
             for c in range(C):
                 out[i, j, c] = stack[k, i, j, c]
+
+
+@parjit
+def luma(rgb, scale, out):
+    """out = (0.299 R + 0.587 G + 0.114 B) / scale (BT.601), in float64, row-parallel."""
+    H, W, _ = rgb.shape
+    for i in prange(H):
+        for j in range(W):
+            v = 0.299 * np.float64(rgb[i, j, 0]) + 0.587 * np.float64(rgb[i, j, 1]) + 0.114 * np.float64(rgb[i, j, 2])
+            out[i, j] = v / scale if scale != 1.0 else v

@@ -1,5 +1,6 @@
 """Kernels of stage 2: arrows and dams, label renumbering."""
 
+import numpy as np
 from numba import prange
 
 from . import ngjit, parjit
@@ -88,3 +89,148 @@ def region_stats(labels, n, area, bbox, moments):
             moments[r, 2] += i * i
             moments[r, 3] += j * j
             moments[r, 4] += i * j
+
+
+@parjit
+def mean3x3(src, dst):
+    """dst = 3 x 3 mean of src (paper eq. 1), borders replicated: (sum of the 9 values) / 9."""
+    H, W = src.shape
+    for i in prange(H):
+        i0 = max(i - 1, 0)
+        i2 = min(i + 1, H - 1)
+        for j in range(W):
+            j0 = max(j - 1, 0)
+            j2 = min(j + 1, W - 1)
+            s = (src[i0, j0] + src[i0, j] + src[i0, j2]
+                 + src[i, j0] + src[i, j] + src[i, j2]
+                 + src[i2, j0] + src[i2, j] + src[i2, j2])
+            dst[i, j] = s / 9.0
+
+
+@parjit
+def reduce_levels(smoothed, levels, q):
+    """q = floor(levels * P / 255 + 1e-9), clipped to 0..255 (paper eq. 2)."""
+    H, W = smoothed.shape
+    for i in prange(H):
+        for j in range(W):
+            v = np.floor(levels * smoothed[i, j] / 255.0 + 1e-9)
+            q[i, j] = min(max(v, 0.0), 255.0)
+
+
+@parjit
+def dilate_rows(src, radius, dst):
+    """dst[i, j] = any(src[i, j - radius .. j + radius]) (outside the image is False)."""
+    H, W = src.shape
+    for i in prange(H):
+        for j in range(W):
+            v = False
+            for jj in range(max(j - radius, 0), min(j + radius + 1, W)):
+                if src[i, jj]:
+                    v = True
+                    break
+            dst[i, j] = v
+
+
+@parjit
+def dilate_cols(src, radius, dst):
+    """dst[i, j] = any(src[i - radius .. i + radius, j]) (outside the image is False)."""
+    H, W = src.shape
+    for i in prange(H):
+        lo = max(i - radius, 0)
+        hi = min(i + radius + 1, H)
+        for j in range(W):
+            v = False
+            for ii in range(lo, hi):
+                if src[ii, j]:
+                    v = True
+                    break
+            dst[i, j] = v
+
+
+@parjit
+def nearest_kept_rows(labels, keep, n_chunks, feat):
+    """Pass 1 of the feature transform: per column, the row of the nearest kept pixel.
+
+    A pixel is kept when ``keep[labels[i, j]]``. Ties go to the upper row, as
+    in scipy's ``distance_transform_edt``; -1 where the column has none.
+    """
+    H, W = labels.shape
+    step = (W + n_chunks - 1) // n_chunks
+    for c in prange(n_chunks):
+        j0 = c * step
+        j1 = min(W, j0 + step)
+        if j0 >= j1:
+            continue
+        for j in range(j0, j1):
+            feat[0, j] = 0 if keep[labels[0, j]] else -1
+        for i in range(1, H):  # nearest kept row above (or at) i
+            for j in range(j0, j1):
+                feat[i, j] = i if keep[labels[i, j]] else feat[i - 1, j]
+        below = np.full(j1 - j0, -1, dtype=np.int64)
+        for i in range(H - 1, -1, -1):  # nearest kept row below i, if nearer
+            for j in range(j0, j1):
+                if keep[labels[i, j]]:
+                    below[j - j0] = i
+                b = below[j - j0]
+                a = feat[i, j]
+                if b >= 0 and (a < 0 or (b - i) * (b - i) < (i - a) * (i - a)):
+                    feat[i, j] = b
+
+
+@parjit
+def fill_from_nearest(labels, keep, feat, out):
+    """Pass 2 of the feature transform, per row, then the fill.
+
+    Each pixel that is not kept takes the label of its nearest kept pixel
+    (Euclidean), found among the column-nearest rows ``feat`` of pass 1 by
+    the lower envelope of parabolas (Maurer et al. 2003), with the same
+    comparisons, hence the same ties, as scipy's ``distance_transform_edt``.
+    """
+    H, W = labels.shape
+    for i in prange(H):
+        todo = 0
+        for col in range(W):
+            if keep[labels[i, col]]:
+                out[i, col] = labels[i, col]
+            else:
+                todo += 1
+        if todo == 0:
+            continue
+        g = np.empty(W, dtype=np.int64)  # columns on the lower envelope
+        n = -1
+        for col in range(W):
+            fr = feat[i, col]
+            if fr < 0:
+                continue
+            wR = float(fr - i) * float(fr - i)
+            while n >= 1:
+                c1 = g[n]
+                c2 = g[n - 1]
+                a = float(c1 - c2)
+                b = float(col - c1)
+                c = a + b
+                tu = float(feat[i, c2] - i)
+                tv = float(feat[i, c1] - i)
+                if c * (tv * tv) - b * (tu * tu) - a * wR - a * b * c <= 0.0:
+                    break
+                n -= 1
+            n += 1
+            g[n] = col
+        # the nearest envelope column never moves left as col grows, so kept
+        # pixels can be skipped without changing any answer (or tie)
+        l = 0
+        for col in range(W):
+            if keep[labels[i, col]]:
+                continue
+            dr = float(feat[i, g[l]] - i)
+            dc = float(g[l] - col)
+            d1 = dc * dc + dr * dr
+            while l < n:
+                dr2 = float(feat[i, g[l + 1]] - i)
+                dc2 = float(g[l + 1] - col)
+                d2 = dc2 * dc2 + dr2 * dr2
+                if d1 <= d2:
+                    break
+                d1 = d2
+                l += 1
+            out[i, col] = labels[feat[i, g[l]], g[l]]

@@ -9,6 +9,7 @@ status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import logging
@@ -46,14 +47,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _setup_logging(quiet: bool) -> None:
+@contextlib.contextmanager
+def _logging_to_stderr(quiet: bool):
+    """Send the package's log to stderr while the command runs; restore it after."""
     logger = logging.getLogger("texfuse")
-    logger.handlers.clear()
+    saved = (logger.level, logger.propagate)
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("texfuse: %(message)s"))
     logger.addHandler(handler)
     logger.setLevel(logging.WARNING if quiet else logging.INFO)
     logger.propagate = False
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(saved[0])
+        logger.propagate = saved[1]
 
 
 def main(argv=None) -> int:
@@ -63,9 +72,9 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return int(exc.code or 0)
-    _setup_logging(getattr(args, "quiet", False))
     try:
-        return int(args._run(args) or 0)
+        with _logging_to_stderr(getattr(args, "quiet", False)):
+            return int(args._run(args) or 0)
     except TexfuseError as exc:
         print(f"texfuse: error: {exc}", file=sys.stderr)
         return 2
@@ -73,6 +82,9 @@ def main(argv=None) -> int:
         target = f" '{exc.filename}'" if getattr(exc, "filename", None) else ""
         print(f"texfuse: error:{target} {exc.strerror or exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # stdout closed early (e.g. piped into head)
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print("texfuse: interrupted; no partial output was left", file=sys.stderr)
         return 130

@@ -1,0 +1,92 @@
+import numpy as np
+import pytest
+
+import reference
+from texfuse import TexfuseError, glcm_features, segment
+from texfuse.glcm import offsets
+
+
+def test_hand_worked_two_regions():
+    g = np.array([[0, 1, 1, 3],
+                  [2, 2, 0, 0]], np.uint8)
+    labels = np.array([[0, 0, 1, 1],
+                       [0, 0, 1, 1]])
+    f = glcm_features(g, labels)
+    # region 0, right neighbour: pairs (0,1), (2,2) -> P = 1/2 each
+    # region 1: pairs (1,3), (0,0)
+    assert f.contrast.tolist() == [0.5, 2.0]
+    np.testing.assert_allclose(f.entropy, [np.log(2), np.log(2)])
+
+
+def test_region_without_pairs_is_zero():
+    g = np.array([[5, 9, 5]], np.uint8)
+    labels = np.array([[0, 1, 0]])  # region 1 is one pixel; region 0's pixels are not adjacent
+    f = glcm_features(g, labels)
+    assert f.contrast.tolist() == [0.0, 0.0] and f.entropy.tolist() == [0.0, 0.0]
+
+
+def test_offsets_follow_scikit_image():
+    assert offsets((1,), (0.0,)) == [(0, 1)]
+    assert offsets((1,), (np.pi / 2,)) == [(1, 0)]
+    assert offsets((2,), (np.pi / 4,)) == [(1, 1)]
+    assert offsets((1,), (3 * np.pi / 4,)) == [(1, -1)]
+
+
+@pytest.mark.parametrize("name", ["camera", "coins", "brick"])
+def test_equals_scikit_image_on_every_region(name):
+    from skimage import data
+
+    img = getattr(data, name)()[:160, :200]
+    seg = segment(img.astype(float), min_region=20)
+    f = glcm_features(img, seg.labels)
+    for r in range(seg.count):
+        c, e = reference.glcm_region(img, seg.labels == r)
+        assert f.contrast[r] == pytest.approx(c, rel=1e-12, abs=1e-12)
+        assert f.entropy[r] == pytest.approx(e, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("levels, distances, angles", [
+    (256, (1, 2), (0.0, np.pi / 4, np.pi / 2, 3 * np.pi / 4)),
+    (64, (1,), (np.pi / 2,)),
+    (8, (3,), (0.0, np.pi)),
+])
+def test_equals_scikit_image_on_random_regions(levels, distances, angles):
+    from skimage import data
+    from skimage.segmentation import slic
+
+    img = data.astronaut()
+    gray = np.clip(np.rint(0.299 * img[..., 0] + 0.587 * img[..., 1] + 0.114 * img[..., 2]), 0, 255).astype(np.uint8)
+    gray = gray[100:220, 150:300]
+    labels = slic(img[100:220, 150:300], n_segments=40, start_label=0)
+    f = glcm_features(gray, labels, levels=levels, distances=distances, angles=angles)
+    rng = np.random.default_rng(0)
+    for r in rng.choice(labels.max() + 1, 12, replace=False):
+        c, e = reference.glcm_region(gray, labels == r, levels, distances, angles)
+        assert f.contrast[r] == pytest.approx(c, rel=1e-12, abs=1e-12)
+        assert f.entropy[r] == pytest.approx(e, rel=1e-12, abs=1e-12)
+
+
+def test_thousands_of_regions_stay_linear():
+    # 10,000 regions of 4 x 4 pixels: a dense R x 256 x 256 array would be 5 GiB
+    g = np.random.default_rng(1).integers(0, 256, (400, 400), dtype=np.uint8)
+    labels = (np.arange(400)[:, None] // 4) * 100 + np.arange(400)[None, :] // 4
+    f = glcm_features(g, labels)
+    assert f.contrast.shape == (10_000,)
+    c, e = reference.glcm_region(g, labels == 4321)
+    assert f.contrast[4321] == pytest.approx(c) and f.entropy[4321] == pytest.approx(e)
+
+
+def test_input_not_modified_and_errors():
+    g = np.arange(12, dtype=np.uint8).reshape(3, 4)
+    labels = np.zeros((3, 4), int)
+    before = g.copy()
+    glcm_features(g, labels)
+    assert np.array_equal(g, before)
+    with pytest.raises(TexfuseError, match=r"`labels` \(shape \(3, 3\)\) must have same shape as `gray_u8` \(shape \(3, 4\)\)"):
+        glcm_features(g, np.zeros((3, 3), int))
+    with pytest.raises(TexfuseError, match="uint8"):
+        glcm_features(g.astype(float), labels)
+    with pytest.raises(TexfuseError, match="`levels`"):
+        glcm_features(g, labels, levels=1000)
+    with pytest.raises(TexfuseError, match=">= 0"):
+        glcm_features(g, labels - 1)

@@ -1,0 +1,101 @@
+import numpy as np
+import pytest
+
+import reference
+from texfuse import TexfuseError, variance_fuse
+from texfuse.pixel_fusion import scan_gray
+
+
+def test_hand_worked_1x2():
+    # seed max: F = [100, 200]; p0: neighbour {200}: |10-200|=190, |100-200|=100 -> input 1;
+    # p1: neighbour {100 (updated)}: |200-100|=100, |100-100|=0 -> input 1
+    a = np.array([[10, 200]], np.uint8)
+    b = np.array([[100, 100]], np.uint8)
+    fused, src = variance_fuse([a, b])
+    assert src.tolist() == [[1, 1]]
+    assert fused[..., 0].tolist() == [[100, 100]]
+
+
+def test_hand_worked_3x3_centre_takes_the_neighbour_mean():
+    a = np.full((3, 3), 50, np.uint8)
+    b = np.full((3, 3), 60, np.uint8)
+    a[1, 1], b[1, 1] = 10, 52  # neighbours of the centre all end at 50 -> 52 is nearer
+    f, src = scan_gray(np.stack([a, b]).astype(float))
+    # the first pixel sees seed 60s around it -> takes 60 (b); its neighbours then see a mix
+    ref_f, ref_s = reference.scan_fuse(np.stack([a, b]).astype(float))
+    assert np.array_equal(f, ref_f) and np.array_equal(src, ref_s)
+    assert src[1, 1] == 1
+
+
+@pytest.mark.parametrize("seed", ["max", "min"])
+@pytest.mark.parametrize("K", [2, 3, 4])
+def test_scan_matches_exact_reference_with_ties(seed, K):
+    rng = np.random.default_rng(K)
+    for H, W in [(1, 1), (1, 7), (6, 1), (5, 6), (9, 8)]:
+        gray = rng.integers(0, 4, (K, H, W)).astype(float)  # few levels: many ties
+        f, s = scan_gray(gray, seed)
+        rf, rs = reference.scan_fuse(gray, seed)
+        assert np.array_equal(s, rs), (H, W)
+        assert np.array_equal(f, rf)
+
+
+def test_scan_matches_reference_on_real_photo_crop():
+    from skimage import data
+
+    a = data.camera()[100:130, 200:240]
+    b = data.moon()[100:130, 200:240]
+    c = data.coins()[50:80, 100:140]
+    gray = np.stack([a, b, c]).astype(float)
+    f, s = scan_gray(gray)
+    rf, rs = reference.scan_fuse(gray)
+    assert np.array_equal(s, rs)
+
+
+def test_one_pixel_keeps_seed():
+    fused, src = variance_fuse([np.array([[3]], np.uint8), np.array([[9]], np.uint8)])
+    assert src.tolist() == [[1]] and fused.tolist() == [[[9, 9, 9]]]
+    fused, src = variance_fuse([np.array([[3]], np.uint8), np.array([[9]], np.uint8)], seed="min")
+    assert src.tolist() == [[0]]
+
+
+def test_constant_inputs_take_the_first():
+    imgs = [np.full((4, 5), 7, np.uint8)] * 3
+    _, src = variance_fuse(imgs)
+    assert (src == 0).all()
+
+
+def test_colour_comes_from_the_chosen_input():
+    rng = np.random.default_rng(3)
+    imgs = [rng.integers(0, 256, (8, 9, 3), dtype=np.uint8) for _ in range(3)]
+    fused, src = variance_fuse(imgs)
+    for k in range(3):
+        assert np.array_equal(fused[src == k], imgs[k][src == k])
+
+
+def test_classic_rules():
+    a = np.array([[1, 9], [5, 5]], np.uint8)
+    b = np.array([[4, 2], [5, 0]], np.uint8)
+    assert variance_fuse([a, b], rule="max")[1].tolist() == [[1, 0], [0, 0]]
+    assert variance_fuse([a, b], rule="min")[1].tolist() == [[0, 1], [0, 1]]
+    mean, src = variance_fuse([a, b], rule="mean")
+    assert mean[..., 0].tolist() == [[2, 6], [5, 2]] and (src == -1).all()  # rint: 2.5 -> 2
+
+
+def test_inputs_not_modified():
+    rng = np.random.default_rng(4)
+    imgs = [rng.integers(0, 256, (6, 7, 3), dtype=np.uint8) for _ in range(2)]
+    copies = [im.copy() for im in imgs]
+    variance_fuse(imgs)
+    assert all(np.array_equal(a, b) for a, b in zip(imgs, copies))
+
+
+def test_bad_parameters():
+    a = np.zeros((3, 3), np.uint8)
+    with pytest.raises(TexfuseError, match="`rule`"):
+        variance_fuse([a, a], rule="median")
+    with pytest.raises(TexfuseError, match="`seed`"):
+        variance_fuse([a, a], seed="mid")
+    with pytest.raises(TexfuseError, match="differ in size"):
+        variance_fuse([a, np.zeros((3, 4), np.uint8)])
+    with pytest.raises(TexfuseError, match="only one"):
+        variance_fuse([a])
