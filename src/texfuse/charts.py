@@ -130,9 +130,33 @@ def weld(vertices: np.ndarray) -> np.ndarray:
 
     Non-finite vertices are all given one id of their own.
     """
-    v = np.where(np.isfinite(vertices), vertices, np.inf)
-    _, inverse = np.unique(v, axis=0, return_inverse=True)
-    return inverse.reshape(-1).astype(np.int64)
+    return _row_groups(np.where(np.isfinite(vertices), vertices, np.inf))
+
+
+def _row_groups(rows: np.ndarray) -> np.ndarray:
+    """(N,) int64 group id of every row of ``rows (N, k)``, equal rows sharing one (by a lexsort)."""
+    n = rows.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.lexsort(rows.T[::-1])
+    s = rows[order]
+    new = np.ones(n, dtype=bool)
+    new[1:] = np.any(s[1:] != s[:-1], axis=1)
+    ids = np.empty(n, dtype=np.int64)
+    ids[order] = np.cumsum(new) - 1
+    return ids
+
+
+def first_of_equal_rows(rows: np.ndarray) -> np.ndarray:
+    """(N,) bool: True for the first row (in order) of every group of equal rows."""
+    n = rows.shape[0]
+    order = np.lexsort(rows.T[::-1])  # stable: equal rows keep their order
+    s = rows[order]
+    new = np.ones(n, dtype=bool)
+    new[1:] = np.any(s[1:] != s[:-1], axis=1)
+    first = np.zeros(n, dtype=bool)
+    first[order[new]] = True
+    return first
 
 
 def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
@@ -243,9 +267,7 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
         ok = ~(non_finite | zero_area)
         if ok.any():
             ids = np.flatnonzero(ok)
-            _, first = np.unique(np.sort(welded[ids], axis=1), axis=0, return_index=True)
-            duplicate[ids] = True
-            duplicate[ids[first]] = False
+            duplicate[ids] = ~first_of_equal_rows(np.sort(welded[ids], axis=1))
         valid = ok & ~duplicate
         skipped = {"non_finite": int(non_finite.sum()), "zero_area": int(zero_area.sum()),
                    "duplicate": int(duplicate.sum())}
@@ -264,7 +286,8 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
             cos_limit = np.cos(np.deg2rad(chart_angle)) - 1e-12
             count = int(grow_planar_charts(nbr_ptr, nbr_idx, normals, valid, cos_limit, face_chart, queue))
 
-        features = chart_features(corners[valid], cross[valid], area[valid], face_chart[valid], count)
+        features = chart_features(corners[valid], np.ascontiguousarray(cross[valid]), area[valid],
+                                  face_chart[valid], count)
     return Charts(face_chart=face_chart, skipped=skipped, method=method, chart_angle=chart_angle,
                   params={"charts": method, "chart_angle": chart_angle}, **features)
 
@@ -287,64 +310,47 @@ def chart_features(corners, cross, area, chart, count):
     dict
         The feature fields of :class:`Charts`.
     """
-    c_area = np.bincount(chart, area, minlength=count).astype(np.float64)
-    face_count = np.bincount(chart, minlength=count).astype(np.int64)
-    normal = np.stack([np.bincount(chart, cross[:, k], minlength=count) for k in range(3)], axis=1).astype(np.float64)
-    length = np.linalg.norm(normal, axis=1)
-    first = np.full(count, -1, dtype=np.int64)
-    first[chart[::-1]] = np.arange(len(chart))[::-1]
-    flat = length <= 1e-12 * np.maximum(c_area, 1e-300)  # normals cancel (not within a planar chart)
-    normal[flat] = cross[first[flat]]
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    from ._kernels.charts import chart_sums, footprint_bounds, footprint_moments
 
-    # extents along x, y, z: per-chart min and max over the corners
-    order = np.argsort(chart, kind="stable")
-    starts = np.searchsorted(chart[order], np.arange(count))
-    if count:
-        lo = np.minimum.reduceat(corners[order].min(axis=1), starts, axis=0)
-        hi = np.maximum.reduceat(corners[order].max(axis=1), starts, axis=0)
-    else:
-        lo = hi = np.zeros((0, 3))
+    corners = np.ascontiguousarray(corners, dtype=np.float64)
+    c_area = np.zeros(count)
+    normal = np.zeros((count, 3))
+    centre = np.zeros((count, 3))
+    lo = np.full((count, 3), np.inf)
+    hi = np.full((count, 3), -np.inf)
+    face_count = np.zeros(count, dtype=np.int64)
+    chart_sums(corners, cross, area, chart, c_area, normal, centre, lo, hi, face_count)
     extents = hi - lo
+    safe_area = np.maximum(c_area, 1e-300)
+    centre /= safe_area[:, None]
+
+    length = np.linalg.norm(normal, axis=1)
+    flat = length <= 1e-12 * safe_area  # normals cancel (not within a planar chart): the first face's
+    if flat.any():
+        first = np.full(count, -1, dtype=np.int64)
+        first[chart[::-1]] = np.arange(len(chart))[::-1]
+        normal[flat] = cross[first[flat]]
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
 
     # a fixed in-plane basis (t1, t2) from the normal: t1 = normalise(axis x normal) for the
     # coordinate axis least aligned with the normal, t2 = normal x t1
     axis = np.eye(3)[np.argmin(np.abs(normal), axis=1)]
     t1 = np.cross(axis, normal)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
     t2 = np.cross(normal, t1)
-    centre = np.stack([np.bincount(chart, area * corners[:, :, k].mean(axis=1), minlength=count)
-                       for k in range(3)], axis=1) / np.maximum(c_area, 1e-300)[:, None]
 
-    # footprint moments: integral of q q^T over each projected triangle is A/12 (sum q_i q_i^T + s s^T)
-    d = corners - centre[chart][:, None, :]
-    q1 = np.einsum("fij,fj->fi", d, t1[chart])
-    q2 = np.einsum("fij,fj->fi", d, t2[chart])
-    s1, s2 = q1.sum(axis=1), q2.sum(axis=1)
-    w = area / 12.0
-    m11 = np.bincount(chart, w * ((q1 * q1).sum(axis=1) + s1 * s1), minlength=count)
-    m22 = np.bincount(chart, w * ((q2 * q2).sum(axis=1) + s2 * s2), minlength=count)
-    m12 = np.bincount(chart, w * ((q1 * q2).sum(axis=1) + s1 * s2), minlength=count)
-    c1 = np.bincount(chart, area * s1 / 3.0, minlength=count)
-    c2 = np.bincount(chart, area * s2 / 3.0, minlength=count)
-    inv = 1.0 / np.maximum(c_area, 1e-300)
-    c1, c2 = c1 * inv, c2 * inv
-    cxx, cyy, cxy = m11 * inv - c1 * c1, m22 * inv - c2 * c2, m12 * inv - c1 * c2
-    phi, elongation = principal_axis(cxx, cyy, cxy)
+    moments = np.zeros((count, 5))
+    footprint_moments(corners, area, chart, centre, t1, t2, moments)
+    m = moments / safe_area[:, None]
+    c1, c2 = m[:, 0], m[:, 1]
+    phi, elongation = principal_axis(m[:, 2] - c1 * c1, m[:, 3] - c2 * c2, m[:, 4] - c1 * c2)
 
     e1 = np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2
     e2 = np.cross(normal, e1)
     origin = centre + c1[:, None] * t1 + c2[:, None] * t2
-    d = corners - origin[chart][:, None, :]
-    p1 = np.einsum("fij,fj->fi", d, e1[chart])
-    p2 = np.einsum("fij,fj->fi", d, e2[chart])
-    if count:
-        fmin = np.stack([np.minimum.reduceat(p1[order].min(axis=1), starts),
-                         np.minimum.reduceat(p2[order].min(axis=1), starts)], axis=1)
-        fmax = np.stack([np.maximum.reduceat(p1[order].max(axis=1), starts),
-                         np.maximum.reduceat(p2[order].max(axis=1), starts)], axis=1)
-    else:
-        fmin = fmax = np.zeros((0, 2))
+    fmin = np.full((count, 2), np.inf)
+    fmax = np.full((count, 2), -np.inf)
+    footprint_bounds(corners, chart, origin, e1, e2, fmin, fmax)
     return {"area": c_area, "normal": normal, "extents": extents, "face_count": face_count,
             "origin": origin, "e1": e1, "e2": e2, "elongation": elongation,
             "footprint_min": fmin, "footprint_max": fmax}

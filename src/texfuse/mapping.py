@@ -36,6 +36,8 @@ PROJECTIONS = ("auto", "mesh", "spherical", "cylindrical", "box")
 ORIENTATION_WEIGHT = 0.25
 #: exact assignment while segments x charts is at most this
 EXACT_LIMIT = 10**6
+#: a larger atlas is refused (about 800 MB of RGB texels)
+MAX_ATLAS_TEXELS = 2**28
 
 #: columns of ``MappingReport.tiles``
 TILE_FIELDS = ("segment", "chart", "atlas_row", "atlas_col", "height", "width", "source_row", "source_col")
@@ -173,27 +175,26 @@ def segment_features(labels: np.ndarray, entropy: np.ndarray | None = None) -> S
     -------
     Segments
     """
-    from scipy import ndimage
+    from ._kernels.mapping import segment_moments
 
-    labels = np.ascontiguousarray(labels)
+    labels = np.ascontiguousarray(labels, dtype=np.int32)
     h, w = labels.shape
-    flat = labels.ravel().astype(np.int64)
-    count = int(flat.max()) + 1 if flat.size else 0
-    area = np.bincount(flat, minlength=count).astype(np.int64)
-    safe = np.maximum(area, 1).astype(np.float64)
-    rows = np.repeat(np.arange(h, dtype=np.float64), w)
-    cols = np.tile(np.arange(w, dtype=np.float64), h)
-    # moments in x = column, y = -row (v up); the +0.5 of pixel centres cancels in central moments
-    sx = np.bincount(flat, cols, count) / safe
-    sy = np.bincount(flat, -rows, count) / safe
-    cxx = np.bincount(flat, cols * cols, count) / safe - sx * sx + 1.0 / 12.0
-    cyy = np.bincount(flat, rows * rows, count) / safe - sy * sy + 1.0 / 12.0
-    cxy = np.bincount(flat, -cols * rows, count) / safe - sx * sy
-    angle, elongation = principal_axis(cxx, cyy, cxy)
+    count = int(labels.max()) + 1 if labels.size else 0
+    area = np.zeros(count, dtype=np.int64)
+    sums = np.zeros((count, 5))
     bbox = np.zeros((count, 4), dtype=np.int64)
-    for r, sl in enumerate(ndimage.find_objects(labels.astype(np.int32) + 1, max_label=count)):
-        if sl is not None:
-            bbox[r] = (sl[0].start, sl[1].start, sl[0].stop, sl[1].stop)
+    bbox[:, 0], bbox[:, 1] = h, w
+    segment_moments(labels, area, sums, bbox)
+    bbox[area == 0] = 0
+    safe = np.maximum(area, 1).astype(np.float64)
+    m = sums / safe[:, None]
+    # moments in x = column, y = -row (v up); the +0.5 of pixel centres cancels in central moments,
+    # and each pixel adds its own 1/12 as a unit square
+    sx, sy = m[:, 0], -m[:, 1]
+    cxx = m[:, 2] - sx * sx + 1.0 / 12.0
+    cyy = m[:, 3] - sy * sy + 1.0 / 12.0
+    cxy = -m[:, 4] - sx * sy
+    angle, elongation = principal_axis(cxx, cyy, cxy)
     centroid = np.stack([sx + 0.5, -sy + 0.5], axis=1)
     ent = np.zeros(count) if entropy is None else np.asarray(entropy, dtype=np.float64)
     return Segments(area, bbox, centroid, angle, elongation, ent)
@@ -676,8 +677,11 @@ def _map_segments(mesh, fused, labels, fusion_result, chart_set, texel_scale, to
         atlas_h = int(shelf_pack(ph[order], pw[order], atlas_w, dest_sorted))
         dest = np.zeros_like(dest_sorted)
         dest[order] = dest_sorted + pad                               # top-left texel of each tile
+        if atlas_h * atlas_w > MAX_ATLAS_TEXELS:
+            raise TexfuseError(f"the atlas would be {atlas_h} x {atlas_w} texels (more than {MAX_ATLAS_TEXELS}); "
+                               f"use a smaller `tol`, another `texel_scale` or mapping='uv'")
         if atlas_h * atlas_w > 64 * 1024 * 1024:
-            log.warning("atlas is %d x %d texels; a larger texel_scale or a smaller tol makes it smaller",
+            log.warning("atlas is %d x %d texels; a smaller tol or another texel_scale makes it smaller",
                         atlas_h, atlas_w)
         atlas = np.zeros((atlas_h, atlas_w, 3), dtype=np.uint8)
         tile_seg = np.concatenate([[-1], seg_i]).astype(np.int64)

@@ -56,3 +56,115 @@ def grow_planar_charts(nbr_ptr, nbr_idx, normals, valid, cos_limit, face_chart, 
                     tail += 1
         n_charts += 1
     return n_charts
+
+
+@ngjit
+def chart_sums(corners, cross, area, chart, c_area, c_cross, c_centre, c_lo, c_hi, face_count):
+    """First pass of the chart features: per-chart sums, minima and maxima.
+
+    Parameters
+    ----------
+    corners : (N, 3, 3) float64
+    cross : (N, 3) float64
+        Doubled-area normals.
+    area : (N,) float64
+    chart : (N,) int64
+    c_area : (C,) float64
+        Output: sum of face areas.
+    c_cross : (C, 3) float64
+        Output: sum of ``cross``.
+    c_centre : (C, 3) float64
+        Output: sum of area x face centroid.
+    c_lo, c_hi : (C, 3) float64
+        Output, filled with +inf / -inf by the caller: corner bounds.
+    face_count : (C,) int64
+        Output, zeros from the caller.
+    """
+    for f in range(chart.shape[0]):
+        c = chart[f]
+        a = area[f]
+        c_area[c] += a
+        face_count[c] += 1
+        for k in range(3):
+            c_cross[c, k] += cross[f, k]
+            c_centre[c, k] += a * (corners[f, 0, k] + corners[f, 1, k] + corners[f, 2, k]) / 3.0
+            for i in range(3):
+                x = corners[f, i, k]
+                if x < c_lo[c, k]:
+                    c_lo[c, k] = x
+                if x > c_hi[c, k]:
+                    c_hi[c, k] = x
+
+
+@ngjit
+def footprint_moments(corners, area, chart, centre, t1, t2, moments):
+    """Second pass: area-weighted first and second moments of the projected faces.
+
+    For a triangle with projected corners q_i and area A the integral of
+    q q^T is A / 12 (sum q_i q_i^T + s s^T) with s = sum q_i, and the
+    integral of q is A s / 3.
+
+    Parameters
+    ----------
+    corners : (N, 3, 3) float64
+    area : (N,) float64
+    chart : (N,) int64
+    centre : (C, 3) float64
+        Projection origin of each chart.
+    t1, t2 : (C, 3) float64
+        In-plane basis of each chart.
+    moments : (C, 5) float64
+        Output, zeros from the caller: sums of m1, m2, m11, m22, m12.
+    """
+    for f in range(chart.shape[0]):
+        c = chart[f]
+        s1 = 0.0
+        s2 = 0.0
+        q11 = 0.0
+        q22 = 0.0
+        q12 = 0.0
+        for i in range(3):
+            a = 0.0
+            b = 0.0
+            for k in range(3):
+                d = corners[f, i, k] - centre[c, k]
+                a += d * t1[c, k]
+                b += d * t2[c, k]
+            s1 += a
+            s2 += b
+            q11 += a * a
+            q22 += b * b
+            q12 += a * b
+        w = area[f] / 12.0
+        moments[c, 0] += area[f] * s1 / 3.0
+        moments[c, 1] += area[f] * s2 / 3.0
+        moments[c, 2] += w * (q11 + s1 * s1)
+        moments[c, 3] += w * (q22 + s2 * s2)
+        moments[c, 4] += w * (q12 + s1 * s2)
+
+
+@ngjit
+def footprint_bounds(corners, chart, origin, e1, e2, lo, hi):
+    """Third pass: bounding box of each chart's corners in its (e1, e2) frame.
+
+    Parameters
+    ----------
+    corners : (N, 3, 3) float64
+    chart : (N,) int64
+    origin, e1, e2 : (C, 3) float64
+    lo, hi : (C, 2) float64
+        Output, filled with +inf / -inf by the caller.
+    """
+    for f in range(chart.shape[0]):
+        c = chart[f]
+        for i in range(3):
+            a = 0.0
+            b = 0.0
+            for k in range(3):
+                d = corners[f, i, k] - origin[c, k]
+                a += d * e1[c, k]
+                b += d * e2[c, k]
+            lo[c, 0] = min(lo[c, 0], a)
+            lo[c, 1] = min(lo[c, 1], b)
+            hi[c, 0] = max(hi[c, 0], a)
+            hi[c, 1] = max(hi[c, 1], b)

@@ -139,3 +139,40 @@ def fill_atlas(fused, labels, window, dest, segment, outside, use_outside, pad, 
                 else:
                     for k in range(3):
                         atlas[ar, ac, k] = fused[sr, sc, k]
+
+
+@ngjit
+def segment_moments(labels, area, sums, bbox):
+    """One pass over the pixels: area, raw moments and bounding box of every region.
+
+    Parameters
+    ----------
+    labels : (H, W) int32
+        Region labels 0..R-1.
+    area : (R,) int64
+        Output, zeros from the caller: pixel counts.
+    sums : (R, 5) float64
+        Output, zeros from the caller: sums of column, row, column^2, row^2
+        and column x row (pixel indices).
+    bbox : (R, 4) int64
+        Output, filled by the caller with (H, W, 0, 0): row0, col0, row1,
+        col1 (end exclusive).
+    """
+    h, w = labels.shape
+    for i in range(h):
+        for j in range(w):
+            r = labels[i, j]
+            area[r] += 1
+            sums[r, 0] += j
+            sums[r, 1] += i
+            sums[r, 2] += j * j
+            sums[r, 3] += i * i
+            sums[r, 4] += i * j
+            if i < bbox[r, 0]:
+                bbox[r, 0] = i
+            if j < bbox[r, 1]:
+                bbox[r, 1] = j
+            if i + 1 > bbox[r, 2]:
+                bbox[r, 2] = i + 1
+            if j + 1 > bbox[r, 3]:
+                bbox[r, 3] = j + 1
