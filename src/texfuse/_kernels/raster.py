@@ -1,0 +1,541 @@
+"""Numba kernels of the CPU rasteriser (stage 7, ``texfuse.raster``).
+
+Deferred design: ``raster_bands`` writes, per pixel, the id of the nearest
+triangle (z-buffer on interpolated 1 / w); ``shade`` then recomputes that
+triangle's barycentric weights at the pixel centre, makes them perspective
+correct, interpolates UV, normal and position, samples the texture and lights
+the pixel. Both run in parallel over rows of the image.
+
+Screen space: x = column, y = row (down), pixel (i, j) centre at (j + 0.5, i + 0.5).
+Vertex positions are snapped to 1/256 pixel, so edge functions are exact in
+float64 and the top-left fill rule draws a shared edge once.
+"""
+
+import numpy as np
+from numba import prange
+
+from . import ngjit, parjit
+
+#: sub-pixel precision of the snapped vertex positions (8 bits, as GL rasterisers)
+SUBPIXEL = 256.0
+
+
+@ngjit
+def weld_kernel(bits, group):
+    """Group vertices with bit-identical positions (an open-addressing hash).
+
+    Parameters
+    ----------
+    bits : (V, 3) int64
+        The float64 positions (with -0.0 made 0.0) viewed as integers.
+    group : (V,) int64, output
+        Group id of each vertex, 0..G-1 in order of first appearance.
+
+    Returns
+    -------
+    int
+        G, the number of distinct positions.
+    """
+    n = bits.shape[0]
+    size = 16  # power of two; int64 products wrap, which is fine for a hash
+    while size < 2 * n:
+        size *= 2
+    table = np.full(size, -1, np.int64)  # slot -> first vertex with that position
+    count = 0
+    for i in range(n):
+        h = (bits[i, 0] * 0x1E3779B97F4A7C15) ^ (bits[i, 1] * 0x42B2AE3D27D4EB4F) ^ (bits[i, 2] * 0x165667B19E3779F9)
+        slot = (h ^ (h >> 29)) & (size - 1)
+        while True:
+            k = table[slot]
+            if k < 0:
+                table[slot] = i
+                group[i] = count
+                count += 1
+                break
+            if bits[k, 0] == bits[i, 0] and bits[k, 1] == bits[i, 1] and bits[k, 2] == bits[i, 2]:
+                group[i] = group[k]
+                break
+            slot = (slot + 1) & (size - 1)
+    return count
+
+
+@ngjit
+def normals_kernel(vertices, faces, group, n_groups, face_n, vert_n):
+    """Unit face normals (right-hand rule) and area-weighted vertex normals.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+    group : (V,) int64
+        Welded position of each vertex (see ``weld_kernel``): vertices in one
+        group share one normal.
+    n_groups : int
+    face_n : (F, 3) float64, output
+        0 for faces with zero area or non-finite vertices.
+    vert_n : (V, 3) float64, output
+        Normalised sum of the (area-weighted) face normals around the welded
+        vertex; 0 when that sum is 0.
+    """
+    acc = np.zeros((n_groups, 3))
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        e1x = vertices[b, 0] - vertices[a, 0]
+        e1y = vertices[b, 1] - vertices[a, 1]
+        e1z = vertices[b, 2] - vertices[a, 2]
+        e2x = vertices[c, 0] - vertices[a, 0]
+        e2y = vertices[c, 1] - vertices[a, 1]
+        e2z = vertices[c, 2] - vertices[a, 2]
+        # cross(e1, e2): its length is twice the face area
+        nx = e1y * e2z - e1z * e2y
+        ny = e1z * e2x - e1x * e2z
+        nz = e1x * e2y - e1y * e2x
+        length = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if not (length > 0.0 and length < np.inf):
+            face_n[f, 0] = face_n[f, 1] = face_n[f, 2] = 0.0
+            continue
+        face_n[f, 0], face_n[f, 1], face_n[f, 2] = nx / length, ny / length, nz / length
+        for k in range(3):
+            g = group[faces[f, k]]
+            acc[g, 0] += nx
+            acc[g, 1] += ny
+            acc[g, 2] += nz
+    for i in range(vertices.shape[0]):
+        g = group[i]
+        length = np.sqrt(acc[g, 0] ** 2 + acc[g, 1] ** 2 + acc[g, 2] ** 2)
+        if length > 0.0:
+            vert_n[i, 0], vert_n[i, 1], vert_n[i, 2] = acc[g, 0] / length, acc[g, 1] / length, acc[g, 2] / length
+        else:
+            vert_n[i, 0] = vert_n[i, 1] = vert_n[i, 2] = 0.0
+
+
+@ngjit
+def clip_near_kernel(clip_v, faces, cross, near, out_clip, out_bary, out_face):
+    """Clip faces that cross the near plane (clip w = near) into 1 or 2 triangles.
+
+    Sutherland-Hodgman against ``w >= near`` in homogeneous clip space, where
+    attributes vary linearly; the winding of the face is kept.
+
+    Parameters
+    ----------
+    clip_v : (V, 4) float64
+        Clip-space vertex positions.
+    faces : (F, 3) int64
+    cross : (C,) int64
+        Faces with some but not all corners in front of the near plane.
+    near : float
+    out_clip : (2 C, 3, 4) float64, output
+        Clip positions of the new triangles' corners.
+    out_bary : (2 C, 3, 3) float64, output
+        Barycentric weights of each new corner with respect to its face.
+    out_face : (2 C,) int64, output
+        The face each new triangle came from.
+
+    Returns
+    -------
+    int
+        The number of triangles written.
+    """
+    poly_c = np.empty((4, 4))
+    poly_b = np.empty((4, 3))
+    n = 0
+    for q in range(cross.shape[0]):
+        f = cross[q]
+        m = 0
+        for k in range(3):
+            a = faces[f, k]
+            k1 = (k + 1) % 3
+            b = faces[f, k1]
+            wa = clip_v[a, 3]
+            wb = clip_v[b, 3]
+            if wa >= near:  # corner k is kept
+                for c in range(4):
+                    poly_c[m, c] = clip_v[a, c]
+                poly_b[m, 0] = poly_b[m, 1] = poly_b[m, 2] = 0.0
+                poly_b[m, k] = 1.0
+                m += 1
+            if (wa >= near) != (wb >= near):  # edge k -> k1 crosses the plane at t
+                t = (wa - near) / (wa - wb)
+                for c in range(4):
+                    poly_c[m, c] = (1.0 - t) * clip_v[a, c] + t * clip_v[b, c]
+                poly_c[m, 3] = near
+                poly_b[m, 0] = poly_b[m, 1] = poly_b[m, 2] = 0.0
+                poly_b[m, k] = 1.0 - t
+                poly_b[m, k1] = t
+                m += 1
+        for j in range(1, m - 1):  # fan (0, j, j + 1)
+            for c in range(4):
+                out_clip[n, 0, c] = poly_c[0, c]
+                out_clip[n, 1, c] = poly_c[j, c]
+                out_clip[n, 2, c] = poly_c[j + 1, c]
+            for c in range(3):
+                out_bary[n, 0, c] = poly_b[0, c]
+                out_bary[n, 1, c] = poly_b[j, c]
+                out_bary[n, 2, c] = poly_b[j + 1, c]
+            out_face[n] = f
+            n += 1
+    return n
+
+
+@parjit
+def setup_kernel(clip_v, faces, face_ok, clip_c, width, height, cull, sxy, pxy, inv_w, bbox, ok):
+    """Screen positions, 1 / w and pixel bounding box of every triangle.
+
+    Triangles 0..F-1 are the mesh faces (drawn when ``face_ok``), F..T-1 the
+    near-clipped pieces ``clip_c``.
+
+    Parameters
+    ----------
+    clip_v : (V, 4) float64
+    faces : (F, 3) int64
+    face_ok : (F,) bool
+        Faces wholly in front of the near plane, finite and not degenerate.
+    clip_c : (T - F, 3, 4) float64
+    width, height : int
+    cull : bool
+        Drop triangles seen from the back (clockwise on screen).
+    sxy : (T, 3, 2) float64, output
+        Snapped screen x (column) and y (row, down) of the corners, for the
+        coverage test.
+    pxy : (T, 3, 2) float64, output
+        The same, not snapped, for interpolation.
+    inv_w : (T, 3) float64, output
+        1 / clip w of the corners.
+    bbox : (T, 4) int64, output
+        Covered pixel range: column min, column max, row min, row max.
+    ok : (T,) bool, output
+        Whether the triangle is to be rasterised.
+    """
+    n_faces = faces.shape[0]
+    n_tri = n_faces + clip_c.shape[0]
+    for t in prange(n_tri):
+        ok[t] = False
+        if t < n_faces and not face_ok[t]:
+            continue
+        good = True
+        for k in range(3):
+            if t < n_faces:
+                v = faces[t, k]
+                x, y, w = clip_v[v, 0], clip_v[v, 1], clip_v[v, 3]
+            else:
+                x, y, w = clip_c[t - n_faces, k, 0], clip_c[t - n_faces, k, 1], clip_c[t - n_faces, k, 3]
+            if not w > 0.0:
+                good = False
+                break
+            # NDC -> pixels, then snapped to the sub-pixel grid
+            fx = (x / w + 1.0) * 0.5 * width
+            fy = (1.0 - y / w) * 0.5 * height
+            if not (abs(fx) < 1e9 and abs(fy) < 1e9):
+                good = False
+                break
+            pxy[t, k, 0] = fx
+            pxy[t, k, 1] = fy
+            sxy[t, k, 0] = np.rint(fx * SUBPIXEL) / SUBPIXEL
+            sxy[t, k, 1] = np.rint(fy * SUBPIXEL) / SUBPIXEL
+            inv_w[t, k] = 1.0 / w
+        if not good:
+            continue
+        ax, ay = sxy[t, 0, 0], sxy[t, 0, 1]
+        bx, by = sxy[t, 1, 0], sxy[t, 1, 1]
+        cx, cy = sxy[t, 2, 0], sxy[t, 2, 1]
+        # twice the signed area, > 0 for faces counter-clockwise in NDC (front faces)
+        area2 = (cx - ax) * (by - ay) - (cy - ay) * (bx - ax)
+        if area2 == 0.0 or (cull and area2 < 0.0):
+            continue
+        # pixels whose centre (j + 0.5, i + 0.5) lies in the bounding box
+        j0 = max(0, int(np.ceil(min(ax, bx, cx) - 0.5)))
+        j1 = min(width - 1, int(np.floor(max(ax, bx, cx) - 0.5)))
+        i0 = max(0, int(np.ceil(min(ay, by, cy) - 0.5)))
+        i1 = min(height - 1, int(np.floor(max(ay, by, cy) - 0.5)))
+        if j0 > j1 or i0 > i1:
+            continue
+        bbox[t, 0], bbox[t, 1], bbox[t, 2], bbox[t, 3] = j0, j1, i0, i1
+        ok[t] = True
+
+
+@ngjit
+def bin_count_kernel(bbox, ok, band_h, starts):
+    """Count the triangles touching each band of ``band_h`` rows; fill ``starts`` (B + 1,)."""
+    starts[:] = 0
+    for t in range(ok.shape[0]):
+        if ok[t]:
+            for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
+                starts[b + 1] += 1
+    for b in range(starts.shape[0] - 1):
+        starts[b + 1] += starts[b]
+
+
+@ngjit
+def bin_fill_kernel(bbox, ok, band_h, starts, items):
+    """List the triangles of each band, in triangle order, into ``items[starts[b]:starts[b + 1]]``."""
+    fill = starts[:-1].copy()
+    for t in range(ok.shape[0]):
+        if ok[t]:
+            for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
+                items[fill[b]] = t
+                fill[b] += 1
+
+
+@ngjit
+def _top_left(dx, dy):
+    """Whether an edge (dx, dy) of a positively wound triangle owns the pixels on it.
+
+    With y down and the inside where the edge function is positive, a left edge
+    has dy > 0 and a top edge has dy == 0 and dx < 0.
+    """
+    return dy > 0.0 or (dy == 0.0 and dx < 0.0)
+
+
+@parjit
+def raster_bands(sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
+    """Z-buffer rasterisation: the nearest triangle at every pixel centre.
+
+    Parameters
+    ----------
+    sxy : (T, 3, 2) float64
+    inv_w : (T, 3) float64
+    bbox : (T, 4) int64
+    starts : (B + 1,) int64
+    items : (N,) int64
+        Triangles per band, from ``bin_fill_kernel``.
+    band_h : int
+        Rows per band; bands run in parallel.
+    inv_far : float
+        Pixels with interpolated 1 / w below 1 / far are beyond the far plane.
+    ids : (H, W) int32, output, filled with -1 by the caller
+        Triangle drawn at each pixel. On equal depth the earlier triangle wins.
+    """
+    height, width = ids.shape
+    for b in prange(starts.shape[0] - 1):
+        r0 = b * band_h
+        zbuf = np.full((band_h, width), -1.0)  # interpolated 1 / w: larger is nearer
+        for q in range(starts[b], starts[b + 1]):
+            t = items[q]
+            ax, ay, wa = sxy[t, 0, 0], sxy[t, 0, 1], inv_w[t, 0]
+            bx, by, wb = sxy[t, 1, 0], sxy[t, 1, 1], inv_w[t, 1]
+            cx, cy, wc = sxy[t, 2, 0], sxy[t, 2, 1], inv_w[t, 2]
+            area2 = (cx - ax) * (by - ay) - (cy - ay) * (bx - ax)
+            if area2 < 0.0:  # wind it positively: swap corners b and c
+                bx, by, wb, cx, cy, wc = cx, cy, wc, bx, by, wb
+                area2 = -area2
+            inv_area = 1.0 / area2
+            # edge functions E(p) = (p.x - s.x) (e.y - s.y) - (p.y - s.y) (e.x - s.x)
+            # of the edges b->c, c->a, a->b (each opposite corner a, b, c)
+            tl0 = _top_left(cx - bx, cy - by)
+            tl1 = _top_left(ax - cx, ay - cy)
+            tl2 = _top_left(bx - ax, by - ay)
+            j0, j1 = bbox[t, 0], bbox[t, 1]
+            i0, i1 = max(bbox[t, 2], r0), min(bbox[t, 3], r0 + band_h - 1)
+            px = j0 + 0.5
+            for i in range(i0, i1 + 1):
+                py = i + 0.5
+                e0 = (px - bx) * (cy - by) - (py - by) * (cx - bx)
+                e1 = (px - cx) * (ay - cy) - (py - cy) * (ax - cx)
+                e2 = (px - ax) * (by - ay) - (py - ay) * (bx - ax)
+                zrow = i - r0
+                for j in range(j0, j1 + 1):
+                    if ((e0 > 0.0 or (e0 == 0.0 and tl0)) and (e1 > 0.0 or (e1 == 0.0 and tl1))
+                            and (e2 > 0.0 or (e2 == 0.0 and tl2))):
+                        z = (e0 * wa + e1 * wb + e2 * wc) * inv_area  # 1 / w at the pixel
+                        if z > zbuf[zrow, j] and z >= inv_far:
+                            zbuf[zrow, j] = z
+                            ids[i, j] = t
+                    # one pixel right: each edge function grows by its edge's dy
+                    e0 += cy - by
+                    e1 += ay - cy
+                    e2 += by - ay
+
+
+@ngjit
+def _texel(texture, x, y, repeat):
+    """Integer texel (row, column) for float texel coordinates, clamped or wrapped."""
+    h, w = texture.shape[0], texture.shape[1]
+    if repeat:
+        return y % h, x % w
+    return min(max(y, 0), h - 1), min(max(x, 0), w - 1)
+
+
+@ngjit
+def _shade_sample(t, px, py, pxy, inv_w, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
+                  smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos, pt_c, pt_att,
+                  specular, shininess, eye):
+    """Colour (0..1, clamped) and depth of triangle ``t`` at screen point (px, py); see ``shade``."""
+    th, tw = texture.shape[0], texture.shape[1]
+    ax, ay = pxy[t, 0, 0], pxy[t, 0, 1]
+    bx, by = pxy[t, 1, 0], pxy[t, 1, 1]
+    cx, cy = pxy[t, 2, 0], pxy[t, 2, 1]
+    # screen-space barycentric weights from sub-triangle areas (paper eq. 6)
+    inv_area = 1.0 / ((cx - ax) * (by - ay) - (cy - ay) * (bx - ax))
+    l0 = ((px - bx) * (cy - by) - (py - by) * (cx - bx)) * inv_area
+    l1 = ((px - cx) * (ay - cy) - (py - cy) * (ax - cx)) * inv_area
+    l2 = 1.0 - l0 - l1
+    # perspective correction: weight by 1 / w and renormalise
+    q0, q1, q2 = l0 * inv_w[t, 0], l1 * inv_w[t, 1], l2 * inv_w[t, 2]
+    qs = q0 + q1 + q2
+    d = 1.0 / qs  # view-space depth
+    q0, q1, q2 = q0 / qs, q1 / qs, q2 / qs
+    # weights u, v, w with respect to the mesh face (paper eq. 5)
+    if t < n_faces:
+        f = t
+        u0, u1, u2 = q0, q1, q2
+    else:
+        k = t - n_faces
+        f = clip_face[k]
+        u0 = q0 * clip_bary[k, 0, 0] + q1 * clip_bary[k, 1, 0] + q2 * clip_bary[k, 2, 0]
+        u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
+        u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
+    va, vb, vc = faces[f, 0], faces[f, 1], faces[f, 2]
+    # texture coordinates -> texel coordinates (texel centres at half-integers, v up)
+    u = u0 * uvs[f, 0, 0] + u1 * uvs[f, 1, 0] + u2 * uvs[f, 2, 0]
+    v = u0 * uvs[f, 0, 1] + u1 * uvs[f, 1, 1] + u2 * uvs[f, 2, 1]
+    if repeat:
+        u -= np.floor(u)
+        v -= np.floor(v)
+    else:
+        u = min(max(u, -1.0), 2.0)
+        v = min(max(v, -1.0), 2.0)
+    if bilinear:
+        x = u * tw - 0.5
+        y = (1.0 - v) * th - 0.5
+        x0 = np.floor(x)
+        y0 = np.floor(y)
+        fx, fy = x - x0, y - y0
+        ix, iy = int(x0), int(y0)
+        r00, c00 = _texel(texture, ix, iy, repeat)
+        r01, c01 = _texel(texture, ix + 1, iy, repeat)
+        r10, c10 = _texel(texture, ix, iy + 1, repeat)
+        r11, c11 = _texel(texture, ix + 1, iy + 1, repeat)
+        w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
+        w10, w11 = (1 - fx) * fy, fx * fy
+        tr = (w00 * texture[r00, c00, 0] + w01 * texture[r01, c01, 0]
+              + w10 * texture[r10, c10, 0] + w11 * texture[r11, c11, 0]) / 255.0
+        tg = (w00 * texture[r00, c00, 1] + w01 * texture[r01, c01, 1]
+              + w10 * texture[r10, c10, 1] + w11 * texture[r11, c11, 1]) / 255.0
+        tb = (w00 * texture[r00, c00, 2] + w01 * texture[r01, c01, 2]
+              + w10 * texture[r10, c10, 2] + w11 * texture[r11, c11, 2]) / 255.0
+    else:
+        r, c = _texel(texture, int(np.floor(u * tw)), int(np.floor((1.0 - v) * th)), repeat)
+        tr, tg, tb = texture[r, c, 0] / 255.0, texture[r, c, 1] / 255.0, texture[r, c, 2] / 255.0
+    # surface normal N
+    if smooth:
+        nx = u0 * vert_n[va, 0] + u1 * vert_n[vb, 0] + u2 * vert_n[vc, 0]
+        ny = u0 * vert_n[va, 1] + u1 * vert_n[vb, 1] + u2 * vert_n[vc, 1]
+        nz = u0 * vert_n[va, 2] + u1 * vert_n[vb, 2] + u2 * vert_n[vc, 2]
+        nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if nl > 0.0:
+            nx, ny, nz = nx / nl, ny / nl, nz / nl
+        else:
+            nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+    else:
+        nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+    # world position P (point lights, specular)
+    wx = u0 * vertices[va, 0] + u1 * vertices[vb, 0] + u2 * vertices[vc, 0]
+    wy = u0 * vertices[va, 1] + u1 * vertices[vb, 1] + u2 * vertices[vc, 1]
+    wz = u0 * vertices[va, 2] + u1 * vertices[vb, 2] + u2 * vertices[vc, 2]
+    if specular > 0.0:  # unit vector toward the viewer
+        ex, ey, ez = eye[0] - wx, eye[1] - wy, eye[2] - wz
+        el = np.sqrt(ex * ex + ey * ey + ez * ez)
+        if el > 0.0:
+            ex, ey, ez = ex / el, ey / el, ez / el
+    dr, dg, db = ambient[0], ambient[1], ambient[2]  # diffuse light
+    sr = sg = sb = 0.0  # specular light
+    for m in range(dir_l.shape[0] + pt_pos.shape[0]):
+        if m < dir_l.shape[0]:
+            lx, ly, lz = dir_l[m, 0], dir_l[m, 1], dir_l[m, 2]
+            cr, cg, cb = dir_c[m, 0], dir_c[m, 1], dir_c[m, 2]
+        else:
+            p = m - dir_l.shape[0]
+            lx, ly, lz = pt_pos[p, 0] - wx, pt_pos[p, 1] - wy, pt_pos[p, 2] - wz
+            dist = np.sqrt(lx * lx + ly * ly + lz * lz)
+            if dist == 0.0:
+                continue
+            lx, ly, lz = lx / dist, ly / dist, lz / dist
+            att = 1.0 / (pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist)
+            cr, cg, cb = pt_c[p, 0] * att, pt_c[p, 1] * att, pt_c[p, 2] * att
+        ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L (paper eq. 7)
+        if ndl <= 0.0:
+            continue
+        dr += cr * ndl
+        dg += cg * ndl
+        db += cb * ndl
+        if specular > 0.0:  # Blinn-Phong with the half vector H
+            hx, hy, hz = lx + ex, ly + ey, lz + ez
+            hl = np.sqrt(hx * hx + hy * hy + hz * hz)
+            if hl > 0.0:
+                ndh = (nx * hx + ny * hy + nz * hz) / hl
+                if ndh > 0.0:
+                    s = specular * ndh ** shininess
+                    sr += s * cr
+                    sg += s * cg
+                    sb += s * cb
+    return (min(max(tr * dr + sr, 0.0), 1.0), min(max(tg * dg + sg, 0.0), 1.0),
+            min(max(tb * db + sb, 0.0), 1.0), d)
+
+
+@parjit
+def shade(ids, ssaa, pxy, inv_w, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
+          smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos, pt_c, pt_att,
+          specular, shininess, eye, background, image, depth, want_depth):
+    """Deferred shading of every pixel (paper eq. 5-7), averaging ``ssaa`` x ``ssaa`` samples.
+
+    Parameters
+    ----------
+    ids : (ssaa H, ssaa W) int32
+        Triangle at each sample, -1 for background.
+    ssaa : int
+    pxy, inv_w : as in ``setup_kernel`` (exact screen positions, 1 / w)
+    n_faces : int
+        Triangles below ``n_faces`` are mesh faces; the others are near-clipped
+        pieces ``k = t - n_faces`` of face ``clip_face[k]`` with corner weights
+        ``clip_bary[k]`` (3, 3).
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+    uvs : (F, 3, 2) float64, origin bottom-left
+    face_n : (F, 3) float64
+    vert_n : (V, 3) float64
+    smooth : bool
+        Interpolate ``vert_n`` (renormalised per pixel) instead of using ``face_n``.
+    texture : (h, w, 3) uint8
+    bilinear, repeat : bool
+    ambient : (3,) float64
+    dir_l, dir_c : (D, 3) float64
+        Unit vectors toward directional lights; their colour x intensity.
+    pt_pos, pt_c, pt_att : (P, 3) float64
+        Point light positions, colour x intensity, attenuation coefficients.
+    specular, shininess : float
+    eye : (3,) float64
+    background : (3,) float64, 0..255
+    image : (H, W, 3) uint8, output
+        Mean of the samples on the 0..255 scale, rounded half up.
+    depth : (H, W) float64, output (ignored unless ``want_depth``)
+        View-space distance along the camera axis of the nearest sample, inf
+        where nothing is drawn.
+    want_depth : bool
+    """
+    height, width = image.shape[0], image.shape[1]
+    scale = 255.0 / (ssaa * ssaa)
+    for i in prange(height):
+        for j in range(width):
+            ar = ag = ab = 0.0
+            dmin = np.inf
+            for sa in range(ssaa):
+                for sb in range(ssaa):
+                    t = ids[i * ssaa + sa, j * ssaa + sb]
+                    if t < 0:
+                        ar += background[0] / 255.0
+                        ag += background[1] / 255.0
+                        ab += background[2] / 255.0
+                        continue
+                    r, g, b, d = _shade_sample(t, j * ssaa + sb + 0.5, i * ssaa + sa + 0.5, pxy, inv_w, n_faces,
+                                               clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
+                                               smooth, texture, bilinear, repeat, ambient, dir_l, dir_c,
+                                               pt_pos, pt_c, pt_att, specular, shininess, eye)
+                    ar += r
+                    ag += g
+                    ab += b
+                    dmin = min(dmin, d)
+            image[i, j, 0] = np.uint8(min(np.floor(ar * scale + 0.5), 255.0))
+            image[i, j, 1] = np.uint8(min(np.floor(ag * scale + 0.5), 255.0))
+            image[i, j, 2] = np.uint8(min(np.floor(ab * scale + 0.5), 255.0))
+            if want_depth:
+                depth[i, j] = dmin

@@ -1,0 +1,180 @@
+"""Stage 7, the camera: ``Camera`` (look-at + ``gluPerspective``) and auto-framing.
+
+Conventions (SPEC section 9): world space is right-handed; the camera looks from
+``eye`` to ``target``; the projection is OpenGL's ``gluPerspective`` with aspect
+W / H; NDC x points right and y up; pixel (row i, column j) samples NDC
+``x = 2 (j + 0.5) / W - 1``, ``y = 1 - 2 (i + 0.5) / H``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import TexfuseError
+
+
+def _vec3(value, name) -> np.ndarray:
+    try:
+        v = np.array(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise TexfuseError(f"`{name}` must be 3 numbers, got {value!r}") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise TexfuseError(f"`{name}` must be 3 finite numbers, got {value!r}")
+    return v
+
+
+def _normalize(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+@dataclass
+class Camera:
+    """A perspective camera looking from ``eye`` to ``target``.
+
+    Parameters
+    ----------
+    eye : (3,) float
+        Camera position in world space.
+    target : (3,) float
+        The point looked at; must differ from ``eye``.
+    up : (3,) float, default (0, 1, 0)
+        Up direction; must not be parallel to ``target - eye``.
+    fov_y_deg : float, default 45
+        Vertical field of view in degrees, in (0, 180).
+    near, far : float, default 0.1, 100
+        Clip distances along the view axis, ``0 < near < far``. Geometry closer
+        than ``near`` is clipped away, geometry beyond ``far`` is not drawn.
+
+    Examples
+    --------
+    >>> cam = Camera(eye=(0, 0, 3), target=(0, 0, 0))
+    >>> cam.view_matrix() @ [0, 0, 0, 1]
+    array([ 0.,  0., -3.,  1.])
+    """
+
+    eye: np.ndarray
+    target: np.ndarray
+    up: np.ndarray = (0.0, 1.0, 0.0)
+    fov_y_deg: float = 45.0
+    near: float = 0.1
+    far: float = 100.0
+
+    def __post_init__(self):
+        self.eye = _vec3(self.eye, "eye")
+        self.target = _vec3(self.target, "target")
+        self.up = _vec3(self.up, "up")
+        forward = self.target - self.eye
+        if np.linalg.norm(forward) <= 1e-12 * max(1.0, np.abs(self.eye).max()):
+            raise TexfuseError(f"camera `eye` {tuple(self.eye)} equals `target`: no view direction")
+        if np.linalg.norm(self.up) == 0:
+            raise TexfuseError("camera `up` must not be the zero vector")
+        if np.linalg.norm(np.cross(_normalize(forward), _normalize(self.up))) < 1e-9:
+            raise TexfuseError(f"camera `up` {tuple(self.up)} is parallel to the view direction")
+        self.fov_y_deg = float(self.fov_y_deg)
+        if not (0.0 < self.fov_y_deg < 180.0):
+            raise TexfuseError(f"camera `fov_y_deg` must be in (0, 180), got {self.fov_y_deg}")
+        self.near, self.far = float(self.near), float(self.far)
+        if not (np.isfinite(self.near) and np.isfinite(self.far) and 0.0 < self.near < self.far):
+            raise TexfuseError(f"camera needs 0 < near < far, got near={self.near}, far={self.far}")
+
+    @property
+    def forward(self) -> np.ndarray:
+        """(3,) float64: the unit view direction, from eye toward target."""
+        return _normalize(self.target - self.eye)
+
+    def view_matrix(self) -> np.ndarray:
+        """World -> view (eye at the origin, looking down -z), as ``gluLookAt``.
+
+        Returns
+        -------
+        (4, 4) float64
+        """
+        f = self.forward
+        s = _normalize(np.cross(f, self.up))  # camera right
+        u = np.cross(s, f)  # camera up
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+        m[:3, 3] = -m[:3, :3] @ self.eye
+        return m
+
+    def projection_matrix(self, aspect: float) -> np.ndarray:
+        """View -> clip, as ``gluPerspective(fov_y_deg, aspect, near, far)``.
+
+        Parameters
+        ----------
+        aspect : float
+            Image width / height.
+
+        Returns
+        -------
+        (4, 4) float64
+            Clip ``w`` is the view-space distance along the camera axis.
+        """
+        f = 1.0 / np.tan(np.radians(self.fov_y_deg) / 2.0)
+        n, fa = self.near, self.far
+        p = np.zeros((4, 4))
+        p[0, 0] = f / aspect
+        p[1, 1] = f
+        p[2, 2] = (fa + n) / (n - fa)
+        p[2, 3] = 2.0 * fa * n / (n - fa)
+        p[3, 2] = -1.0
+        return p
+
+    @classmethod
+    def frame(cls, mesh, *, direction=(1.0, 0.8, 2.0), up=(0.0, 1.0, 0.0), fov_y_deg=45.0,
+              aspect=1.0, margin=1.05) -> "Camera":
+        """Place a camera so that the whole mesh is in view.
+
+        The camera looks at the centre of the mesh's bounding box from
+        ``direction`` (a vector from the centre toward the eye), far enough that
+        the bounding sphere (radius x ``margin``) fits both fields of view.
+        ``near`` and ``far`` bracket that sphere.
+
+        Parameters
+        ----------
+        mesh : Mesh, TexturedMesh or (V, 3) array
+            Only its finite vertices are used.
+        direction : (3,) float
+            From the target toward the eye; not the zero vector.
+        up : (3,) float
+            Replaced by another axis when parallel to ``direction``.
+        fov_y_deg : float
+        aspect : float
+            Image width / height the camera will be used with.
+        margin : float, >= 1
+            Extra room around the bounding sphere.
+
+        Returns
+        -------
+        Camera
+        """
+        vertices = np.asarray(getattr(mesh, "vertices", mesh), dtype=np.float64).reshape(-1, 3)
+        vertices = vertices[np.all(np.isfinite(vertices), axis=1)]
+        if len(vertices) == 0:
+            raise TexfuseError("cannot frame the camera: the mesh has no finite vertices")
+        direction = _vec3(direction, "direction")
+        if np.linalg.norm(direction) == 0:
+            raise TexfuseError("camera `direction` must not be the zero vector")
+        if not (np.isfinite(aspect) and aspect > 0):
+            raise TexfuseError(f"`aspect` must be > 0, got {aspect}")
+        if not (np.isfinite(margin) and margin >= 1):
+            raise TexfuseError(f"`margin` must be >= 1, got {margin}")
+        up = _vec3(up, "up")
+        d = _normalize(direction)
+        if np.linalg.norm(np.cross(d, _normalize(up))) < 1e-6:
+            up = np.array([0.0, 0.0, -1.0]) if abs(d[1]) > 0.5 else np.array([0.0, 1.0, 0.0])
+        center = (vertices.min(axis=0) + vertices.max(axis=0)) / 2.0
+        radius = float(np.sqrt(((vertices - center) ** 2).sum(axis=1).max()))
+        radius = max(radius, 1e-6 * max(1.0, float(np.abs(center).max())), 1e-12)
+        half_y = np.radians(fov_y_deg) / 2.0
+        half_x = np.arctan(aspect * np.tan(half_y))
+        dist = radius * margin / np.sin(min(half_y, half_x))
+        return cls(eye=center + dist * d, target=center, up=up, fov_y_deg=fov_y_deg,
+                   near=max(0.5 * (dist - radius), 1e-4 * dist), far=2.0 * (dist + radius))
+
+
+def frame_camera(mesh, **kwargs) -> Camera:
+    """Same as :meth:`Camera.frame`: a camera with the whole mesh in view."""
+    return Camera.frame(mesh, **kwargs)
