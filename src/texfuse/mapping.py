@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .charts import Charts, compute_charts, principal_axis
+from .charts import compute_charts, principal_axis
 from .errors import TexfuseError
 from .mesh import Mesh, TexturedMesh
 
@@ -83,6 +83,7 @@ class Segments:
 
     @property
     def count(self) -> int:
+        """Number of segments R."""
         return int(self.area.shape[0])
 
 
@@ -562,6 +563,7 @@ def _compact(mesh, valid, uvs):
 
 
 def _map_uv(mesh, fused, labels, fusion_result, chart_set, projection, params, timings):
+    """``mapping="uv"``: the mesh's own UVs or a projection, onto the whole fused texture."""
     t0 = time.perf_counter()
     valid = chart_set.face_chart >= 0
     h, w = fused.shape[:2]
@@ -602,9 +604,109 @@ def _map_uv(mesh, fused, labels, fusion_result, chart_set, projection, params, t
     return TexturedMesh(vertices, faces, uvs, texture), report
 
 
+def lay_footprints(chart_set, segs, corners, chart, seg, s):
+    """Continuous image coordinates of matched faces' corners laid onto their segments.
+
+    The chart footprint (corners in the chart's (e1, e2) frame about its
+    origin) is divided by the texel scale, rotated so that e1 follows the
+    segment's principal axis (counter-clockwise with v up) and moved onto
+    the segment's centroid.
+
+    Parameters
+    ----------
+    chart_set : Charts
+    segs : Segments
+    corners : (N, 3, 3) float64
+        Corners of the matched faces.
+    chart, seg : (N,) int64
+        Each face's chart and the segment matched to it.
+    s : float
+        Texel scale.
+
+    Returns
+    -------
+    x, y : (N, 3) float64
+        Image coordinates, x to the right and y down, pixel (i, j)
+        covering [j, j + 1) x [i, i + 1).
+    """
+    ab = chart_set.footprint(corners.reshape(-1, 3), np.repeat(chart, 3)).reshape(-1, 3, 2) / s
+    theta = segs.angle[seg][:, None]
+    cos, sin = np.cos(theta), np.sin(theta)
+    right = ab[..., 0] * cos - ab[..., 1] * sin
+    up = ab[..., 0] * sin + ab[..., 1] * cos
+    return segs.centroid[seg, 0][:, None] + right, segs.centroid[seg, 1][:, None] - up
+
+
+def tile_windows(bbox, tile, x, y, image_shape):
+    """Source windows of the tiles: tile 0 the whole image, then each segment's bounding box
+    united with the bounding box of the footprint laid onto it.
+
+    Parameters
+    ----------
+    bbox : (T - 1, 4) int64
+        Bounding boxes (row0, col0, row1, col1) of the segments of tiles 1..T-1.
+    tile : (N,) int64
+        Tile (1..T-1) of each laid face.
+    x, y : (N, 3) float64
+        Laid corners, from :func:`lay_footprints`.
+    image_shape : (int, int)
+
+    Returns
+    -------
+    (T, 4) int64
+        Row and column of each window's top-left texel (may lie outside the
+        image), height, width.
+    """
+    n_tiles = len(bbox) + 1
+    window = np.zeros((n_tiles, 4), dtype=np.int64)
+    window[0] = (0, 0, image_shape[0], image_shape[1])
+    if n_tiles == 1:
+        return window
+    lo = np.full((n_tiles, 2), np.inf)
+    hi = np.full((n_tiles, 2), -np.inf)
+    np.minimum.at(lo, tile, np.stack([y.min(axis=1), x.min(axis=1)], axis=1))
+    np.maximum.at(hi, tile, np.stack([y.max(axis=1), x.max(axis=1)], axis=1))
+    top_left = np.minimum(bbox[:, :2], np.floor(lo[1:])).astype(np.int64)
+    bottom_right = np.maximum(bbox[:, 2:], np.ceil(hi[1:])).astype(np.int64)
+    window[1:, :2] = top_left
+    window[1:, 2:] = bottom_right - top_left
+    return window
+
+
+def pack_tiles(window, pad):
+    """Shelf-pack the padded tiles: tile 0 first, then the others tallest first.
+
+    The atlas is as wide as the widest padded tile or the square root of
+    the total padded area, whichever is larger.
+
+    Parameters
+    ----------
+    window : (T, 4) int64
+        From :func:`tile_windows`; columns 2 and 3 are the tile sizes.
+    pad : int
+
+    Returns
+    -------
+    dest : (T, 2) int64
+        Atlas row and column of each tile's top-left texel (padding excluded).
+    atlas_shape : (int, int)
+    """
+    from ._kernels.mapping import shelf_pack
+
+    ph, pw = window[:, 2] + 2 * pad, window[:, 3] + 2 * pad
+    order = np.concatenate([[0], 1 + np.argsort(-ph[1:], kind="stable")]).astype(np.int64)
+    atlas_w = int(max(pw.max(), np.ceil(np.sqrt(float((ph * pw).sum())))))
+    placed = np.zeros((len(window), 2), dtype=np.int64)
+    atlas_h = int(shelf_pack(ph[order], pw[order], atlas_w, placed))
+    dest = np.zeros_like(placed)
+    dest[order] = placed + pad
+    return dest, (atlas_h, atlas_w)
+
+
 def _map_segments(mesh, fused, labels, fusion_result, chart_set, texel_scale, tol, pad, outside_color,
                   exact_limit, params, timings, progress):
-    from ._kernels.mapping import fill_atlas, shelf_pack
+    """``mapping="segments"``: match segments to charts, build the atlas, make every corner's UV."""
+    from ._kernels.mapping import fill_atlas
 
     h, w = fused.shape[:2]
     valid = chart_set.face_chart >= 0
@@ -634,72 +736,44 @@ def _map_segments(mesh, fused, labels, fusion_result, chart_set, texel_scale, to
         t0 = time.perf_counter()
         face_ids = np.flatnonzero(valid)
         fchart = chart_set.face_chart[face_ids]
-        corners = mesh.vertices[mesh.faces[face_ids]]               # (N, 3, 3)
-        seg_of_chart = np.full(chart_set.count, -1, dtype=np.int64)
-        seg_of_chart[chart_j] = seg_i
-        fseg = seg_of_chart[fchart]
-        on = fseg >= 0
-        # matched faces: chart footprint / s, rotated onto the segment's axis, on its centroid
-        m_chart, m_seg = fchart[on], fseg[on]
-        pts = corners[on].reshape(-1, 3)
-        ab = chart_set.footprint(pts, np.repeat(m_chart, 3)).reshape(-1, 3, 2) / s
-        theta = segs.angle[m_seg][:, None]
-        cos, sin = np.cos(theta), np.sin(theta)
-        x = ab[..., 0] * cos - ab[..., 1] * sin
-        y = ab[..., 0] * sin + ab[..., 1] * cos
-        img_x = segs.centroid[m_seg, 0][:, None] + x                 # continuous, right
-        img_y = segs.centroid[m_seg, 1][:, None] - y                 # continuous, down
+        corners = mesh.vertices[mesh.faces[face_ids]]                 # (N, 3, 3)
+        tile_of_chart = np.zeros(chart_set.count, dtype=np.int64)     # 0: not matched
+        tile_of_chart[chart_j] = np.arange(1, len(chart_j) + 1)
+        ftile = tile_of_chart[fchart]
+        on = ftile > 0
+        tile_seg = np.concatenate([[-1], seg_i]).astype(np.int64)
 
-        # tile windows: the bounding box united with the footprint's
-        n_tiles = len(seg_i) + 1
-        tile_of_chart = np.full(chart_set.count, -1, dtype=np.int64)
-        tile_of_chart[chart_j] = np.arange(1, n_tiles)
-        m_tile = tile_of_chart[m_chart]
-        window = np.zeros((n_tiles, 4), dtype=np.int64)
-        window[0] = (0, 0, h, w)
-        if len(seg_i):
-            bb = segs.bbox[seg_i]
-            fx0 = np.full(n_tiles, np.inf); fx1 = np.full(n_tiles, -np.inf)
-            fy0 = np.full(n_tiles, np.inf); fy1 = np.full(n_tiles, -np.inf)
-            np.minimum.at(fx0, m_tile, img_x.min(axis=1)); np.maximum.at(fx1, m_tile, img_x.max(axis=1))
-            np.minimum.at(fy0, m_tile, img_y.min(axis=1)); np.maximum.at(fy1, m_tile, img_y.max(axis=1))
-            r0 = np.minimum(bb[:, 0], np.floor(fy0[1:])).astype(np.int64)
-            c0 = np.minimum(bb[:, 1], np.floor(fx0[1:])).astype(np.int64)
-            r1 = np.maximum(bb[:, 2], np.ceil(fy1[1:])).astype(np.int64)
-            c1 = np.maximum(bb[:, 3], np.ceil(fx1[1:])).astype(np.int64)
-            window[1:] = np.stack([r0, c0, r1 - r0, c1 - c0], axis=1)
-
-        # pack: tile 0 first, then the others tallest first
-        ph, pw = window[:, 2] + 2 * pad, window[:, 3] + 2 * pad
-        order = np.concatenate([[0], 1 + np.argsort(-ph[1:], kind="stable")]).astype(np.int64)
-        atlas_w = int(max(pw.max(), np.ceil(np.sqrt(float((ph * pw).sum())))))
-        dest_sorted = np.zeros((n_tiles, 2), dtype=np.int64)
-        atlas_h = int(shelf_pack(ph[order], pw[order], atlas_w, dest_sorted))
-        dest = np.zeros_like(dest_sorted)
-        dest[order] = dest_sorted + pad                               # top-left texel of each tile
+        # layout
+        x, y = lay_footprints(chart_set, segs, corners[on], fchart[on], tile_seg[ftile[on]], s)
+        window = tile_windows(segs.bbox[seg_i], ftile[on], x, y, (h, w))
+        dest, (atlas_h, atlas_w) = pack_tiles(window, pad)
         if atlas_h * atlas_w > MAX_ATLAS_TEXELS:
             raise TexfuseError(f"the atlas would be {atlas_h} x {atlas_w} texels (more than {MAX_ATLAS_TEXELS}); "
                                f"use a smaller `tol`, another `texel_scale` or mapping='uv'")
         if atlas_h * atlas_w > 64 * 1024 * 1024:
             log.warning("atlas is %d x %d texels; a smaller tol or another texel_scale makes it smaller",
                         atlas_h, atlas_w)
-        atlas = np.zeros((atlas_h, atlas_w, 3), dtype=np.uint8)
-        tile_seg = np.concatenate([[-1], seg_i]).astype(np.int64)
-        fill_atlas(fused, labels, window, dest, tile_seg, outside_color if outside_color is not None
-                   else np.zeros(3, np.uint8), outside_color is not None, pad, atlas)
 
-        # UVs: atlas continuous coordinates -> (u, v) with v up
+        # allocate + kernel
+        atlas = np.zeros((atlas_h, atlas_w, 3), dtype=np.uint8)
+        use_outside = outside_color is not None
+        fill_atlas(fused, labels, window, dest, tile_seg, outside_color if use_outside else np.zeros(3, np.uint8),
+                   use_outside, pad, atlas)
+
+        # UVs: atlas texel coordinates (x right, y down), matched faces in their tiles and the
+        # others box-projected into tile 0, then (u, v) with v up
         tex = np.zeros((len(face_ids), 3, 2))
-        tex[on, :, 0] = dest[m_tile, 1][:, None] + img_x - window[m_tile, 1][:, None]
-        tex[on, :, 1] = dest[m_tile, 0][:, None] + img_y - window[m_tile, 0][:, None]
+        t = ftile[on][:, None]
+        tex[on, :, 0] = dest[t, 1] + x - window[t, 1]
+        tex[on, :, 1] = dest[t, 0] + y - window[t, 0]
         off = ~on
         if off.any():
             flat = corners.reshape(-1, 3)
             lo = flat.min(axis=0)
             extent = float(np.max(flat.max(axis=0) - lo))
             bt = box_texels(corners[off], chart_set.normal[fchart[off]], lo, min(h, w) / max(extent, 1e-300))
-            tex[off, :, 0] = pad + bt[..., 0]
-            tex[off, :, 1] = pad + h - bt[..., 1]
+            tex[off, :, 0] = dest[0, 1] + bt[..., 0]
+            tex[off, :, 1] = dest[0, 0] + h - bt[..., 1]
         uvs = np.empty_like(tex)
         uvs[..., 0] = tex[..., 0] / atlas_w
         uvs[..., 1] = 1.0 - tex[..., 1] / atlas_h
