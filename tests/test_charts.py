@@ -92,6 +92,16 @@ def test_planar_matches_naive(name, angle):
                       >= np.cos(np.deg2rad(2 * angle)) - 1e-9)
 
 
+def test_non_manifold_edge_keeps_faces_connected():
+    # three faces on one edge (a "book" of three pages), and a face touching only at a vertex
+    v = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, 0, 2], [1, 0, 2]], float)
+    faces = [[0, 1, 2], [1, 0, 3], [0, 1, 4], [1, 5, 6]]
+    charts = compute_charts(Mesh(v, faces), chart_angle=180)
+    assert charts.face_chart.tolist() == [0, 0, 0, 1]
+    expected, count = naive_planar_charts(v, np.array(faces), np.ones(4, bool), 180)
+    assert np.array_equal(charts.face_chart, expected)
+
+
 def test_bad_faces_are_skipped_and_counted():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0], [np.nan, 0, 0], [1, 1, 0], [0, 0, np.inf]], float)
     faces = np.array([[0, 1, 2],   # good

@@ -292,6 +292,22 @@ def test_skipped_faces_dropped_and_counted():
     assert report.to_dict()["skipped_faces_total"] == 3
 
 
+def test_tiny_and_odd_fusions():
+    # a 1 x 1 texture, a gray texture, and a label with no pixels
+    one = fusion_of(np.full((1, 1, 3), 7, np.uint8), np.zeros((1, 1), int))
+    textured, report = map_texture(Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]]), one)
+    assert len(report.matched) == 1
+    for seg, chart, r, c, h, w, sr, sc in report.tiles:
+        assert np.all(textured.texture[r - 4:r + h + 4, c - 4:c + w + 4] == 7)
+    gray = fusion_of(np.arange(64, dtype=np.uint8).reshape(8, 8), np.arange(64).reshape(8, 8) // 16)
+    textured, report = map_texture(primitive("cube"), gray)
+    assert textured.texture.shape[2] == 3 and len(report.matched) == 4
+    labels = np.zeros((8, 8), int)
+    labels[4:] = 2
+    _, report = map_texture(primitive("cube"), fusion_of(np.zeros((8, 8, 3), np.uint8), labels))
+    assert report.segments == 3 and report.unmatched_segments == {"the label has no pixels": [1]}
+
+
 def test_inputs_not_modified(astronaut):
     mesh = primitive("torus")
     before = (mesh.vertices.copy(), mesh.faces.copy(), astronaut.fused.copy(), astronaut.labels.copy())

@@ -46,6 +46,7 @@ NO_COMPATIBLE_CHART = "no chart within the area tolerance"
 CHARTS_TAKEN = "every compatible chart went to another segment"
 NO_COMPATIBLE_SEGMENT = "no segment within the area tolerance"
 SEGMENTS_TAKEN = "every compatible segment went to another chart"
+EMPTY_SEGMENT = "the label has no pixels"
 
 
 # ---------------------------------------------------------------------------
@@ -728,6 +729,8 @@ def _map_segments(mesh, fused, labels, fusion_result, chart_set, texel_scale, to
                                                 NO_COMPATIBLE_CHART, CHARTS_TAKEN)
         unmatched_segments = {k: ids[np.asarray(v, dtype=np.int64)].tolist()
                               for k, v in unmatched_segments.items()}
+        if not present.all():
+            unmatched_segments[EMPTY_SEGMENT] = np.flatnonzero(~present).tolist()
         unmatched_charts = _unmatched_reasons(np.log(chart_set.area), np.log(seg_world[ids]), chart_j, log_tol,
                                               NO_COMPATIBLE_SEGMENT, SEGMENTS_TAKEN)
         timings["matching"] = time.perf_counter() - t0

@@ -1,6 +1,5 @@
 """Kernels of stage 5 (mesh charts): region growing over edge-adjacent faces, feature sums."""
 
-
 from . import ngjit
 
 
