@@ -15,11 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import atomic_path, check_output_path, save_image, save_text
+from ._io import atomic_path, check_output_path, save_text
 from .errors import TexfuseError
 from .mesh import TexturedMesh
 
 MATERIAL = "texfuse_atlas"
+#: zlib level of the PNG textures
+PNG_LEVEL = 1
 
 
 def _check(textured) -> TexturedMesh:
@@ -32,13 +34,37 @@ def _check(textured) -> TexturedMesh:
     return textured
 
 
+def _unique_rows(rows):
+    """Unique rows of ``rows (N, k)`` in lexicographic order and, for each row, its index among them."""
+    order = np.lexsort(rows.T[::-1])
+    s = rows[order]
+    new = np.ones(len(rows), dtype=bool)
+    new[1:] = np.any(s[1:] != s[:-1], axis=1)
+    inverse = np.empty(len(rows), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return s[new], inverse
+
+
 def _corner_table(textured):
     """Unique (vertex, u, v) corners: (N,) vertex ids, (N, 2) UVs and (F, 3) indices into them."""
-    vid = textured.faces.reshape(-1)
-    uv = textured.uvs.reshape(-1, 2)
-    table = np.column_stack([vid.astype(np.float64), uv])
-    unique, inverse = np.unique(table, axis=0, return_inverse=True)
-    return unique[:, 0].astype(np.int64), unique[:, 1:], inverse.reshape(-1, 3).astype(np.int64)
+    table = np.column_stack([textured.faces.reshape(-1).astype(np.float64), textured.uvs.reshape(-1, 2)])
+    unique, inverse = _unique_rows(table)
+    return unique[:, 0].astype(np.int64), unique[:, 1:], inverse.reshape(-1, 3)
+
+
+def _png_bytes(image) -> bytes:
+    """PNG encoding of an (h, w, 3) uint8 image; zlib level 1 (several times faster than 6, files ~20 % larger)."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(image)).save(buf, format="PNG", compress_level=PNG_LEVEL)
+    return buf.getvalue()
+
+
+def _rows(fmt: str, array) -> str:
+    """``fmt`` (one line, with a trailing newline) applied to every row of a 2-D array."""
+    array = np.asarray(array)
+    return (fmt * len(array)) % tuple(array.ravel().tolist()) if len(array) else ""
 
 
 def export_obj(textured_mesh, path) -> Path:
@@ -68,21 +94,23 @@ def export_obj(textured_mesh, path) -> Path:
     for p in (mtl, png):
         check_output_path(p, "OBJ companion file")
 
-    uv, uv_index = np.unique(textured.uvs.reshape(-1, 2), axis=0, return_inverse=True)
-    buf = io.StringIO()
-    buf.write(f"# texfuse textured mesh: {len(textured.vertices)} vertices, {len(textured.faces)} faces\n")
-    buf.write(f"mtllib {mtl.name}\no texfuse\n")
-    np.savetxt(buf, textured.vertices, fmt="v %.9g %.9g %.9g")
-    np.savetxt(buf, uv, fmt="vt %.9g %.9g")
-    buf.write(f"usemtl {MATERIAL}\ns off\n")
+    uv, uv_index = _unique_rows(textured.uvs.reshape(-1, 2))
     f = np.empty((len(textured.faces), 6), dtype=np.int64)
     f[:, 0::2] = textured.faces + 1
     f[:, 1::2] = uv_index.reshape(-1, 3) + 1
-    np.savetxt(buf, f, fmt="f %d/%d %d/%d %d/%d")
+    text = "".join([
+        f"# texfuse textured mesh: {len(textured.vertices)} vertices, {len(textured.faces)} faces\n",
+        f"mtllib {mtl.name}\no texfuse\n",
+        _rows("v %.9g %.9g %.9g\n", textured.vertices),
+        _rows("vt %.9g %.9g\n", uv),
+        f"usemtl {MATERIAL}\ns off\n",
+        _rows("f %d/%d %d/%d %d/%d\n", f),
+    ])
 
-    save_image(png, textured.texture, "OBJ texture")
+    with atomic_path(png, "OBJ texture") as tmp:
+        tmp.write_bytes(_png_bytes(textured.texture))
     save_text(mtl, f"newmtl {MATERIAL}\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nd 1\nillum 1\nmap_Kd {png.name}\n", "MTL file")
-    save_text(path, buf.getvalue(), "OBJ file")
+    save_text(path, text, "OBJ file")
     return path
 
 
@@ -112,21 +140,18 @@ def export_glb(textured_mesh, path) -> Path:
     so atlas tiles do not bleed into each other. The file passes the Khronos
     glTF validator (``tests/test_export.py``).
     """
-    from PIL import Image
-
     textured = _check(textured_mesh)
     path = check_output_path(path, "GLB file")
     vid, uv, indices = _corner_table(textured)
     position = textured.vertices[vid].astype(np.float32)
     texcoord = _gltf_uv(uv).astype(np.float32)
     index = indices.reshape(-1).astype(np.uint32)
-    png = io.BytesIO()
-    Image.fromarray(textured.texture).save(png, format="PNG")
+    png = _png_bytes(textured.texture)
 
     blobs, views = [], []
     offset = 0
     for data, target in ((position.tobytes(), 34962), (texcoord.tobytes(), 34962),
-                         (index.tobytes(), 34963), (png.getvalue(), None)):
+                         (index.tobytes(), 34963), (png, None)):
         view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
         if target is not None:
             view["target"] = target
