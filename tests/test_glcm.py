@@ -90,3 +90,13 @@ def test_input_not_modified_and_errors():
         glcm_features(g, labels, levels=1000)
     with pytest.raises(TexfuseError, match=">= 0"):
         glcm_features(g, labels - 1)
+
+
+def test_quantise_gray_equals_gray_u8_then_quantise():
+    from texfuse.glcm import quantise, quantise_gray
+    from texfuse.images import gray_u8
+
+    gray = np.random.default_rng(2).random((30, 40)) * 300 - 20
+    gray[0, :4] = [0.5, 1.5, 254.5, 255.49]  # rint ties go to even
+    for levels in (2, 7, 64, 256):
+        assert np.array_equal(quantise_gray(gray, levels), quantise(gray_u8(gray), levels))

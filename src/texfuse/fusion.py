@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import TexfuseError
-from .glcm import RegionIndex, check_levels, offsets, quantise
-from .images import gray_u8, load_images
+from .glcm import RegionIndex, check_levels, offsets, quantise_gray
+from .images import load_images
 from .pixel_fusion import RULES, SEEDS, _prepare, fuse_stack
 from .progress import ensure
 from .region_fusion import SELECTS, choose_regions, fused_texture
@@ -148,8 +148,7 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
         contrast = np.empty((K, seg.count))
         entropy = np.empty((K, seg.count))
         for k in range(K):
-            g = gray_u8(gray[k])
-            feats = index.features(quantise(g, glcm_levels), glcm_levels, offs)
+            feats = index.features(quantise_gray(gray[k], glcm_levels), glcm_levels, offs)
             contrast[k], entropy[k] = feats.contrast, feats.entropy
         del index, gray
     with timed("region choice"):

@@ -65,7 +65,7 @@ class RegionIndex:
         self.labels = np.ascontiguousarray(labels, dtype=np.int32)
         self.count = int(self.labels.max()) + 1 if labels.size else 0
         self.starts = np.empty(self.count + 1, dtype=np.int64)
-        self.order = np.empty(self.labels.size, dtype=np.int64)
+        self.order = np.empty(self.labels.size, dtype=np.int32 if self.labels.size < 2**31 else np.int64)
         _k.group_pixels(self.labels, self.count, self.starts, self.order)
 
     def features(self, g: np.ndarray, levels: int, offs) -> GLCMFeatures:
@@ -89,6 +89,16 @@ def quantise(gray_u8: np.ndarray, levels: int) -> np.ndarray:
     if levels == 256:
         return np.ascontiguousarray(g, dtype=np.uint8)
     return (g.astype(np.int64) * levels // 256).astype(np.uint8 if levels <= 256 else np.uint16)
+
+
+def quantise_gray(gray: np.ndarray, levels: int) -> np.ndarray:
+    """The GLCM levels of a float gray image in one pass: ``floor(clip(rint(gray), 0, 255) * levels / 256)``.
+
+    Equal to ``quantise(images.gray_u8(gray), levels)``; returns (H, W) uint8.
+    """
+    out = np.empty(gray.shape, dtype=np.uint8)
+    _k.gray_levels(np.ascontiguousarray(gray, dtype=np.float64), levels, out)
+    return out
 
 
 def _check(gray_u8, labels, levels):

@@ -77,3 +77,13 @@ def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, con
                 hist[touched[t]] = 0
             contrast[r] = csum * inv
             entropy[r] = e
+
+
+@parjit
+def gray_levels(gray, levels, out):
+    """out = floor(clip(rint(gray), 0, 255) * levels / 256): the 8-bit gray quantised for the GLCM."""
+    H, W = gray.shape
+    for i in prange(H):
+        for j in range(W):
+            v = min(max(np.rint(gray[i, j]), 0.0), 255.0)
+            out[i, j] = (np.int64(v) * levels) // 256

@@ -35,18 +35,23 @@ def variance_scan(gray, use_max, fused, source):
     # scan, row by row, left to right
     for i in range(H):
         for j in range(W):
-            s = 0.0
-            n = 0
-            for di in range(-1, 2):
-                ii = i + di
-                if ii < 0 or ii >= H:
-                    continue
-                for dj in range(-1, 2):
-                    jj = j + dj
-                    if (di == 0 and dj == 0) or jj < 0 or jj >= W:
+            if 0 < i < H - 1 and 0 < j < W - 1:  # interior: all 8 neighbours
+                n = 8
+                s = (fused[i - 1, j - 1] + fused[i - 1, j] + fused[i - 1, j + 1] + fused[i, j - 1]
+                     + fused[i, j + 1] + fused[i + 1, j - 1] + fused[i + 1, j] + fused[i + 1, j + 1])
+            else:
+                s = 0.0
+                n = 0
+                for di in range(-1, 2):
+                    ii = i + di
+                    if ii < 0 or ii >= H:
                         continue
-                    s += fused[ii, jj]
-                    n += 1
+                    for dj in range(-1, 2):
+                        jj = j + dj
+                        if (di == 0 and dj == 0) or jj < 0 or jj >= W:
+                            continue
+                        s += fused[ii, jj]
+                        n += 1
             if n == 0:  # a 1 x 1 image keeps its seed
                 continue
             bk = 0
@@ -83,3 +88,4 @@ def luma(rgb, scale, out):
         for j in range(W):
             v = 0.299 * np.float64(rgb[i, j, 0]) + 0.587 * np.float64(rgb[i, j, 1]) + 0.114 * np.float64(rgb[i, j, 2])
             out[i, j] = v / scale if scale != 1.0 else v
+

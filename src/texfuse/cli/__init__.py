@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
         module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        p.set_defaults(_run=module.run, _parser=p)
     return parser
 
 
@@ -70,8 +70,17 @@ def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        if getattr(args, "config", None) is not None:
+            # the file's values become the subcommand's defaults; the command line overrides them
+            from ._config import apply_config
+
+            apply_config(args._parser, args.config)
+            args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return int(exc.code or 0)
+    except TexfuseError as exc:
+        print(f"texfuse: error: {exc}", file=sys.stderr)
+        return 2
     try:
         with _logging_to_stderr(getattr(args, "quiet", False)):
             return int(args._run(args) or 0)
