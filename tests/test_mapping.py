@@ -392,3 +392,23 @@ def test_bad_meshes_and_fusion():
         map_texture(primitive("cube"), bad)
     with pytest.raises(TexfuseError, match="fusion_result"):
         map_texture(primitive("cube"), object())
+
+
+def test_progress_stages(astronaut):
+    import contextlib
+
+    class Recorder:
+        def __init__(self):
+            self.names = []
+
+        @contextlib.contextmanager
+        def stage(self, name, total=None):
+            self.names.append(name)
+            yield self
+
+        def advance(self, n=1):
+            pass
+
+    recorder = Recorder()
+    map_texture(primitive("cube"), astronaut, progress=recorder)
+    assert recorder.names == ["charts", "matching", "atlas"]

@@ -466,6 +466,17 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
         appended for spherical and cylindrical projections so that faces
         across the seam sample the right texels with the default clamp).
     report : MappingReport
+        Counts, the matched pairs, the unmatched segments and charts by
+        reason (no partner within ``tol``; every compatible partner taken; a
+        label with no pixels), the skipped faces by reason, and the atlas
+        tiles (``report.tiles``).
+
+    Raises
+    ------
+    TexfuseError
+        A bad parameter, a fusion result whose labels do not fit its
+        texture, a mesh with no usable face, or an atlas over
+        ``MAX_ATLAS_TEXELS``.
 
     Notes
     -----
@@ -490,9 +501,10 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
 
     Examples
     --------
-    >>> textured, report = map_texture(primitive("torus"), fuse(images))  # doctest: +SKIP
-    >>> len(report.matched), report.atlas_size  # doctest: +SKIP
-    (61, (905, 768))
+    >>> from texfuse import fuse, primitive  # doctest: +SKIP
+    >>> textured, report = map_texture(primitive("torus"), fuse(["a.png", "b.png"]))  # doctest: +SKIP
+    >>> textured.uvs.shape, report.to_dict()["matched_count"] > 0  # doctest: +SKIP
+    ((4096, 3, 2), True)
     """
     from .progress import ensure
 

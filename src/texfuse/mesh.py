@@ -147,9 +147,10 @@ def load_mesh(path) -> Mesh:
 
     Examples
     --------
-    >>> mesh = load_mesh("bunny.obj")  # doctest: +SKIP
-    >>> mesh.faces.shape  # doctest: +SKIP
-    (69451, 3)
+    >>> import trimesh  # doctest: +SKIP
+    >>> trimesh.creation.icosphere(subdivisions=2).export("ball.ply")  # doctest: +SKIP
+    >>> load_mesh("ball.ply").faces.shape  # doctest: +SKIP
+    (320, 3)
     """
     from pathlib import Path
 
