@@ -103,11 +103,17 @@ def peer_fuse(images, labels):
 
 
 CHILD = """
-import resource, sys, time, numpy as np, texfuse
+import numpy as np, texfuse
+
+def hwm():  # peak resident set of this process (VmHWM, KiB; unlike ru_maxrss, not inherited over exec)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+
 imgs = list(np.load({path!r}))
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = hwm()
 r = texfuse.fuse(imgs)
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, base / 1024)
+print(hwm() / 1024, base / 1024)
 """
 
 

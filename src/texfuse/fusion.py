@@ -143,14 +143,8 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
                       arrow_threshold=arrow_threshold, dam_width=dam_width, min_region=min_region)
         del if_gray
     with timed("glcm"):
-        index = RegionIndex(seg.labels)
-        K = gray.shape[0]
-        contrast = np.empty((K, seg.count))
-        entropy = np.empty((K, seg.count))
-        for k in range(K):
-            feats = index.features(quantise_gray(gray[k], glcm_levels), glcm_levels, offs)
-            contrast[k], entropy[k] = feats.contrast, feats.entropy
-        del index, gray
+        contrast, entropy = RegionIndex(seg.labels).features(quantise_gray(gray, glcm_levels), glcm_levels, offs)
+        del gray
     with timed("region choice"):
         choice = choose_regions(contrast, entropy, select)
         fused = fused_texture(colour, seg.labels, choice, feather)

@@ -68,11 +68,13 @@ class RegionIndex:
         self.order = np.empty(self.labels.size, dtype=np.int32 if self.labels.size < 2**31 else np.int64)
         _k.group_pixels(self.labels, self.count, self.starts, self.order)
 
-    def features(self, g: np.ndarray, levels: int, offs) -> GLCMFeatures:
-        contrast = np.zeros(self.count, dtype=np.float64)
-        entropy = np.zeros(self.count, dtype=np.float64)
-        c = np.empty(self.count, dtype=np.float64)
-        e = np.empty(self.count, dtype=np.float64)
+    def features(self, g: np.ndarray, levels: int, offs) -> tuple[np.ndarray, np.ndarray]:
+        """Contrast and entropy, (K, R) float64 each, of the (K, H, W) gray levels ``g``, averaged over ``offs``."""
+        K = g.shape[0]
+        contrast = np.zeros((K, self.count), dtype=np.float64)
+        entropy = np.zeros((K, self.count), dtype=np.float64)
+        c = np.empty((K, self.count), dtype=np.float64)
+        e = np.empty((K, self.count), dtype=np.float64)
         n_chunks = max(1, min(self.count, 4 * numba.get_num_threads()))
         for dr, dc in offs:
             _k.region_glcm_features(g, self.labels, self.starts, self.order, dr, dc, levels, n_chunks, c, e)
@@ -80,7 +82,7 @@ class RegionIndex:
             entropy += e
         contrast /= len(offs)
         entropy /= len(offs)
-        return GLCMFeatures(contrast=contrast, entropy=entropy)
+        return contrast, entropy
 
 
 def quantise(gray_u8: np.ndarray, levels: int) -> np.ndarray:
@@ -92,13 +94,15 @@ def quantise(gray_u8: np.ndarray, levels: int) -> np.ndarray:
 
 
 def quantise_gray(gray: np.ndarray, levels: int) -> np.ndarray:
-    """The GLCM levels of a float gray image in one pass: ``floor(clip(rint(gray), 0, 255) * levels / 256)``.
+    """The GLCM levels of float gray images in one pass: ``floor(clip(rint(gray), 0, 255) * levels / 256)``.
 
-    Equal to ``quantise(images.gray_u8(gray), levels)``; returns (H, W) uint8.
+    Equal to ``quantise(images.gray_u8(gray), levels)``; (H, W) or (K, H, W) in, uint8 of that shape out.
     """
-    out = np.empty(gray.shape, dtype=np.uint8)
-    _k.gray_levels(np.ascontiguousarray(gray, dtype=np.float64), levels, out)
-    return out
+    gray = np.ascontiguousarray(gray, dtype=np.float64)
+    flat = gray.reshape(-1, gray.shape[-1])
+    out = np.empty(flat.shape, dtype=np.uint8)
+    _k.gray_levels(flat, levels, out)
+    return out.reshape(gray.shape)
 
 
 def _check(gray_u8, labels, levels):
@@ -158,4 +162,5 @@ def glcm_features(gray_u8, labels, levels: int = 256, distances=(1,), angles=(0.
     """
     gray_u8, labels = _check(gray_u8, labels, levels)
     offs = offsets(distances, angles)
-    return RegionIndex(labels).features(quantise(gray_u8, levels), levels, offs)
+    contrast, entropy = RegionIndex(labels).features(quantise(gray_u8, levels)[None], levels, offs)
+    return GLCMFeatures(contrast=contrast[0], entropy=entropy[0])

@@ -124,14 +124,15 @@ def fill_regions(labels: np.ndarray, n_labels: int, min_region: int):
     kept, the largest is; with no region at all the image is one region.
     Returns the renumbered (H, W) int32 labels and their count.
     """
-    sizes = np.bincount(labels.ravel(), minlength=n_labels + 1)
+    sizes = np.empty(n_labels + 1, dtype=np.int64)
+    _k.label_sizes(labels, sizes)
     sizes[0] = 0  # dams are never a region
     keep = sizes >= max(min_region, 1)
     if not keep.any():
         if n_labels == 0:
             return np.zeros(labels.shape, dtype=np.int32), 1
         keep[np.argmax(sizes)] = True
-    if not keep[labels].all():
+    if not _k.all_kept(labels, keep):
         feat = np.empty(labels.shape, dtype=np.int32)
         filled = np.empty(labels.shape, dtype=np.int32)
         _k.nearest_kept_rows(labels, keep, max(1, 4 * numba.get_num_threads()), feat)

@@ -28,26 +28,31 @@ def group_pixels(labels, n_regions, starts, order):
 
 @parjit
 def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, contrast, entropy):
-    """Contrast and entropy of each region's GLCM for the offset (dr, dc).
+    """Contrast and entropy of each region's GLCM in each of K images, for the offset (dr, dc).
 
+    g : (K, H, W) gray levels; contrast, entropy : (K, R) outputs.
     For region r, the matrix counts the pairs (p, p + (dr, dc)) with both
     pixels in r (not symmetric) and is normalised to probabilities P. Then
     contrast = sum (i - j)^2 P(i, j) and entropy = -sum P ln P over P > 0;
-    a region with no pair gets 0 and 0. One L x L count matrix per chunk of
-    regions is reused: only the cells a region touched are read and cleared.
+    a region with no pair gets 0 and 0. One L x L count matrix per image and
+    chunk of regions is reused: only the cells a region touched are read and
+    cleared. The K images share the walk over the region's pixel pairs.
     """
+    K = g.shape[0]
     H, W = labels.shape
     n_regions = starts.size - 1
     max_area = 0
     for r in range(n_regions):
         max_area = max(max_area, starts[r + 1] - starts[r])
     for c in prange(n_chunks):
-        hist = np.zeros(levels * levels, dtype=np.int64)
-        touched = np.empty(max(max_area, 1), dtype=np.int64)
+        hist = np.zeros((K, levels * levels), dtype=np.int32)
+        touched = np.empty((K, max(max_area, 1)), dtype=np.int32)
+        n_touched = np.zeros(K, dtype=np.int64)
+        csum = np.zeros(K, dtype=np.float64)
         for r in range(c, n_regions, n_chunks):
-            n_touched = 0
+            n_touched[:] = 0
+            csum[:] = 0.0
             n_pairs = 0
-            csum = 0.0
             for t in range(starts[r], starts[r + 1]):
                 p = order[t]
                 i = p // W
@@ -56,27 +61,28 @@ def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, con
                 jj = j + dc
                 if ii < 0 or ii >= H or jj < 0 or jj >= W or labels[ii, jj] != r:
                     continue
-                a = np.int64(g[i, j])
-                b = np.int64(g[ii, jj])
-                cell = a * levels + b
-                if hist[cell] == 0:
-                    touched[n_touched] = cell
-                    n_touched += 1
-                hist[cell] += 1
                 n_pairs += 1
-                csum += (a - b) * (a - b)
-            if n_pairs == 0:
-                contrast[r] = 0.0
-                entropy[r] = 0.0
-                continue
-            inv = 1.0 / n_pairs
-            e = 0.0
-            for t in range(n_touched):
-                pr = hist[touched[t]] / n_pairs
-                e -= pr * np.log(pr)
-                hist[touched[t]] = 0
-            contrast[r] = csum * inv
-            entropy[r] = e
+                for k in range(K):
+                    a = np.int32(g[k, i, j])
+                    b = np.int32(g[k, ii, jj])
+                    cell = a * levels + b
+                    if hist[k, cell] == 0:
+                        touched[k, n_touched[k]] = cell
+                        n_touched[k] += 1
+                    hist[k, cell] += 1
+                    csum[k] += (a - b) * (a - b)
+            for k in range(K):
+                if n_pairs == 0:
+                    contrast[k, r] = 0.0
+                    entropy[k, r] = 0.0
+                    continue
+                e = 0.0
+                for t in range(n_touched[k]):
+                    pr = hist[k, touched[k, t]] / n_pairs
+                    e -= pr * np.log(pr)
+                    hist[k, touched[k, t]] = 0
+                contrast[k, r] = csum[k] / n_pairs
+                entropy[k, r] = e
 
 
 @parjit

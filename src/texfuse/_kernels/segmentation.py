@@ -31,6 +31,25 @@ def dam_pixels(q, threshold, dams):
 
 
 @ngjit
+def label_sizes(labels, sizes):
+    """sizes[l] = number of pixels with label l (sizes zeroed here)."""
+    sizes[:] = 0
+    flat = labels.ravel()
+    for p in range(flat.size):
+        sizes[flat[p]] += 1
+
+
+@ngjit
+def all_kept(labels, keep):
+    """True when every pixel's label is kept."""
+    flat = labels.ravel()
+    for p in range(flat.size):
+        if not keep[flat[p]]:
+            return False
+    return True
+
+
+@ngjit
 def first_seen_order(labels, n_labels, new_id):
     """new_id[l] = rank of label l by the raster position of its first pixel; -1 if absent.
 
