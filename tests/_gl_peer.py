@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 
-MAX_LIGHTS = 8
-
 VERTEX = """
 #version 330
 uniform mat4 mvp;
@@ -31,54 +29,56 @@ void main() {
 }
 """
 
+# Light counts and the specular switch are compile-time constants (one program per
+# combination): llvmpipe runs loops with a uniform bound several times slower.
 FRAGMENT = """
 #version 330
+#define N_DIR {n_dir}
+#define N_PT {n_pt}
+#define SPECULAR {specular}
 uniform sampler2D tex;
 uniform vec3 ambient;
 uniform vec3 eye;
 uniform float specular;
 uniform float shininess;
-uniform int n_dir;
-uniform vec3 dir_l[8];
-uniform vec3 dir_c[8];
-uniform int n_pt;
-uniform vec3 pt_pos[8];
-uniform vec3 pt_c[8];
-uniform vec3 pt_att[8];
+uniform vec3 dir_l[N_DIR + 1];
+uniform vec3 dir_c[N_DIR + 1];
+uniform vec3 pt_pos[N_PT + 1];
+uniform vec3 pt_c[N_PT + 1];
+uniform vec3 pt_att[N_PT + 1];
 in vec3 v_pos;
 in vec3 v_nrm;
 in vec2 v_uv;
 out vec4 f_color;
-void main() {
+
+void light(vec3 n, vec3 l, vec3 c, vec3 v, inout vec3 diffuse, inout vec3 spec) {{
+    float ndl = dot(n, l);
+    if (ndl > 0.0) {{
+        diffuse += c * ndl;
+#if SPECULAR
+        float ndh = max(dot(n, normalize(l + v)), 0.0);
+        spec += specular * c * pow(ndh, shininess);
+#endif
+    }}
+}}
+
+void main() {{
     vec3 n = normalize(v_nrm);
     vec3 texel = texture(tex, v_uv).rgb;
     vec3 v = normalize(eye - v_pos);
     vec3 diffuse = ambient;
     vec3 spec = vec3(0.0);
-    for (int m = 0; m < n_dir + n_pt; m++) {
-        vec3 l;
-        vec3 c;
-        if (m < n_dir) {
-            l = dir_l[m];
-            c = dir_c[m];
-        } else {
-            int p = m - n_dir;
-            vec3 d = pt_pos[p] - v_pos;
-            float dist = length(d);
-            l = d / dist;
-            c = pt_c[p] / (pt_att[p].x + pt_att[p].y * dist + pt_att[p].z * dist * dist);
-        }
-        float ndl = dot(n, l);
-        if (ndl > 0.0) {
-            diffuse += c * ndl;
-            if (specular > 0.0) {
-                float ndh = max(dot(n, normalize(l + v)), 0.0);
-                spec += specular * c * pow(ndh, shininess);
-            }
-        }
-    }
+    for (int m = 0; m < N_DIR; m++) {{
+        light(n, dir_l[m], dir_c[m], v, diffuse, spec);
+    }}
+    for (int p = 0; p < N_PT; p++) {{
+        vec3 d = pt_pos[p] - v_pos;
+        float dist = length(d);
+        vec3 c = pt_c[p] / (pt_att[p].x + pt_att[p].y * dist + pt_att[p].z * dist * dist);
+        light(n, d / dist, c, v, diffuse, spec);
+    }}
     f_color = vec4(clamp(texel * diffuse + spec, 0.0, 1.0), 1.0);
-}
+}}
 """
 
 
@@ -110,8 +110,16 @@ class GLPeer:
         self.moderngl = moderngl
         self.ctx = moderngl.create_standalone_context(backend="egl")
         self.renderer = self.ctx.info["GL_RENDERER"]
-        self.prog = self.ctx.program(vertex_shader=VERTEX, fragment_shader=FRAGMENT)
+        self._programs = {}
         self._fbo = None
+
+    def program(self, n_dir, n_pt, specular):
+        """The shader program for these light counts (compiled once)."""
+        key = (n_dir, n_pt, bool(specular))
+        if key not in self._programs:
+            self._programs[key] = self.ctx.program(
+                vertex_shader=VERTEX, fragment_shader=FRAGMENT.format(n_dir=n_dir, n_pt=n_pt, specular=int(key[2])))
+        return self._programs[key]
 
     def upload(self, mesh, shading):
         """Vertex buffer (one vertex per face corner) and texture of a TexturedMesh."""
@@ -120,14 +128,14 @@ class GLPeer:
         normals = np.repeat(face_n[:, None, :], 3, axis=1) if shading == "flat" else vert_n[f]
         data = np.concatenate([v[f], normals, mesh.uvs], axis=2).astype(np.float32)
         vbo = self.ctx.buffer(data.tobytes())
-        vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 3f 2f", "in_pos", "in_nrm", "in_uv")])
         tex = np.ascontiguousarray(np.flipud(mesh.texture))  # GL row 0 is the bottom: v = 0
         texture = self.ctx.texture((tex.shape[1], tex.shape[0]), 3, tex.tobytes(), alignment=1)
-        return {"vao": vao, "vbo": vbo, "texture": texture}
+        return {"vao": None, "vbo": vbo, "texture": texture}
 
     def release(self, scene):
         for obj in scene.values():
-            obj.release()
+            if obj is not None:
+                obj.release()
 
     def _framebuffer(self, size):
         if self._fbo is None or self._fbo.size != tuple(size):
@@ -144,29 +152,31 @@ class GLPeer:
 
         mgl = self.moderngl
         width, height = size
-        mvp = camera.projection_matrix(width / height) @ camera.view_matrix()
-        self.prog["mvp"].write(mvp.T.astype(np.float32).tobytes())  # column-major
         dirs = [l for l in lights if isinstance(l, DirectionalLight)]
         pts = [l for l in lights if not isinstance(l, DirectionalLight)]
+        prog = self.program(len(dirs), len(pts), specular > 0)
+        if scene["vao"] is not None:
+            scene["vao"].release()
+        scene["vao"] = self.ctx.vertex_array(prog, [(scene["vbo"], "3f 3f 2f", "in_pos", "in_nrm", "in_uv")])
+        mvp = camera.projection_matrix(width / height) @ camera.view_matrix()
+        prog["mvp"].write(mvp.T.astype(np.float32).tobytes())  # column-major
 
-        def pad(rows):
-            out = np.zeros((MAX_LIGHTS, 3), np.float32)
+        def pad(rows, length):  # the driver may drop unused trailing elements
+            out = np.zeros((max(length, len(rows)), 3), np.float32)
             if rows:
                 out[:len(rows)] = rows
-            return out.tobytes()
+            return out[:length].tobytes()
 
-        self.prog["n_dir"].value = len(dirs)
-        self.prog["n_pt"].value = len(pts)
         for name, rows in (("dir_l", [l.to_light for l in dirs]), ("dir_c", [l.color * l.intensity for l in dirs]),
                            ("pt_pos", [l.position for l in pts]), ("pt_c", [l.color * l.intensity for l in pts]),
                            ("pt_att", [l.attenuation for l in pts])):
-            if name in self.prog:
-                self.prog[name].write(pad(rows))
-        self.prog["ambient"].value = tuple(np.broadcast_to(np.asarray(ambient, float), (3,)))
+            if name in prog:
+                prog[name].write(pad(rows, prog[name].array_length))
+        prog["ambient"].value = tuple(np.broadcast_to(np.asarray(ambient, float), (3,)))
         for name, value in (("eye", tuple(camera.eye)), ("specular", float(specular)),
                             ("shininess", float(shininess))):
-            if name in self.prog:
-                self.prog[name].value = value
+            if name in prog:
+                prog[name].value = value
         tex = scene["texture"]
         flt = mgl.LINEAR if sampling == "bilinear" else mgl.NEAREST
         tex.filter = (flt, flt)

@@ -18,6 +18,8 @@ from . import ngjit, parjit
 
 #: sub-pixel precision of the snapped vertex positions (8 bits, as GL rasterisers)
 SUBPIXEL = 256.0
+#: the smallest positive edge-function value: (p - a) is on the 1/256 grid, so is (b - a): 2^-16
+EDGE_STEP = 2.0 ** -16
 
 
 @ngjit
@@ -276,16 +278,6 @@ def bin_fill_kernel(bbox, ok, band_h, starts, items):
                 fill[b] += 1
 
 
-@ngjit
-def _top_left(dx, dy):
-    """Whether an edge (dx, dy) of a positively wound triangle owns the pixels on it.
-
-    With y down and the inside where the edge function is positive, a left edge
-    has dy > 0 and a top edge has dy == 0 and dx < 0.
-    """
-    return dy > 0.0 or (dy == 0.0 and dx < 0.0)
-
-
 @parjit
 def raster_bands(sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     """Z-buffer rasterisation: the nearest triangle at every pixel centre.
@@ -321,9 +313,14 @@ def raster_bands(sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
             inv_area = 1.0 / area2
             # edge functions E(p) = (p.x - s.x) (e.y - s.y) - (p.y - s.y) (e.x - s.x)
             # of the edges b->c, c->a, a->b (each opposite corner a, b, c)
-            tl0 = _top_left(cx - bx, cy - by)
-            tl1 = _top_left(ax - cx, ay - cy)
-            tl2 = _top_left(bx - ax, by - ay)
+            # top-left rule: a pixel centre exactly on an edge belongs to the triangle
+            # when the edge is a left edge (dy > 0) or a top edge (dy == 0, dx < 0);
+            # y points down and the inside is where the edge functions are positive.
+            # Edge functions are exact multiples of 2^-16 (centres on a 1/2 grid,
+            # corners on a 1/256 grid), so "e > 0" is "e >= 2^-16".
+            bias0 = 0.0 if (cy - by) > 0.0 or ((cy - by) == 0.0 and (cx - bx) < 0.0) else EDGE_STEP
+            bias1 = 0.0 if (ay - cy) > 0.0 or ((ay - cy) == 0.0 and (ax - cx) < 0.0) else EDGE_STEP
+            bias2 = 0.0 if (by - ay) > 0.0 or ((by - ay) == 0.0 and (bx - ax) < 0.0) else EDGE_STEP
             j0, j1 = bbox[t, 0], bbox[t, 1]
             i0, i1 = max(bbox[t, 2], r0), min(bbox[t, 3], r0 + band_h - 1)
             px = j0 + 0.5
@@ -334,8 +331,7 @@ def raster_bands(sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
                 e2 = (px - ax) * (by - ay) - (py - ay) * (bx - ax)
                 zrow = i - r0
                 for j in range(j0, j1 + 1):
-                    if ((e0 > 0.0 or (e0 == 0.0 and tl0)) and (e1 > 0.0 or (e1 == 0.0 and tl1))
-                            and (e2 > 0.0 or (e2 == 0.0 and tl2))):
+                    if (e0 >= bias0) & (e1 >= bias1) & (e2 >= bias2):
                         z = (e0 * wa + e1 * wb + e2 * wc) * inv_area  # 1 / w at the pixel
                         if z > zbuf[zrow, j] and z >= inv_far:
                             zbuf[zrow, j] = z
@@ -344,132 +340,6 @@ def raster_bands(sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
                     e0 += cy - by
                     e1 += ay - cy
                     e2 += by - ay
-
-
-@ngjit
-def _texel(texture, x, y, repeat):
-    """Integer texel (row, column) for float texel coordinates, clamped or wrapped."""
-    h, w = texture.shape[0], texture.shape[1]
-    if repeat:
-        return y % h, x % w
-    return min(max(y, 0), h - 1), min(max(x, 0), w - 1)
-
-
-@ngjit
-def _shade_sample(t, px, py, pxy, inv_w, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
-                  smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos, pt_c, pt_att,
-                  specular, shininess, eye):
-    """Colour (0..1, clamped) and depth of triangle ``t`` at screen point (px, py); see ``shade``."""
-    th, tw = texture.shape[0], texture.shape[1]
-    ax, ay = pxy[t, 0, 0], pxy[t, 0, 1]
-    bx, by = pxy[t, 1, 0], pxy[t, 1, 1]
-    cx, cy = pxy[t, 2, 0], pxy[t, 2, 1]
-    # screen-space barycentric weights from sub-triangle areas (paper eq. 6)
-    inv_area = 1.0 / ((cx - ax) * (by - ay) - (cy - ay) * (bx - ax))
-    l0 = ((px - bx) * (cy - by) - (py - by) * (cx - bx)) * inv_area
-    l1 = ((px - cx) * (ay - cy) - (py - cy) * (ax - cx)) * inv_area
-    l2 = 1.0 - l0 - l1
-    # perspective correction: weight by 1 / w and renormalise
-    q0, q1, q2 = l0 * inv_w[t, 0], l1 * inv_w[t, 1], l2 * inv_w[t, 2]
-    qs = q0 + q1 + q2
-    d = 1.0 / qs  # view-space depth
-    q0, q1, q2 = q0 / qs, q1 / qs, q2 / qs
-    # weights u, v, w with respect to the mesh face (paper eq. 5)
-    if t < n_faces:
-        f = t
-        u0, u1, u2 = q0, q1, q2
-    else:
-        k = t - n_faces
-        f = clip_face[k]
-        u0 = q0 * clip_bary[k, 0, 0] + q1 * clip_bary[k, 1, 0] + q2 * clip_bary[k, 2, 0]
-        u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
-        u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
-    va, vb, vc = faces[f, 0], faces[f, 1], faces[f, 2]
-    # texture coordinates -> texel coordinates (texel centres at half-integers, v up)
-    u = u0 * uvs[f, 0, 0] + u1 * uvs[f, 1, 0] + u2 * uvs[f, 2, 0]
-    v = u0 * uvs[f, 0, 1] + u1 * uvs[f, 1, 1] + u2 * uvs[f, 2, 1]
-    if repeat:
-        u -= np.floor(u)
-        v -= np.floor(v)
-    else:
-        u = min(max(u, -1.0), 2.0)
-        v = min(max(v, -1.0), 2.0)
-    if bilinear:
-        x = u * tw - 0.5
-        y = (1.0 - v) * th - 0.5
-        x0 = np.floor(x)
-        y0 = np.floor(y)
-        fx, fy = x - x0, y - y0
-        ix, iy = int(x0), int(y0)
-        r00, c00 = _texel(texture, ix, iy, repeat)
-        r01, c01 = _texel(texture, ix + 1, iy, repeat)
-        r10, c10 = _texel(texture, ix, iy + 1, repeat)
-        r11, c11 = _texel(texture, ix + 1, iy + 1, repeat)
-        w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
-        w10, w11 = (1 - fx) * fy, fx * fy
-        tr = (w00 * texture[r00, c00, 0] + w01 * texture[r01, c01, 0]
-              + w10 * texture[r10, c10, 0] + w11 * texture[r11, c11, 0]) / 255.0
-        tg = (w00 * texture[r00, c00, 1] + w01 * texture[r01, c01, 1]
-              + w10 * texture[r10, c10, 1] + w11 * texture[r11, c11, 1]) / 255.0
-        tb = (w00 * texture[r00, c00, 2] + w01 * texture[r01, c01, 2]
-              + w10 * texture[r10, c10, 2] + w11 * texture[r11, c11, 2]) / 255.0
-    else:
-        r, c = _texel(texture, int(np.floor(u * tw)), int(np.floor((1.0 - v) * th)), repeat)
-        tr, tg, tb = texture[r, c, 0] / 255.0, texture[r, c, 1] / 255.0, texture[r, c, 2] / 255.0
-    # surface normal N
-    if smooth:
-        nx = u0 * vert_n[va, 0] + u1 * vert_n[vb, 0] + u2 * vert_n[vc, 0]
-        ny = u0 * vert_n[va, 1] + u1 * vert_n[vb, 1] + u2 * vert_n[vc, 1]
-        nz = u0 * vert_n[va, 2] + u1 * vert_n[vb, 2] + u2 * vert_n[vc, 2]
-        nl = np.sqrt(nx * nx + ny * ny + nz * nz)
-        if nl > 0.0:
-            nx, ny, nz = nx / nl, ny / nl, nz / nl
-        else:
-            nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
-    else:
-        nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
-    # world position P (point lights, specular)
-    wx = u0 * vertices[va, 0] + u1 * vertices[vb, 0] + u2 * vertices[vc, 0]
-    wy = u0 * vertices[va, 1] + u1 * vertices[vb, 1] + u2 * vertices[vc, 1]
-    wz = u0 * vertices[va, 2] + u1 * vertices[vb, 2] + u2 * vertices[vc, 2]
-    if specular > 0.0:  # unit vector toward the viewer
-        ex, ey, ez = eye[0] - wx, eye[1] - wy, eye[2] - wz
-        el = np.sqrt(ex * ex + ey * ey + ez * ez)
-        if el > 0.0:
-            ex, ey, ez = ex / el, ey / el, ez / el
-    dr, dg, db = ambient[0], ambient[1], ambient[2]  # diffuse light
-    sr = sg = sb = 0.0  # specular light
-    for m in range(dir_l.shape[0] + pt_pos.shape[0]):
-        if m < dir_l.shape[0]:
-            lx, ly, lz = dir_l[m, 0], dir_l[m, 1], dir_l[m, 2]
-            cr, cg, cb = dir_c[m, 0], dir_c[m, 1], dir_c[m, 2]
-        else:
-            p = m - dir_l.shape[0]
-            lx, ly, lz = pt_pos[p, 0] - wx, pt_pos[p, 1] - wy, pt_pos[p, 2] - wz
-            dist = np.sqrt(lx * lx + ly * ly + lz * lz)
-            if dist == 0.0:
-                continue
-            lx, ly, lz = lx / dist, ly / dist, lz / dist
-            att = 1.0 / (pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist)
-            cr, cg, cb = pt_c[p, 0] * att, pt_c[p, 1] * att, pt_c[p, 2] * att
-        ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L (paper eq. 7)
-        if ndl <= 0.0:
-            continue
-        dr += cr * ndl
-        dg += cg * ndl
-        db += cb * ndl
-        if specular > 0.0:  # Blinn-Phong with the half vector H
-            hx, hy, hz = lx + ex, ly + ey, lz + ez
-            hl = np.sqrt(hx * hx + hy * hy + hz * hz)
-            if hl > 0.0:
-                ndh = (nx * hx + ny * hy + nz * hz) / hl
-                if ndh > 0.0:
-                    s = specular * ndh ** shininess
-                    sr += s * cr
-                    sg += s * cg
-                    sb += s * cb
-    return (min(max(tr * dr + sr, 0.0), 1.0), min(max(tg * dg + sg, 0.0), 1.0),
-            min(max(tb * db + sb, 0.0), 1.0), d)
 
 
 @parjit
@@ -513,29 +383,141 @@ def shade(ids, ssaa, pxy, inv_w, n_faces, clip_face, clip_bary, vertices, faces,
     want_depth : bool
     """
     height, width = image.shape[0], image.shape[1]
+    th, tw = texture.shape[0], texture.shape[1]
     scale = 255.0 / (ssaa * ssaa)
     for i in prange(height):
         for j in range(width):
-            ar = ag = ab = 0.0
+            acc_r = acc_g = acc_b = 0.0
             dmin = np.inf
-            for sa in range(ssaa):
-                for sb in range(ssaa):
-                    t = ids[i * ssaa + sa, j * ssaa + sb]
+            for si in range(ssaa):
+                py = i * ssaa + si + 0.5
+                for sj in range(ssaa):
+                    px = j * ssaa + sj + 0.5
+                    t = ids[i * ssaa + si, j * ssaa + sj]
                     if t < 0:
-                        ar += background[0] / 255.0
-                        ag += background[1] / 255.0
-                        ab += background[2] / 255.0
+                        acc_r += background[0] / 255.0
+                        acc_g += background[1] / 255.0
+                        acc_b += background[2] / 255.0
                         continue
-                    r, g, b, d = _shade_sample(t, j * ssaa + sb + 0.5, i * ssaa + sa + 0.5, pxy, inv_w, n_faces,
-                                               clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
-                                               smooth, texture, bilinear, repeat, ambient, dir_l, dir_c,
-                                               pt_pos, pt_c, pt_att, specular, shininess, eye)
-                    ar += r
-                    ag += g
-                    ab += b
+                    ax, ay = pxy[t, 0, 0], pxy[t, 0, 1]
+                    bx, by = pxy[t, 1, 0], pxy[t, 1, 1]
+                    cx, cy = pxy[t, 2, 0], pxy[t, 2, 1]
+                    # screen-space barycentric weights from sub-triangle areas (paper eq. 6)
+                    inv_area = 1.0 / ((cx - ax) * (by - ay) - (cy - ay) * (bx - ax))
+                    l0 = ((px - bx) * (cy - by) - (py - by) * (cx - bx)) * inv_area
+                    l1 = ((px - cx) * (ay - cy) - (py - cy) * (ax - cx)) * inv_area
+                    l2 = 1.0 - l0 - l1
+                    # perspective correction: weight by 1 / w and renormalise
+                    q0, q1, q2 = l0 * inv_w[t, 0], l1 * inv_w[t, 1], l2 * inv_w[t, 2]
+                    qs = q0 + q1 + q2
+                    d = 1.0 / qs  # view-space depth
+                    q0, q1, q2 = q0 / qs, q1 / qs, q2 / qs
+                    # weights u, v, w with respect to the mesh face (paper eq. 5)
+                    if t < n_faces:
+                        f = t
+                        u0, u1, u2 = q0, q1, q2
+                    else:
+                        k = t - n_faces
+                        f = clip_face[k]
+                        u0 = q0 * clip_bary[k, 0, 0] + q1 * clip_bary[k, 1, 0] + q2 * clip_bary[k, 2, 0]
+                        u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
+                        u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
+                    va, vb, vc = faces[f, 0], faces[f, 1], faces[f, 2]
+                    # texture coordinates -> texel coordinates (texel centres at half-integers, v up)
+                    u = u0 * uvs[f, 0, 0] + u1 * uvs[f, 1, 0] + u2 * uvs[f, 2, 0]
+                    v = u0 * uvs[f, 0, 1] + u1 * uvs[f, 1, 1] + u2 * uvs[f, 2, 1]
+                    if repeat:
+                        u -= np.floor(u)
+                        v -= np.floor(v)
+                    else:
+                        u = min(max(u, -1.0), 2.0)
+                        v = min(max(v, -1.0), 2.0)
+                    if bilinear:
+                        x = u * tw - 0.5
+                        y = (1.0 - v) * th - 0.5
+                        x0 = np.floor(x)
+                        y0 = np.floor(y)
+                        fx, fy = x - x0, y - y0
+                        c0, r0 = int(x0), int(y0)
+                        c1, r1 = c0 + 1, r0 + 1
+                        if repeat:
+                            c0, c1, r0, r1 = c0 % tw, c1 % tw, r0 % th, r1 % th
+                        else:  # clamp to edge
+                            c0, c1 = min(max(c0, 0), tw - 1), min(max(c1, 0), tw - 1)
+                            r0, r1 = min(max(r0, 0), th - 1), min(max(r1, 0), th - 1)
+                        w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
+                        w10, w11 = (1 - fx) * fy, fx * fy
+                        tr = (w00 * texture[r0, c0, 0] + w01 * texture[r0, c1, 0]
+                              + w10 * texture[r1, c0, 0] + w11 * texture[r1, c1, 0]) / 255.0
+                        tg = (w00 * texture[r0, c0, 1] + w01 * texture[r0, c1, 1]
+                              + w10 * texture[r1, c0, 1] + w11 * texture[r1, c1, 1]) / 255.0
+                        tb = (w00 * texture[r0, c0, 2] + w01 * texture[r0, c1, 2]
+                              + w10 * texture[r1, c0, 2] + w11 * texture[r1, c1, 2]) / 255.0
+                    else:
+                        c0, r0 = int(np.floor(u * tw)), int(np.floor((1.0 - v) * th))
+                        if repeat:
+                            c0, r0 = c0 % tw, r0 % th
+                        else:
+                            c0, r0 = min(max(c0, 0), tw - 1), min(max(r0, 0), th - 1)
+                        tr, tg, tb = texture[r0, c0, 0] / 255.0, texture[r0, c0, 1] / 255.0, texture[r0, c0, 2] / 255.0
+                    # surface normal N
+                    if smooth:
+                        nx = u0 * vert_n[va, 0] + u1 * vert_n[vb, 0] + u2 * vert_n[vc, 0]
+                        ny = u0 * vert_n[va, 1] + u1 * vert_n[vb, 1] + u2 * vert_n[vc, 1]
+                        nz = u0 * vert_n[va, 2] + u1 * vert_n[vb, 2] + u2 * vert_n[vc, 2]
+                        nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+                        if nl > 0.0:
+                            nx, ny, nz = nx / nl, ny / nl, nz / nl
+                        else:
+                            nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+                    else:
+                        nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+                    # world position P (point lights, specular)
+                    wx = u0 * vertices[va, 0] + u1 * vertices[vb, 0] + u2 * vertices[vc, 0]
+                    wy = u0 * vertices[va, 1] + u1 * vertices[vb, 1] + u2 * vertices[vc, 1]
+                    wz = u0 * vertices[va, 2] + u1 * vertices[vb, 2] + u2 * vertices[vc, 2]
+                    if specular > 0.0:  # unit vector toward the viewer
+                        ex, ey, ez = eye[0] - wx, eye[1] - wy, eye[2] - wz
+                        el = np.sqrt(ex * ex + ey * ey + ez * ez)
+                        if el > 0.0:
+                            ex, ey, ez = ex / el, ey / el, ez / el
+                    dr, dg, db = ambient[0], ambient[1], ambient[2]  # diffuse light
+                    spec_r = spec_g = spec_b = 0.0  # specular light
+                    for m in range(dir_l.shape[0] + pt_pos.shape[0]):
+                        if m < dir_l.shape[0]:
+                            lx, ly, lz = dir_l[m, 0], dir_l[m, 1], dir_l[m, 2]
+                            cr, cg, cb = dir_c[m, 0], dir_c[m, 1], dir_c[m, 2]
+                        else:
+                            p = m - dir_l.shape[0]
+                            lx, ly, lz = pt_pos[p, 0] - wx, pt_pos[p, 1] - wy, pt_pos[p, 2] - wz
+                            dist = np.sqrt(lx * lx + ly * ly + lz * lz)
+                            if dist == 0.0:
+                                continue  # this light does not reach P
+                            lx, ly, lz = lx / dist, ly / dist, lz / dist
+                            att = 1.0 / (pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist)
+                            cr, cg, cb = pt_c[p, 0] * att, pt_c[p, 1] * att, pt_c[p, 2] * att
+                        ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L (paper eq. 7)
+                        if ndl <= 0.0:
+                            continue  # this light does not reach P
+                        dr += cr * ndl
+                        dg += cg * ndl
+                        db += cb * ndl
+                        if specular > 0.0:  # Blinn-Phong with the half vector H
+                            hx, hy, hz = lx + ex, ly + ey, lz + ez
+                            hl = np.sqrt(hx * hx + hy * hy + hz * hz)
+                            if hl > 0.0:
+                                ndh = (nx * hx + ny * hy + nz * hz) / hl
+                                if ndh > 0.0:
+                                    s = specular * ndh ** shininess
+                                    spec_r += s * cr
+                                    spec_g += s * cg
+                                    spec_b += s * cb
+                    acc_r += min(max(tr * dr + spec_r, 0.0), 1.0)
+                    acc_g += min(max(tg * dg + spec_g, 0.0), 1.0)
+                    acc_b += min(max(tb * db + spec_b, 0.0), 1.0)
                     dmin = min(dmin, d)
-            image[i, j, 0] = np.uint8(min(np.floor(ar * scale + 0.5), 255.0))
-            image[i, j, 1] = np.uint8(min(np.floor(ag * scale + 0.5), 255.0))
-            image[i, j, 2] = np.uint8(min(np.floor(ab * scale + 0.5), 255.0))
+            image[i, j, 0] = np.uint8(min(np.floor(acc_r * scale + 0.5), 255.0))
+            image[i, j, 1] = np.uint8(min(np.floor(acc_g * scale + 0.5), 255.0))
+            image[i, j, 2] = np.uint8(min(np.floor(acc_b * scale + 0.5), 255.0))
             if want_depth:
                 depth[i, j] = dmin

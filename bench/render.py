@@ -1,0 +1,135 @@
+"""Benchmark of texfuse.render against OpenGL (moderngl on Mesa llvmpipe, EGL).
+
+Scenes (issue 4):
+  A. icosphere of 81,920 faces, 1024 x 1024 photo texture, 1024 x 1024 image,
+     smooth, bilinear, two directional lights;
+  B. a torus of 1,000,000 faces at 2048 x 2048, same settings.
+For each, texfuse's whole ``render`` call (normals, projection, clipping,
+z-buffer, shading) and llvmpipe's draw + finish + readback (buffers uploaded
+beforehand) are timed in the same run, interleaved, ``--repeat`` times; the
+medians and their ratio are printed, with the share of pixels within 2 levels.
+Also the time of a cold first call (numba compiling, empty cache) in a fresh
+process.
+
+Run:  python bench/render.py [--repeat 7] [--no-cold]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests"))  # the shared GL peer and the test scenes
+
+COLD = """
+import time, numpy as np
+import texfuse
+from texfuse import Camera, DirectionalLight, TexturedMesh, render
+m = TexturedMesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0]], [[0, 1, 2]], np.zeros((1, 3, 2)), np.zeros((1, 1, 3), np.uint8))
+t = time.perf_counter()
+render(m, Camera((0, 0, 3), (0, 0, 0)), [DirectionalLight((0, 0, -1))], size=(64, 64))
+t1 = time.perf_counter()
+render(m, Camera((0, 0, 3), (0, 0, 0)), [DirectionalLight((0, 0, -1))], size=(64, 64))
+t2 = time.perf_counter()
+print(f"{t1 - t:.2f} {t2 - t1:.4f}")
+"""
+
+
+def photo(size):
+    import skimage.data
+    from skimage.transform import resize
+
+    return np.round(resize(skimage.data.astronaut(), (size, size)) * 255).astype(np.uint8)
+
+
+def scene_sphere():
+    import naive_raster as nr
+
+    return nr.icosphere(6, photo(1024))
+
+
+def scene_torus():
+    import naive_raster as nr
+
+    return nr.torus(photo(1024), major=1.0, minor=0.35, sections=1000, tube=500)
+
+
+def bench(name, mesh, size, repeat):
+    from texfuse import Camera, DirectionalLight, render
+
+    lights = [DirectionalLight((1, -1, -1)), DirectionalLight((-1, -0.5, -0.3), color=(0.6, 0.7, 1), intensity=0.5)]
+    camera = Camera.frame(mesh, aspect=size[0] / size[1])
+    kw = dict(shading="smooth", sampling="bilinear")
+    ours = render(mesh, camera, lights, size=size, **kw)  # warm (compiled or loaded from the cache)
+    peer = scene = None
+    try:
+        from _gl_peer import GLPeer
+
+        peer = GLPeer()
+        scene = peer.upload(mesh, "smooth")
+        peer.set_state(scene, camera, lights, size, sampling="bilinear")
+        theirs, covered = peer.draw(scene, size)
+    except Exception as exc:
+        print(f"  llvmpipe unavailable: {type(exc).__name__}: {exc}")
+        peer = None
+    t_ours, t_gl = [], []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        render(mesh, camera, lights, size=size, **kw)
+        t_ours.append(time.perf_counter() - t)
+        if peer is not None:
+            t = time.perf_counter()
+            peer.draw(scene, size)
+            t_gl.append(time.perf_counter() - t)
+    mo = statistics.median(t_ours)
+    print(f"{name}: {len(mesh.faces):,} faces, {size[0]} x {size[1]}, texture "
+          f"{mesh.texture.shape[1]} x {mesh.texture.shape[0]}, smooth, bilinear, 2 directional lights")
+    print(f"  texfuse  median {mo * 1e3:8.1f} ms   (min {min(t_ours) * 1e3:.1f}, max {max(t_ours) * 1e3:.1f}, n={repeat})")
+    if peer is not None:
+        mg = statistics.median(t_gl)
+        both = covered
+        d = np.abs(ours.astype(int) - theirs.astype(int)).max(axis=2)[both]
+        print(f"  llvmpipe median {mg * 1e3:8.1f} ms   (min {min(t_gl) * 1e3:.1f}, max {max(t_gl) * 1e3:.1f}, "
+              f"{peer.renderer})")
+        print(f"  ratio texfuse / llvmpipe = {mo / mg:.2f}   (pixels within 2 levels: {np.mean(d <= 2) * 100:.3f} %)")
+        peer.release(scene)
+
+
+def cold_call():
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run([sys.executable, "-c", COLD], env=env, capture_output=True, text=True, check=True)
+        first, second = out.stdout.split()
+        out2 = subprocess.run([sys.executable, "-c", COLD], env=env, capture_output=True, text=True, check=True)
+        cached, _ = out2.stdout.split()
+    print(f"cold first call (empty numba cache): {float(first):.1f} s; second call {float(second) * 1e3:.1f} ms; "
+          f"first call in a new process with the cache filled: {float(cached):.2f} s")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--no-cold", action="store_true")
+    parser.add_argument("--no-big", action="store_true")
+    args = parser.parse_args(argv)
+    import numba
+
+    print(f"{os.cpu_count()} CPUs, numba {numba.__version__} with {numba.get_num_threads()} threads")
+    bench("A icosphere", scene_sphere(), (1024, 1024), args.repeat)
+    if not args.no_big:
+        bench("B torus", scene_torus(), (2048, 2048), max(3, args.repeat // 2))
+    if not args.no_cold:
+        cold_call()
+
+
+if __name__ == "__main__":
+    main()
