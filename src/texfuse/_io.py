@@ -29,6 +29,12 @@ def check_output_path(path, what="output") -> Path:
     return path
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(path, what="output"):
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
@@ -41,6 +47,7 @@ def atomic_path(path, what="output"):
     tmp = Path(tmp)
     try:
         yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -58,8 +65,12 @@ def save_image(path, image, what="output image") -> Path:
     fmt = Image.registered_extensions().get(path.suffix.lower())
     if fmt is None:
         raise TexfuseError(f"{what} '{path}': unknown image format '{path.suffix}' (use .png, .jpg, .tif or .bmp)")
+    options = {}
+    if fmt == "PNG":
+        # zlib level 1 above a megapixel: 3-4 x faster to write, files about a fifth larger
+        options["compress_level"] = 1 if image.shape[0] * image.shape[1] > 1 << 20 else 6
     with atomic_path(path, what) as tmp:
-        Image.fromarray(np.ascontiguousarray(image)).save(tmp, format=fmt)
+        Image.fromarray(np.ascontiguousarray(image)).save(tmp, format=fmt, **options)
     return path
 
 

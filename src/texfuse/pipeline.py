@@ -192,17 +192,14 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
             }
             report["files"].update(report="report.json", html="report.html")
             save_text(tmp / "report.json", report_json(report))
-            save_text(tmp / "report.html", report_html(report, [("panel", files_image(files["panel"]))]))
+            shown = [("panel", Path(files["panel"]).read_bytes())]
+            shown += [(name, Path(files[key]).read_bytes()) for key, name in (
+                ("segmentation", "segmentation: regions and dams"), ("decision", "decision map: input of each region"),
+                ("atlas", "texture atlas"))]
+            save_text(tmp / "report.html", report_html(report, shown))
     files = {k: output / Path(v).name for k, v in files.items()}
     files.update(report=output / "report.json", html=output / "report.html")
     return RunResult(output=output, files=files, report=report)
-
-
-def files_image(path) -> np.ndarray:
-    from PIL import Image
-
-    with Image.open(path) as im:
-        return np.asarray(im.convert("RGB"))
 
 
 def _load(paths):

@@ -34,13 +34,17 @@ def panel_figure(panels: list[tuple[str, np.ndarray]], title: str = "", columns:
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
+    from PIL import Image
+
     n = len(panels)
     cols = min(columns, n)
     rows = (n + cols - 1) // cols
     fig = Figure(figsize=(3.2 * cols, 3.4 * rows + (0.4 if title else 0)), dpi=100)
     for k, (name, img) in enumerate(panels):
         ax = fig.add_subplot(rows, cols, k + 1)
-        ax.imshow(img, cmap="gray" if np.ndim(img) == 2 else None, interpolation="lanczos")
+        small = Image.fromarray(np.asarray(img))
+        small.thumbnail((320, 320), Image.Resampling.LANCZOS)  # the panel's own size: no resampling in matplotlib
+        ax.imshow(np.asarray(small), cmap="gray" if small.mode == "L" else None, interpolation="nearest")
         ax.set_title(f"{chr(ord('a') + k)}) {name}", fontsize=10)
         ax.set_axis_off()
     if title:
@@ -48,8 +52,6 @@ def panel_figure(panels: list[tuple[str, np.ndarray]], title: str = "", columns:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
-    from PIL import Image
-
     return np.asarray(Image.open(io.BytesIO(buf.getvalue())).convert("RGB"))
 
 
@@ -74,12 +76,15 @@ def report_json(report: dict) -> str:
     return json.dumps(_jsonable(report), indent=2) + "\n"
 
 
-def _png_data_uri(image: np.ndarray) -> str:
-    from PIL import Image
+def _png_data_uri(image) -> str:
+    """A data URI of a PNG: ``image`` is the PNG's bytes or an image array."""
+    if not isinstance(image, (bytes, bytearray)):
+        from PIL import Image
 
-    buf = io.BytesIO()
-    Image.fromarray(np.asarray(image)).save(buf, format="PNG")
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+        buf = io.BytesIO()
+        Image.fromarray(np.asarray(image)).save(buf, format="PNG")
+        image = buf.getvalue()
+    return "data:image/png;base64," + base64.b64encode(image).decode("ascii")
 
 
 def _table(rows) -> str:
@@ -87,8 +92,11 @@ def _table(rows) -> str:
     return f"<table>{cells}</table>"
 
 
-def report_html(report: dict, images: list[tuple[str, np.ndarray]]) -> str:
-    """A self-contained HTML page: the images inline (data URIs), the report's tables; no network request."""
+def report_html(report: dict, images: list) -> str:
+    """A self-contained HTML page: the images inline (data URIs), the report's tables; no network request.
+
+    ``images`` is a list of (caption, PNG bytes or image array).
+    """
     r = _jsonable(report)
     figures = "".join(
         f'<figure><img src="{_png_data_uri(img)}" alt="{html.escape(name)}"><figcaption>{html.escape(name)}'
