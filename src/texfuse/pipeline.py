@@ -145,6 +145,7 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
         with progress.stage("export"):
             files["atlas"] = save_image(tmp / "atlas.png", textured.texture)
             files["obj"] = export_obj(textured, tmp / "model.obj")
+            files["mtl"], files["obj_texture"] = tmp / "model.mtl", tmp / "model.png"
             files["glb"] = export_glb(textured, tmp / "model.glb")
             files["mapping"] = save_text(tmp / "mapping.json", report_json(mreport.to_dict()))
         timings["export"] = time.perf_counter() - t0

@@ -1,0 +1,32 @@
+"""The README documents every command-line option, and CI runs its test command."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+from texfuse.cli import build_parser
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+
+def _subparsers():
+    parser = build_parser()
+    action = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    return action.choices
+
+
+@pytest.mark.parametrize("command", sorted(_subparsers()))
+def test_every_option_is_documented(command):
+    sub = _subparsers()[command]
+    missing = [opt for a in sub._actions for opt in a.option_strings
+               if opt.startswith("--") and opt != "--help" and f"`{opt}" not in README]
+    assert not missing, f"README does not document {command} {missing}"
+
+
+def test_quick_start_has_the_two_commands_and_ci_runs_the_test_one():
+    quick = README.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    commands = re.findall(r"```\n(.*?)\n```", quick, flags=re.S)
+    assert commands == ['pip install . && texfuse demo -o demo-out', 'pip install ".[test]" && python -m pytest']
+    assert commands[1] in (ROOT / ".ci" / "run").read_text()
