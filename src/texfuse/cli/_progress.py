@@ -33,7 +33,7 @@ class CliProgress:
     @contextlib.contextmanager
     def stage(self, name: str, total: int | None = None):
         t0 = time.perf_counter()
-        if self.quiet:
+        if self.quiet or not self.console.is_terminal:  # no bars or spinners in a log file
             yield _Task(None, None)
         elif total:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
