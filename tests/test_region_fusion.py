@@ -41,5 +41,5 @@ def test_region_table_and_csv():
     assert [t[k].tolist() for k in ("row0", "col0", "row1", "col1")] == [[0, 0, 1], [0, 2, 0], [1, 2, 2], [2, 3, 2]]
     assert t["centroid_col"].tolist() == [0.5, 2.0, 0.5]
     csv = table_csv(t).splitlines()
-    assert csv[0].startswith("region,area,row0,col0,row1,col1,centroid_row,centroid_col,choice,contrast_0,contrast_1")
+    assert csv[0].startswith("region,area,row0,col0,row1,col1,centroid_row,centroid_col,angle,elongation,choice,contrast_0")
     assert csv[2].split(",")[:3] == ["1", "2", "0"] and len(csv) == 4

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernels import segmentation as _seg
 from .errors import TexfuseError
 from .pixel_fusion import gather
 
@@ -81,20 +80,23 @@ def region_table(labels: np.ndarray, choice: np.ndarray, contrast: np.ndarray, e
     -------
     dict of column name -> (R,) array
         ``region``, ``area``, ``row0``, ``col0``, ``row1``, ``col1`` (bounding
-        box, exclusive ends), ``centroid_row``, ``centroid_col``, ``choice``,
-        ``contrast_k`` and ``entropy_k`` for every input k.
+        box, exclusive ends), ``centroid_row``, ``centroid_col`` (mean pixel
+        index), ``angle`` and ``elongation`` of the principal axis (as
+        ``mapping.segment_features``), ``choice``, and ``contrast_k`` and
+        ``entropy_k`` for every input k.
     """
-    R = len(choice)
-    area = np.empty(R, dtype=np.int64)
-    bbox = np.empty((R, 4), dtype=np.int64)
-    moments = np.empty((R, 5), dtype=np.float64)
-    _seg.region_stats(np.ascontiguousarray(labels, dtype=np.int32), R, area, bbox, moments)
+    from .mapping import segment_features
+
+    segs = segment_features(labels)
     table = {
-        "region": np.arange(R),
-        "area": area,
-        "row0": bbox[:, 0], "col0": bbox[:, 1], "row1": bbox[:, 2], "col1": bbox[:, 3],
-        "centroid_row": moments[:, 0] / np.maximum(area, 1),
-        "centroid_col": moments[:, 1] / np.maximum(area, 1),
+        "region": np.arange(len(choice)),
+        "area": segs.area,
+        "row0": segs.bbox[:, 0], "col0": segs.bbox[:, 1], "row1": segs.bbox[:, 2], "col1": segs.bbox[:, 3],
+        # segment_features' centroids are continuous (pixel (i, j) covers [j, j+1) x [i, i+1))
+        "centroid_row": segs.centroid[:, 1] - 0.5,
+        "centroid_col": segs.centroid[:, 0] - 0.5,
+        "angle": segs.angle,
+        "elongation": segs.elongation,
         "choice": np.asarray(choice),
     }
     for k in range(contrast.shape[0]):

@@ -76,40 +76,6 @@ def relabel(labels, new_id, out):
             out[i, j] = new_id[labels[i, j]]
 
 
-@ngjit
-def region_stats(labels, n, area, bbox, moments):
-    """Per-region area, bounding box (r0, c0, r1, c1; exclusive ends), and raw moments.
-
-    moments[r] = (sum row, sum col, sum row^2, sum col^2, sum row*col), pixel centres.
-    """
-    H, W = labels.shape
-    for r in range(n):
-        area[r] = 0
-        bbox[r, 0] = H
-        bbox[r, 1] = W
-        bbox[r, 2] = 0
-        bbox[r, 3] = 0
-        for m in range(5):
-            moments[r, m] = 0.0
-    for i in range(H):
-        for j in range(W):
-            r = labels[i, j]
-            area[r] += 1
-            if i < bbox[r, 0]:
-                bbox[r, 0] = i
-            if j < bbox[r, 1]:
-                bbox[r, 1] = j
-            if i + 1 > bbox[r, 2]:
-                bbox[r, 2] = i + 1
-            if j + 1 > bbox[r, 3]:
-                bbox[r, 3] = j + 1
-            moments[r, 0] += i
-            moments[r, 1] += j
-            moments[r, 2] += i * i
-            moments[r, 3] += j * j
-            moments[r, 4] += i * j
-
-
 @parjit
 def mean3x3(src, dst):
     """dst = 3 x 3 mean of src (paper eq. 1), borders replicated: (sum of the 9 values) / 9."""
