@@ -216,17 +216,27 @@ def test_mesh_normals_match_numpy_and_weld():
     v[5, 0] = -0.0
     v[35, 0] = 0.0  # -0.0 and 0.0 weld
     f = rng.integers(0, 40, size=(60, 3))
-    face_n, vert_n = mesh_normals(v, f)
+    face_n, vert_n, ok, n_bad = mesh_normals(v, f)
     ref_f, ref_v = nr.naive_normals(v, f)
+    assert np.array_equal(ok, np.any(ref_f != 0, axis=1)) and n_bad == 0
     assert np.allclose(face_n, ref_f) and np.allclose(vert_n, ref_v)
     assert np.allclose(vert_n[:10], vert_n[30:])
+
+
+def test_drawable_faces():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [np.nan, 0, 0], [2, 0, 0]])
+    f = np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4], [2, 1, 0]])  # ok, NaN vertex, zero area, ok
+    uvs = np.zeros((4, 3, 2))
+    uvs[3, 1, 0] = np.inf  # non-finite UV
+    _, _, ok, n_bad = mesh_normals(v, f, uvs)
+    assert ok.tolist() == [True, False, False, False] and n_bad == 2
 
 
 def test_mesh_normals_hand_worked():
     # two faces meeting at a right angle along the x axis: areas 1 and 2
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 1.0]])
     f = np.array([[0, 1, 2], [0, 3, 1]])  # normals +z (area 1) and +y (area 0.5)
-    face_n, vert_n = mesh_normals(v, f)
+    face_n, vert_n, _, _ = mesh_normals(v, f)
     assert np.allclose(face_n, [[0, 0, 1], [0, 1, 0]])
     assert np.allclose(vert_n[0], np.array([0, 1, 2]) / np.sqrt(5))  # area-weighted
     assert np.allclose(vert_n[2], [0, 0, 1])

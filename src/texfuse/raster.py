@@ -125,8 +125,8 @@ def _number(value, name, lo, strict=False):
     return v
 
 
-def mesh_normals(vertices, faces):
-    """Unit face normals and smooth vertex normals (SPEC section 9).
+def mesh_normals(vertices, faces, uvs=None):
+    """Unit face normals, smooth vertex normals and the faces that can be drawn (SPEC section 9).
 
     Vertex normals are the area-weighted mean of the normals of the faces around
     the vertex, with vertices welded by exact position so that UV seams do not
@@ -136,24 +136,31 @@ def mesh_normals(vertices, faces):
     ----------
     vertices : (V, 3) float64
     faces : (F, 3) int64
+    uvs : (F, 3, 2) float64 or None
 
     Returns
     -------
     face_n : (F, 3) float64
-        0 for faces with zero area or non-finite vertices.
+        0 for faces with zero area or non-finite vertices or UVs.
     vert_n : (V, 3) float64
+    face_ok : (F,) bool
+        Faces with finite vertices and UVs and a non-zero area.
+    n_bad : int
+        The number of faces with non-finite vertices or UVs.
     """
     from ._kernels.raster import normals_kernel, weld_kernel
 
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
+    uvs = np.zeros((len(faces), 3, 2)) if uvs is None else np.ascontiguousarray(uvs, dtype=np.float64)
     bits = (vertices + 0.0).view(np.int64)  # + 0.0 turns -0.0 into 0.0
     group = np.empty(len(vertices), np.int64)
     n_groups = weld_kernel(bits, group)
     face_n = np.empty((len(faces), 3))
     vert_n = np.empty((len(vertices), 3))
-    normals_kernel(vertices, faces, group, n_groups, face_n, vert_n)
-    return face_n, vert_n
+    face_ok = np.empty(len(faces), np.bool_)
+    n_bad = normals_kernel(vertices, faces, uvs, group, n_groups, face_n, vert_n, face_ok)
+    return face_n, vert_n, face_ok, n_bad
 
 
 @dataclass
@@ -161,8 +168,7 @@ class _Raster:
     """The z-buffer pass: triangle ids per pixel and what shading needs of them."""
 
     ids: np.ndarray  # (H, W) int32, -1 for background
-    pxy: np.ndarray  # (T, 3, 2) float64, exact screen positions
-    inv_w: np.ndarray  # (T, 3) float64
+    plane: np.ndarray  # (T, 3, 3) float64, interpolation planes
     n_faces: int
     clip_face: np.ndarray  # (T - F,) int64
     clip_bary: np.ndarray  # (T - F, 3, 3) float64
@@ -176,17 +182,15 @@ class _Raster:
 
 def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster:
     """Project, clip at the near plane and z-buffer the faces where ``face_ok``."""
-    from ._kernels.raster import bin_count_kernel, bin_fill_kernel, clip_near_kernel, raster_bands, setup_kernel
+    from ._kernels.raster import (bin_count_kernel, bin_fill_kernel, clip_near_kernel, project_kernel,
+                                  raster_bands, setup_kernel)
 
     # world -> clip space; clip w is the distance along the view axis
     mvp = camera.projection_matrix(width / height) @ camera.view_matrix()
-    clip_v = np.ascontiguousarray(vertices @ mvp[:3, :3].T + mvp[:3, 3])
-    clip_v = np.concatenate([clip_v, (vertices @ mvp[3, :3] + mvp[3, 3])[:, None]], axis=1)
-    with np.errstate(invalid="ignore"):
-        front = clip_v[:, 3] >= camera.near
-    n_front = front[faces].sum(axis=1)
-    cross = np.flatnonzero(face_ok & (n_front > 0) & (n_front < 3))
-    face_ok = face_ok & (n_front == 3)
+    clip_v = np.empty((len(vertices), 4))
+    state = np.empty(len(faces), np.int8)
+    project_kernel(vertices, mvp, camera.near, faces, face_ok, clip_v, state)
+    cross = np.flatnonzero(state == 1)
     clip_c = np.empty((2 * len(cross), 3, 4))
     clip_bary = np.empty((2 * len(cross), 3, 3))
     clip_face = np.empty(2 * len(cross), np.int64)
@@ -195,11 +199,11 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster
 
     n_tri = len(faces) + n_clip
     sxy = np.empty((n_tri, 3, 2))
-    pxy = np.empty((n_tri, 3, 2))
     inv_w = np.empty((n_tri, 3))
+    plane = np.empty((n_tri, 3, 3))
     bbox = np.empty((n_tri, 4), np.int64)
     ok = np.empty(n_tri, np.bool_)
-    setup_kernel(clip_v, faces, face_ok, clip_c, width, height, bool(cull), sxy, pxy, inv_w, bbox, ok)
+    setup_kernel(clip_v, faces, state, clip_c, width, height, bool(cull), sxy, inv_w, plane, bbox, ok)
 
     n_bands = -(-height // BAND_ROWS)
     starts = np.empty(n_bands + 1, np.int64)
@@ -208,7 +212,7 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster
     bin_fill_kernel(bbox, ok, BAND_ROWS, starts, items)
     ids = np.full((height, width), -1, np.int32)
     raster_bands(sxy, inv_w, bbox, starts, items, BAND_ROWS, 1.0 / camera.far, ids)
-    return _Raster(ids, pxy, inv_w, len(faces), clip_face, clip_bary)
+    return _Raster(ids, plane, len(faces), clip_face, clip_bary)
 
 
 def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smooth", sampling="bilinear",
@@ -304,12 +308,9 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
 
     # coerce: normals, faces that can be drawn
     with progress.stage("render: normals"):
-        face_n, vert_n = mesh_normals(vertices, faces)
-        finite_v = np.all(np.isfinite(vertices), axis=1)
-        finite = finite_v[faces].all(axis=1) & np.all(np.isfinite(uvs), axis=(1, 2))
-        if not finite.all():
-            log.warning("render: skipped %d faces with non-finite vertices or UVs", int((~finite).sum()))
-        face_ok = finite & np.any(face_n != 0, axis=1)
+        face_n, vert_n, face_ok, n_bad = mesh_normals(vertices, faces, uvs)
+        if n_bad:
+            log.warning("render: skipped %d faces with non-finite vertices or UVs", n_bad)
 
     # allocate + kernels
     ws, hs = width * ssaa, height * ssaa
@@ -318,7 +319,7 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     with progress.stage("render: shade"):
         image = np.empty((height, width, 3), np.uint8)
         depth = np.empty((height, width) if return_depth else (1, 1))
-        shade(r.ids, ssaa, r.pxy, r.inv_w, r.n_faces, r.clip_face, r.clip_bary, vertices, faces, uvs, face_n,
+        shade(r.ids, ssaa, r.plane, r.n_faces, r.clip_face, r.clip_bary, vertices, faces, uvs, face_n,
               vert_n, smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos, pt_c, pt_att,
               specular, shininess, camera.eye, background, image, depth, bool(return_depth))
     return (image, depth) if return_depth else image

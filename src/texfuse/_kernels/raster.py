@@ -62,13 +62,14 @@ def weld_kernel(bits, group):
 
 
 @ngjit
-def normals_kernel(vertices, faces, group, n_groups, face_n, vert_n):
-    """Unit face normals (right-hand rule) and area-weighted vertex normals.
+def normals_kernel(vertices, faces, uvs, group, n_groups, face_n, vert_n, face_ok):
+    """Unit face normals (right-hand rule), area-weighted vertex normals, drawable faces.
 
     Parameters
     ----------
     vertices : (V, 3) float64
     faces : (F, 3) int64
+    uvs : (F, 3, 2) float64
     group : (V,) int64
         Welded position of each vertex (see ``weld_kernel``): vertices in one
         group share one normal.
@@ -78,9 +79,28 @@ def normals_kernel(vertices, faces, group, n_groups, face_n, vert_n):
     vert_n : (V, 3) float64, output
         Normalised sum of the (area-weighted) face normals around the welded
         vertex; 0 when that sum is 0.
+    face_ok : (F,) bool, output
+        Faces with finite vertices and UVs and a non-zero area.
+
+    Returns
+    -------
+    int
+        The number of faces with non-finite vertices or UVs.
     """
     acc = np.zeros((n_groups, 3))
+    n_bad = 0
     for f in range(faces.shape[0]):
+        face_ok[f] = False
+        finite = True
+        for k in range(3):
+            for c in range(2):
+                finite = finite and np.isfinite(uvs[f, k, c])
+            for c in range(3):
+                finite = finite and np.isfinite(vertices[faces[f, k], c])
+        if not finite:
+            n_bad += 1
+            face_n[f, 0] = face_n[f, 1] = face_n[f, 2] = 0.0
+            continue
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
         e1x = vertices[b, 0] - vertices[a, 0]
         e1y = vertices[b, 1] - vertices[a, 1]
@@ -97,6 +117,7 @@ def normals_kernel(vertices, faces, group, n_groups, face_n, vert_n):
             face_n[f, 0] = face_n[f, 1] = face_n[f, 2] = 0.0
             continue
         face_n[f, 0], face_n[f, 1], face_n[f, 2] = nx / length, ny / length, nz / length
+        face_ok[f] = True
         for k in range(3):
             g = group[faces[f, k]]
             acc[g, 0] += nx
@@ -109,6 +130,42 @@ def normals_kernel(vertices, faces, group, n_groups, face_n, vert_n):
             vert_n[i, 0], vert_n[i, 1], vert_n[i, 2] = acc[g, 0] / length, acc[g, 1] / length, acc[g, 2] / length
         else:
             vert_n[i, 0] = vert_n[i, 1] = vert_n[i, 2] = 0.0
+    return n_bad
+
+
+@parjit
+def project_kernel(vertices, mvp, near, faces, face_ok, clip_v, state):
+    """Clip-space positions of the vertices and where each face stands to the near plane.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    mvp : (4, 4) float64
+        World -> clip (projection x view).
+    near : float
+    faces : (F, 3) int64
+    face_ok : (F,) bool
+    clip_v : (V, 4) float64, output
+        Clip w is the distance along the view axis.
+    state : (F,) int8, output
+        0: wholly in front of the near plane, 1: crossing it (to be clipped),
+        2: not drawn (behind it, or not ``face_ok``).
+    """
+    for i in prange(vertices.shape[0]):
+        for r in range(4):
+            clip_v[i, r] = (mvp[r, 0] * vertices[i, 0] + mvp[r, 1] * vertices[i, 1]
+                            + mvp[r, 2] * vertices[i, 2] + mvp[r, 3])
+    for f in prange(faces.shape[0]):
+        n_front = 0
+        for k in range(3):
+            if clip_v[faces[f, k], 3] >= near:
+                n_front += 1
+        if not face_ok[f] or n_front == 0:
+            state[f] = 2
+        elif n_front == 3:
+            state[f] = 0
+        else:
+            state[f] = 1
 
 
 @ngjit
@@ -180,18 +237,18 @@ def clip_near_kernel(clip_v, faces, cross, near, out_clip, out_bary, out_face):
 
 
 @parjit
-def setup_kernel(clip_v, faces, face_ok, clip_c, width, height, cull, sxy, pxy, inv_w, bbox, ok):
+def setup_kernel(clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox, ok):
     """Screen positions, 1 / w and pixel bounding box of every triangle.
 
-    Triangles 0..F-1 are the mesh faces (drawn when ``face_ok``), F..T-1 the
-    near-clipped pieces ``clip_c``.
+    Triangles 0..F-1 are the mesh faces (drawn when ``state`` is 0), F..T-1
+    the near-clipped pieces ``clip_c``.
 
     Parameters
     ----------
     clip_v : (V, 4) float64
     faces : (F, 3) int64
-    face_ok : (F,) bool
-        Faces wholly in front of the near plane, finite and not degenerate.
+    state : (F,) int8
+        From ``project_kernel``.
     clip_c : (T - F, 3, 4) float64
     width, height : int
     cull : bool
@@ -199,10 +256,13 @@ def setup_kernel(clip_v, faces, face_ok, clip_c, width, height, cull, sxy, pxy, 
     sxy : (T, 3, 2) float64, output
         Snapped screen x (column) and y (row, down) of the corners, for the
         coverage test.
-    pxy : (T, 3, 2) float64, output
-        The same, not snapped, for interpolation.
     inv_w : (T, 3) float64, output
         1 / clip w of the corners.
+    plane : (T, 3, 3) float64, output
+        For interpolation, from the exact (not snapped) screen positions: row k
+        holds A, B, C with ``A x + B y + C = lambda_k(x, y) / w_k``, lambda_k the
+        screen-space barycentric weight of corner k (paper eq. 6); dividing
+        by their sum makes the weights perspective correct.
     bbox : (T, 4) int64, output
         Covered pixel range: column min, column max, row min, row max.
     ok : (T,) bool, output
@@ -212,7 +272,7 @@ def setup_kernel(clip_v, faces, face_ok, clip_c, width, height, cull, sxy, pxy, 
     n_tri = n_faces + clip_c.shape[0]
     for t in prange(n_tri):
         ok[t] = False
-        if t < n_faces and not face_ok[t]:
+        if t < n_faces and state[t] != 0:
             continue
         good = True
         for k in range(3):
@@ -230,8 +290,8 @@ def setup_kernel(clip_v, faces, face_ok, clip_c, width, height, cull, sxy, pxy, 
             if not (abs(fx) < 1e9 and abs(fy) < 1e9):
                 good = False
                 break
-            pxy[t, k, 0] = fx
-            pxy[t, k, 1] = fy
+            plane[t, k, 0] = fx  # exact position, kept here until the plane is made
+            plane[t, k, 1] = fy
             sxy[t, k, 0] = np.rint(fx * SUBPIXEL) / SUBPIXEL
             sxy[t, k, 1] = np.rint(fy * SUBPIXEL) / SUBPIXEL
             inv_w[t, k] = 1.0 / w
@@ -244,6 +304,25 @@ def setup_kernel(clip_v, faces, face_ok, clip_c, width, height, cull, sxy, pxy, 
         area2 = (cx - ax) * (by - ay) - (cy - ay) * (bx - ax)
         if area2 == 0.0 or (cull and area2 < 0.0):
             continue
+        # lambda_k(x, y): the sub-triangle opposite corner k over the whole (eq. 6)
+        x0, y0 = plane[t, 0, 0], plane[t, 0, 1]
+        x1, y1 = plane[t, 1, 0], plane[t, 1, 1]
+        x2, y2 = plane[t, 2, 0], plane[t, 2, 1]
+        exact2 = (x2 - x0) * (y1 - y0) - (y2 - y0) * (x1 - x0)
+        if exact2 == 0.0:
+            continue
+        for k in range(3):
+            # the edge opposite corner k runs from (sx, sy) to (ex, ey)
+            if k == 0:
+                sx, sy, ex, ey = x1, y1, x2, y2
+            elif k == 1:
+                sx, sy, ex, ey = x2, y2, x0, y0
+            else:
+                sx, sy, ex, ey = x0, y0, x1, y1
+            scale = inv_w[t, k] / exact2
+            plane[t, k, 0] = (ey - sy) * scale
+            plane[t, k, 1] = -(ex - sx) * scale
+            plane[t, k, 2] = (sy * (ex - sx) - sx * (ey - sy)) * scale
         # pixels whose centre (j + 0.5, i + 0.5) lies in the bounding box
         j0 = max(0, int(np.ceil(min(ax, bx, cx) - 0.5)))
         j1 = min(width - 1, int(np.floor(max(ax, bx, cx) - 0.5)))
@@ -343,7 +422,7 @@ def raster_bands(sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
 
 
 @parjit
-def shade(ids, ssaa, pxy, inv_w, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
+def shade(ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
           smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos, pt_c, pt_att,
           specular, shininess, eye, background, image, depth, want_depth):
     """Deferred shading of every pixel (paper eq. 5-7), averaging ``ssaa`` x ``ssaa`` samples.
@@ -353,7 +432,8 @@ def shade(ids, ssaa, pxy, inv_w, n_faces, clip_face, clip_bary, vertices, faces,
     ids : (ssaa H, ssaa W) int32
         Triangle at each sample, -1 for background.
     ssaa : int
-    pxy, inv_w : as in ``setup_kernel`` (exact screen positions, 1 / w)
+    plane : (T, 3, 3) float64
+        Interpolation planes of the triangles, from ``setup_kernel``.
     n_faces : int
         Triangles below ``n_faces`` are mesh faces; the others are near-clipped
         pieces ``k = t - n_faces`` of face ``clip_face[k]`` with corner weights
@@ -385,6 +465,8 @@ def shade(ids, ssaa, pxy, inv_w, n_faces, clip_face, clip_bary, vertices, faces,
     height, width = image.shape[0], image.shape[1]
     th, tw = texture.shape[0], texture.shape[1]
     scale = 255.0 / (ssaa * ssaa)
+    need_position = specular > 0.0 or pt_pos.shape[0] > 0
+    ex = ey = ez = 0.0
     for i in prange(height):
         for j in range(width):
             acc_r = acc_g = acc_b = 0.0
@@ -399,19 +481,14 @@ def shade(ids, ssaa, pxy, inv_w, n_faces, clip_face, clip_bary, vertices, faces,
                         acc_g += background[1] / 255.0
                         acc_b += background[2] / 255.0
                         continue
-                    ax, ay = pxy[t, 0, 0], pxy[t, 0, 1]
-                    bx, by = pxy[t, 1, 0], pxy[t, 1, 1]
-                    cx, cy = pxy[t, 2, 0], pxy[t, 2, 1]
-                    # screen-space barycentric weights from sub-triangle areas (paper eq. 6)
-                    inv_area = 1.0 / ((cx - ax) * (by - ay) - (cy - ay) * (bx - ax))
-                    l0 = ((px - bx) * (cy - by) - (py - by) * (cx - bx)) * inv_area
-                    l1 = ((px - cx) * (ay - cy) - (py - cy) * (ax - cx)) * inv_area
-                    l2 = 1.0 - l0 - l1
-                    # perspective correction: weight by 1 / w and renormalise
-                    q0, q1, q2 = l0 * inv_w[t, 0], l1 * inv_w[t, 1], l2 * inv_w[t, 2]
-                    qs = q0 + q1 + q2
+                    # screen-space barycentric weights (paper eq. 6) over w, per corner
+                    q0 = plane[t, 0, 0] * px + plane[t, 0, 1] * py + plane[t, 0, 2]
+                    q1 = plane[t, 1, 0] * px + plane[t, 1, 1] * py + plane[t, 1, 2]
+                    q2 = plane[t, 2, 0] * px + plane[t, 2, 1] * py + plane[t, 2, 2]
+                    qs = q0 + q1 + q2  # 1 / w at the pixel
                     d = 1.0 / qs  # view-space depth
-                    q0, q1, q2 = q0 / qs, q1 / qs, q2 / qs
+                    # perspective-correct weights
+                    q0, q1, q2 = q0 * d, q1 * d, q2 * d
                     # weights u, v, w with respect to the mesh face (paper eq. 5)
                     if t < n_faces:
                         f = t
@@ -473,9 +550,11 @@ def shade(ids, ssaa, pxy, inv_w, n_faces, clip_face, clip_bary, vertices, faces,
                     else:
                         nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
                     # world position P (point lights, specular)
-                    wx = u0 * vertices[va, 0] + u1 * vertices[vb, 0] + u2 * vertices[vc, 0]
-                    wy = u0 * vertices[va, 1] + u1 * vertices[vb, 1] + u2 * vertices[vc, 1]
-                    wz = u0 * vertices[va, 2] + u1 * vertices[vb, 2] + u2 * vertices[vc, 2]
+                    wx = wy = wz = 0.0
+                    if need_position:
+                        wx = u0 * vertices[va, 0] + u1 * vertices[vb, 0] + u2 * vertices[vc, 0]
+                        wy = u0 * vertices[va, 1] + u1 * vertices[vb, 1] + u2 * vertices[vc, 1]
+                        wz = u0 * vertices[va, 2] + u1 * vertices[vb, 2] + u2 * vertices[vc, 2]
                     if specular > 0.0:  # unit vector toward the viewer
                         ex, ey, ez = eye[0] - wx, eye[1] - wy, eye[2] - wz
                         el = np.sqrt(ex * ex + ey * ey + ez * ez)
