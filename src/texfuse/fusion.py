@@ -23,10 +23,11 @@ class FusionResult:
 
     Attributes
     ----------
-    intermediate : (H, W, 3) or (H, W) uint8
-        The intermediate fused (IF) image of stage 1.
-    source_map : (H, W) int64
-        Index of the input each IF pixel came from.
+    intermediate : (H, W, 3) uint8
+        The intermediate fused (IF) image of stage 1 (gray inputs are
+        replicated to three channels, 16-bit ones divided by 257).
+    source_map : (H, W) int32
+        Index of the input each IF pixel came from (-1 for ``pixel_rule="mean"``).
     labels : (H, W) int32
         Region label of every pixel, 0..R-1 (stage 2).
     dams : (H, W) bool
@@ -35,7 +36,7 @@ class FusionResult:
         The input chosen for each region (stage 4).
     contrast, entropy : (K, R) float64
         GLCM features of every region in every input (stage 3).
-    fused : (H, W, 3) or (H, W) uint8
+    fused : (H, W, 3) uint8
         The final fused texture.
     timings : dict[str, float]
         Seconds per stage.
@@ -111,16 +112,13 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
     >>> fuse([a, b]).fused.shape  # doctest: +SKIP
     (512, 512, 3)
     """
-    offs = check_fuse_params(mode=mode, pixel_rule=pixel_rule, seed=seed, seg_method=seg_method,
-                             smooth_passes=smooth_passes, seg_levels=seg_levels, arrow_threshold=arrow_threshold,
-                             dam_width=dam_width, min_region=min_region, glcm_levels=glcm_levels,
-                             distances=distances, angles=angles, select=select, feather=feather)
-    progress = ensure(progress)
     params = dict(mode=mode, pixel_rule=pixel_rule, seed=seed, seg_method=seg_method,
                   smooth_passes=smooth_passes, seg_levels=seg_levels, arrow_threshold=arrow_threshold,
                   dam_width=dam_width, min_region=min_region, glcm_levels=glcm_levels,
                   distances=[float(d) for d in np.atleast_1d(distances)],
                   angles=[float(a) for a in np.atleast_1d(angles)], select=select, feather=float(feather))
+    offs = check_fuse_params(**params)
+    progress = ensure(progress)
     timings = {}
 
     @contextlib.contextmanager
