@@ -166,6 +166,9 @@ def scenes():
     # a big ground plane running behind the camera: faces cross the near plane
     g = nr.plane(TEX, n=4, size=20.0, y=-1.0, uv_scale=4.0)
     yield "ground", g, Camera((0, 0, 0), (0, -0.4, -1), near=0.5, far=50), "repeat"
+    # a huge ground plane: faces reach far beyond the guard band and are clipped to it
+    h = nr.plane(TEX, n=2, size=2e4, y=-1.0, uv_scale=2000.0)
+    yield "huge", h, Camera((0, 0, 0), (0, -0.3, -1), near=0.01, far=1e5), "repeat"
     # inside a sphere: every pixel sees the inner side, many faces clipped
     s = nr.icosphere(2, TEX, radius=1.0)
     yield "inside", s, Camera((0.1, 0.0, 0.2), (0, 0, -1), near=0.05, far=5, fov_y_deg=100), "repeat"
@@ -191,6 +194,20 @@ def test_matches_ray_cast_reference(shading, sampling):
         assert np.all(img[ids < 0] == 0), name
     if shading == "smooth":
         assert (ids >= 0).all()  # the inside scene covers the whole image
+
+
+def test_clip_kernel_pieces():
+    from texfuse._kernels.raster import clip_kernel
+
+    # one face with corner 0 behind the near plane (w = 0.5 < near = 1) and corner 2 far right
+    clip_v = np.array([[0, 0, 0, 0.5], [1, 0, 0, 2], [1e6, 1, 0, 3]], float)
+    outcode = np.array([1, 0, 2])  # behind the near plane; beyond +x guard
+    out_c, out_b, out_f = np.empty((7, 3, 4)), np.empty((7, 3, 3)), np.empty(7, np.int64)
+    n = clip_kernel(clip_v, np.array([[0, 1, 2]]), np.array([0]), outcode, 1.0, 10.0, 10.0, out_c, out_b, out_f)
+    assert n >= 1 and np.all(out_f[:n] == 0)
+    assert np.allclose(out_b[:n].sum(axis=2), 1) and np.all(out_b[:n] >= -1e-12)
+    assert np.allclose(out_b[:n] @ clip_v, out_c[:n])  # corners are the weighted face corners
+    assert np.all(out_c[:n, :, 3] >= 1 - 1e-12) and np.all(out_c[:n, :, 0] <= 10 * out_c[:n, :, 3] + 1e-9)
 
 
 def test_inside_sphere_culled_is_empty():

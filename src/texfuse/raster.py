@@ -26,6 +26,8 @@ log = logging.getLogger("texfuse")
 MAX_SIZE = 16384
 #: rows per band of the parallel z-buffer pass
 BAND_ROWS = 16
+#: faces reaching further than this outside the image are clipped (exact edge functions)
+GUARD_PIXELS = 32768
 
 _SHADINGS = ("flat", "smooth")
 _SAMPLINGS = ("nearest", "bilinear")
@@ -181,20 +183,23 @@ class _Raster:
 
 
 def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster:
-    """Project, clip at the near plane and z-buffer the faces where ``face_ok``."""
-    from ._kernels.raster import (bin_count_kernel, bin_fill_kernel, clip_near_kernel, project_kernel,
+    """Project, clip (near plane, guard band) and z-buffer the faces where ``face_ok``."""
+    from ._kernels.raster import (bin_count_kernel, bin_fill_kernel, clip_kernel, project_kernel,
                                   raster_bands, setup_kernel)
 
     # world -> clip space; clip w is the distance along the view axis
     mvp = camera.projection_matrix(width / height) @ camera.view_matrix()
+    # guard band: NDC bounds that keep screen positions within GUARD_PIXELS of the image
+    gx, gy = 1.0 + 2.0 * GUARD_PIXELS / width, 1.0 + 2.0 * GUARD_PIXELS / height
     clip_v = np.empty((len(vertices), 4))
+    outcode = np.empty(len(vertices), np.int64)
     state = np.empty(len(faces), np.int8)
-    project_kernel(vertices, mvp, camera.near, faces, face_ok, clip_v, state)
+    project_kernel(vertices, mvp, camera.near, gx, gy, faces, face_ok, clip_v, outcode, state)
     cross = np.flatnonzero(state == 1)
-    clip_c = np.empty((2 * len(cross), 3, 4))
-    clip_bary = np.empty((2 * len(cross), 3, 3))
-    clip_face = np.empty(2 * len(cross), np.int64)
-    n_clip = clip_near_kernel(clip_v, faces, cross, camera.near, clip_c, clip_bary, clip_face)
+    clip_c = np.empty((7 * len(cross), 3, 4))
+    clip_bary = np.empty((7 * len(cross), 3, 3))
+    clip_face = np.empty(7 * len(cross), np.int64)
+    n_clip = clip_kernel(clip_v, faces, cross, outcode, camera.near, gx, gy, clip_c, clip_bary, clip_face)
     clip_c, clip_bary, clip_face = clip_c[:n_clip], clip_bary[:n_clip], clip_face[:n_clip]
 
     n_tri = len(faces) + n_clip

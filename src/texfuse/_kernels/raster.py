@@ -133,47 +133,71 @@ def normals_kernel(vertices, faces, uvs, group, n_groups, face_n, vert_n, face_o
     return n_bad
 
 
+@ngjit
+def _plane_distance(c, plane, near, gx, gy):
+    """Signed distance of clip-space point ``c`` (4,) to clip plane ``plane``; >= 0 inside.
+
+    Planes: 0 near (w >= near), 1-2 guard band in x (|x| <= gx w), 3-4 in y (|y| <= gy w).
+    """
+    if plane == 0:
+        return c[3] - near
+    if plane == 1:
+        return gx * c[3] - c[0]
+    if plane == 2:
+        return gx * c[3] + c[0]
+    if plane == 3:
+        return gy * c[3] - c[1]
+    return gy * c[3] + c[1]
+
+
 @parjit
-def project_kernel(vertices, mvp, near, faces, face_ok, clip_v, state):
-    """Clip-space positions of the vertices and where each face stands to the near plane.
+def project_kernel(vertices, mvp, near, gx, gy, faces, face_ok, clip_v, outcode, state):
+    """Clip-space positions of the vertices and where each face stands to the clip planes.
 
     Parameters
     ----------
     vertices : (V, 3) float64
     mvp : (4, 4) float64
         World -> clip (projection x view).
-    near : float
+    near, gx, gy : float
+        The near plane and the guard band (see ``_plane_distance``).
     faces : (F, 3) int64
     face_ok : (F,) bool
     clip_v : (V, 4) float64, output
         Clip w is the distance along the view axis.
+    outcode : (V,) int64, output
+        Bit p set when the vertex is outside plane p.
     state : (F,) int8, output
-        0: wholly in front of the near plane, 1: crossing it (to be clipped),
-        2: not drawn (behind it, or not ``face_ok``).
+        0: wholly inside every plane, 1: to be clipped, 2: not drawn (wholly
+        outside one plane, or not ``face_ok``).
     """
     for i in prange(vertices.shape[0]):
         for r in range(4):
             clip_v[i, r] = (mvp[r, 0] * vertices[i, 0] + mvp[r, 1] * vertices[i, 1]
                             + mvp[r, 2] * vertices[i, 2] + mvp[r, 3])
+        code = 0
+        for plane in range(5):
+            if not _plane_distance(clip_v[i], plane, near, gx, gy) >= 0.0:
+                code |= 1 << plane
+        outcode[i] = code
     for f in prange(faces.shape[0]):
-        n_front = 0
-        for k in range(3):
-            if clip_v[faces[f, k], 3] >= near:
-                n_front += 1
-        if not face_ok[f] or n_front == 0:
+        a, b, c = outcode[faces[f, 0]], outcode[faces[f, 1]], outcode[faces[f, 2]]
+        if not face_ok[f] or (a & b & c) != 0:
             state[f] = 2
-        elif n_front == 3:
+        elif (a | b | c) == 0:
             state[f] = 0
         else:
             state[f] = 1
 
 
 @ngjit
-def clip_near_kernel(clip_v, faces, cross, near, out_clip, out_bary, out_face):
-    """Clip faces that cross the near plane (clip w = near) into 1 or 2 triangles.
+def clip_kernel(clip_v, faces, cross, outcode, near, gx, gy, out_clip, out_bary, out_face):
+    """Clip faces against the near plane and the guard band into convex pieces (fans).
 
-    Sutherland-Hodgman against ``w >= near`` in homogeneous clip space, where
-    attributes vary linearly; the winding of the face is kept.
+    Sutherland-Hodgman in homogeneous clip space, where attributes vary
+    linearly; the winding of the face is kept. The guard band keeps screen
+    coordinates small enough for exact edge functions; it lies far outside the
+    image, so it cuts only huge faces.
 
     Parameters
     ----------
@@ -181,13 +205,15 @@ def clip_near_kernel(clip_v, faces, cross, near, out_clip, out_bary, out_face):
         Clip-space vertex positions.
     faces : (F, 3) int64
     cross : (C,) int64
-        Faces with some but not all corners in front of the near plane.
-    near : float
-    out_clip : (2 C, 3, 4) float64, output
+        Faces to clip (some corner outside some plane, none wholly outside one).
+    outcode : (V,) int64
+        Bit p set when the vertex is outside plane p (see ``_plane_distance``).
+    near, gx, gy : float
+    out_clip : (7 C, 3, 4) float64, output
         Clip positions of the new triangles' corners.
-    out_bary : (2 C, 3, 3) float64, output
+    out_bary : (7 C, 3, 3) float64, output
         Barycentric weights of each new corner with respect to its face.
-    out_face : (2 C,) int64, output
+    out_face : (7 C,) int64, output
         The face each new triangle came from.
 
     Returns
@@ -195,42 +221,52 @@ def clip_near_kernel(clip_v, faces, cross, near, out_clip, out_bary, out_face):
     int
         The number of triangles written.
     """
-    poly_c = np.empty((4, 4))
-    poly_b = np.empty((4, 3))
+    poly_c = np.empty((9, 4))  # polygon being clipped: up to 3 + 5 corners
+    poly_b = np.empty((9, 3))
+    next_c = np.empty((9, 4))
+    next_b = np.empty((9, 3))
     n = 0
     for q in range(cross.shape[0]):
         f = cross[q]
-        m = 0
+        code = 0
         for k in range(3):
-            a = faces[f, k]
-            k1 = (k + 1) % 3
-            b = faces[f, k1]
-            wa = clip_v[a, 3]
-            wb = clip_v[b, 3]
-            if wa >= near:  # corner k is kept
-                for c in range(4):
-                    poly_c[m, c] = clip_v[a, c]
-                poly_b[m, 0] = poly_b[m, 1] = poly_b[m, 2] = 0.0
-                poly_b[m, k] = 1.0
-                m += 1
-            if (wa >= near) != (wb >= near):  # edge k -> k1 crosses the plane at t
-                t = (wa - near) / (wa - wb)
-                for c in range(4):
-                    poly_c[m, c] = (1.0 - t) * clip_v[a, c] + t * clip_v[b, c]
-                poly_c[m, 3] = near
-                poly_b[m, 0] = poly_b[m, 1] = poly_b[m, 2] = 0.0
-                poly_b[m, k] = 1.0 - t
-                poly_b[m, k1] = t
-                m += 1
-        for j in range(1, m - 1):  # fan (0, j, j + 1)
+            code |= outcode[faces[f, k]]
             for c in range(4):
-                out_clip[n, 0, c] = poly_c[0, c]
-                out_clip[n, 1, c] = poly_c[j, c]
-                out_clip[n, 2, c] = poly_c[j + 1, c]
-            for c in range(3):
-                out_bary[n, 0, c] = poly_b[0, c]
-                out_bary[n, 1, c] = poly_b[j, c]
-                out_bary[n, 2, c] = poly_b[j + 1, c]
+                poly_c[k, c] = clip_v[faces[f, k], c]
+            poly_b[k, 0] = poly_b[k, 1] = poly_b[k, 2] = 0.0
+            poly_b[k, k] = 1.0
+        m = 3
+        for plane in range(5):
+            if not (code >> plane) & 1 or m == 0:
+                continue
+            m2 = 0
+            for k in range(m):
+                k1 = (k + 1) % m
+                da = _plane_distance(poly_c[k], plane, near, gx, gy)
+                db = _plane_distance(poly_c[k1], plane, near, gx, gy)
+                if da >= 0.0:  # corner k is kept
+                    next_c[m2] = poly_c[k]
+                    next_b[m2] = poly_b[k]
+                    m2 += 1
+                if (da >= 0.0) != (db >= 0.0):  # the edge k -> k1 crosses the plane at t
+                    t = da / (da - db)
+                    for c in range(4):
+                        next_c[m2, c] = (1.0 - t) * poly_c[k, c] + t * poly_c[k1, c]
+                    for c in range(3):
+                        next_b[m2, c] = (1.0 - t) * poly_b[k, c] + t * poly_b[k1, c]
+                    if plane == 0:
+                        next_c[m2, 3] = near
+                    m2 += 1
+            m = m2
+            poly_c[:m] = next_c[:m]
+            poly_b[:m] = next_b[:m]
+        for j in range(1, m - 1):  # fan (0, j, j + 1)
+            out_clip[n, 0] = poly_c[0]
+            out_clip[n, 1] = poly_c[j]
+            out_clip[n, 2] = poly_c[j + 1]
+            out_bary[n, 0] = poly_b[0]
+            out_bary[n, 1] = poly_b[j]
+            out_bary[n, 2] = poly_b[j + 1]
             out_face[n] = f
             n += 1
     return n
