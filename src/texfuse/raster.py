@@ -11,6 +11,8 @@ Lambert light plus optional Blinn-Phong specular. Kernels live in
 from __future__ import annotations
 
 import logging
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +30,35 @@ MAX_SIZE = 16384
 BAND_ROWS = 16
 #: faces reaching further than this outside the image are clipped (exact edge functions)
 GUARD_PIXELS = 32768
+
+_POOL = None
+_POOL_LOCK = threading.Lock()
+
+
+def _in_parallel(kernel, n, *args, tasks_per_thread=8, min_chunk=1):
+    """Run ``kernel(lo, hi, *args)`` over ``range(n)`` in chunks on a thread pool.
+
+    The kernels release the GIL (``nogil=True``) and write disjoint parts of
+    their outputs; chunks are handed out as threads become free. The thread
+    count is ``numba.get_num_threads()`` (``NUMBA_NUM_THREADS``).
+    """
+    import numba
+
+    global _POOL
+    threads = numba.get_num_threads()
+    chunk = max(min_chunk, -(-n // (threads * tasks_per_thread)))
+    bounds = [(lo, min(n, lo + chunk)) for lo in range(0, n, chunk)]
+    if threads == 1 or len(bounds) <= 1:
+        for lo, hi in bounds:
+            kernel(lo, hi, *args)
+        return
+    with _POOL_LOCK:
+        if _POOL is None or _POOL._max_workers != threads:
+            _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="texfuse-raster")
+        pool = _POOL
+    for future in [pool.submit(kernel, lo, hi, *args) for lo, hi in bounds]:
+        future.result()
+
 
 _SHADINGS = ("flat", "smooth")
 _SAMPLINGS = ("nearest", "bilinear")
@@ -184,8 +215,8 @@ class _Raster:
 
 def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster:
     """Project, clip (near plane, guard band) and z-buffer the faces where ``face_ok``."""
-    from ._kernels.raster import (bin_count_kernel, bin_fill_kernel, clip_kernel, project_kernel,
-                                  raster_bands, setup_kernel)
+    from ._kernels.raster import (bin_count_kernel, bin_fill_kernel, classify_range, clip_kernel, project_range,
+                                  raster_bands, setup_range)
 
     # world -> clip space; clip w is the distance along the view axis
     mvp = camera.projection_matrix(width / height) @ camera.view_matrix()
@@ -194,7 +225,8 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster
     clip_v = np.empty((len(vertices), 4))
     outcode = np.empty(len(vertices), np.int64)
     state = np.empty(len(faces), np.int8)
-    project_kernel(vertices, mvp, camera.near, gx, gy, faces, face_ok, clip_v, outcode, state)
+    _in_parallel(project_range, len(vertices), vertices, mvp, camera.near, gx, gy, clip_v, outcode, min_chunk=4096)
+    _in_parallel(classify_range, len(faces), faces, face_ok, outcode, state, min_chunk=4096)
     cross = np.flatnonzero(state == 1)
     clip_c = np.empty((7 * len(cross), 3, 4))
     clip_bary = np.empty((7 * len(cross), 3, 3))
@@ -208,7 +240,8 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster
     plane = np.empty((n_tri, 3, 3))
     bbox = np.empty((n_tri, 4), np.int64)
     ok = np.empty(n_tri, np.bool_)
-    setup_kernel(clip_v, faces, state, clip_c, width, height, bool(cull), sxy, inv_w, plane, bbox, ok)
+    _in_parallel(setup_range, n_tri, clip_v, faces, state, clip_c, width, height, bool(cull), sxy, inv_w, plane,
+                 bbox, ok, min_chunk=4096)
 
     n_bands = -(-height // BAND_ROWS)
     starts = np.empty(n_bands + 1, np.int64)
@@ -216,7 +249,7 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster
     items = np.empty(starts[-1], np.int64)
     bin_fill_kernel(bbox, ok, BAND_ROWS, starts, items)
     ids = np.full((height, width), -1, np.int32)
-    raster_bands(sxy, inv_w, bbox, starts, items, BAND_ROWS, 1.0 / camera.far, ids)
+    _in_parallel(raster_bands, n_bands, sxy, inv_w, bbox, starts, items, BAND_ROWS, 1.0 / camera.far, ids)
     return _Raster(ids, plane, len(faces), clip_face, clip_bary)
 
 
@@ -288,7 +321,7 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     >>> int(img[4, 4, 0])
     200
     """
-    from ._kernels.raster import shade
+    from ._kernels.raster import shade_rows
 
     # validate
     vertices, faces, uvs, texture = _check_mesh(textured_mesh)
@@ -324,9 +357,9 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     with progress.stage("render: shade"):
         image = np.empty((height, width, 3), np.uint8)
         depth = np.empty((height, width) if return_depth else (1, 1))
-        shade(r.ids, ssaa, r.plane, r.n_faces, r.clip_face, r.clip_bary, vertices, faces, uvs, face_n,
-              vert_n, smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos, pt_c, pt_att,
-              specular, shininess, camera.eye, background, image, depth, bool(return_depth))
+        _in_parallel(shade_rows, height, r.ids, ssaa, r.plane, r.n_faces, r.clip_face, r.clip_bary, vertices,
+                     faces, uvs, face_n, vert_n, smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos,
+                     pt_c, pt_att, specular, shininess, camera.eye, background, image, depth, bool(return_depth))
     return (image, depth) if return_depth else image
 
 

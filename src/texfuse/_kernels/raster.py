@@ -1,10 +1,15 @@
 """Numba kernels of the CPU rasteriser (stage 7, ``texfuse.raster``).
 
 Deferred design: ``raster_bands`` writes, per pixel, the id of the nearest
-triangle (z-buffer on interpolated 1 / w); ``shade`` then recomputes that
-triangle's barycentric weights at the pixel centre, makes them perspective
-correct, interpolates UV, normal and position, samples the texture and lights
-the pixel. Both run in parallel over rows of the image.
+triangle (z-buffer on interpolated 1 / w); ``shade_rows`` then evaluates that
+triangle's interpolation planes at the pixel centre (perspective-correct
+barycentric weights), interpolates UV, normal and position, samples the
+texture and lights the pixel.
+
+The ``*_range`` / ``raster_bands`` / ``shade_rows`` kernels work on a range of
+vertices, faces, bands or rows and release the GIL, so ``texfuse.raster`` runs
+them on a thread pool with dynamic load balancing (faster to compile than
+``prange`` kernels with this many arguments, and robust to a busy machine).
 
 Screen space: x = column, y = row (down), pixel (i, j) centre at (j + 0.5, i + 0.5).
 Vertex positions are snapped to 1/256 pixel, so edge functions are exact in
@@ -12,9 +17,7 @@ float64 and the top-left fill rule draws a shared edge once.
 """
 
 import numpy as np
-from numba import prange
-
-from . import ngjit, parjit
+from . import ngjit
 
 #: sub-pixel precision of the snapped vertex positions (8 bits, as GL rasterisers)
 SUBPIXEL = 256.0
@@ -134,53 +137,66 @@ def normals_kernel(vertices, faces, uvs, group, n_groups, face_n, vert_n, face_o
 
 
 @ngjit
-def _plane_distance(c, plane, near, gx, gy):
-    """Signed distance of clip-space point ``c`` (4,) to clip plane ``plane``; >= 0 inside.
+def _plane_distance(x, y, w, plane, near, gx, gy):
+    """Signed distance of the clip-space point (x, y, ., w) to clip plane ``plane``; >= 0 inside.
 
     Planes: 0 near (w >= near), 1-2 guard band in x (|x| <= gx w), 3-4 in y (|y| <= gy w).
     """
     if plane == 0:
-        return c[3] - near
+        return w - near
     if plane == 1:
-        return gx * c[3] - c[0]
+        return gx * w - x
     if plane == 2:
-        return gx * c[3] + c[0]
+        return gx * w + x
     if plane == 3:
-        return gy * c[3] - c[1]
-    return gy * c[3] + c[1]
+        return gy * w - y
+    return gy * w + y
 
 
-@parjit
-def project_kernel(vertices, mvp, near, gx, gy, faces, face_ok, clip_v, outcode, state):
-    """Clip-space positions of the vertices and where each face stands to the clip planes.
+@ngjit
+def project_range(lo, hi, vertices, mvp, near, gx, gy, clip_v, outcode):
+    """Clip-space positions of vertices lo..hi-1 and their clip-plane outcodes.
 
     Parameters
     ----------
+    lo, hi : int
     vertices : (V, 3) float64
     mvp : (4, 4) float64
         World -> clip (projection x view).
     near, gx, gy : float
         The near plane and the guard band (see ``_plane_distance``).
-    faces : (F, 3) int64
-    face_ok : (F,) bool
     clip_v : (V, 4) float64, output
         Clip w is the distance along the view axis.
     outcode : (V,) int64, output
         Bit p set when the vertex is outside plane p.
-    state : (F,) int8, output
-        0: wholly inside every plane, 1: to be clipped, 2: not drawn (wholly
-        outside one plane, or not ``face_ok``).
     """
-    for i in prange(vertices.shape[0]):
+    for i in range(lo, hi):
         for r in range(4):
             clip_v[i, r] = (mvp[r, 0] * vertices[i, 0] + mvp[r, 1] * vertices[i, 1]
                             + mvp[r, 2] * vertices[i, 2] + mvp[r, 3])
         code = 0
         for plane in range(5):
-            if not _plane_distance(clip_v[i], plane, near, gx, gy) >= 0.0:
+            if not _plane_distance(clip_v[i, 0], clip_v[i, 1], clip_v[i, 3], plane, near, gx, gy) >= 0.0:
                 code |= 1 << plane
         outcode[i] = code
-    for f in prange(faces.shape[0]):
+
+
+@ngjit
+def classify_range(lo, hi, faces, face_ok, outcode, state):
+    """Where faces lo..hi-1 stand to the clip planes.
+
+    Parameters
+    ----------
+    lo, hi : int
+    faces : (F, 3) int64
+    face_ok : (F,) bool
+    outcode : (V,) int64
+        From ``project_range``.
+    state : (F,) int8, output
+        0: wholly inside every plane, 1: to be clipped, 2: not drawn (wholly
+        outside one plane, or not ``face_ok``).
+    """
+    for f in range(lo, hi):
         a, b, c = outcode[faces[f, 0]], outcode[faces[f, 1]], outcode[faces[f, 2]]
         if not face_ok[f] or (a & b & c) != 0:
             state[f] = 2
@@ -242,11 +258,13 @@ def clip_kernel(clip_v, faces, cross, outcode, near, gx, gy, out_clip, out_bary,
             m2 = 0
             for k in range(m):
                 k1 = (k + 1) % m
-                da = _plane_distance(poly_c[k], plane, near, gx, gy)
-                db = _plane_distance(poly_c[k1], plane, near, gx, gy)
+                da = _plane_distance(poly_c[k, 0], poly_c[k, 1], poly_c[k, 3], plane, near, gx, gy)
+                db = _plane_distance(poly_c[k1, 0], poly_c[k1, 1], poly_c[k1, 3], plane, near, gx, gy)
                 if da >= 0.0:  # corner k is kept
-                    next_c[m2] = poly_c[k]
-                    next_b[m2] = poly_b[k]
+                    for c in range(4):
+                        next_c[m2, c] = poly_c[k, c]
+                    for c in range(3):
+                        next_b[m2, c] = poly_b[k, c]
                     m2 += 1
                 if (da >= 0.0) != (db >= 0.0):  # the edge k -> k1 crosses the plane at t
                     t = da / (da - db)
@@ -258,22 +276,27 @@ def clip_kernel(clip_v, faces, cross, outcode, near, gx, gy, out_clip, out_bary,
                         next_c[m2, 3] = near
                     m2 += 1
             m = m2
-            poly_c[:m] = next_c[:m]
-            poly_b[:m] = next_b[:m]
+            for k in range(m):
+                for c in range(4):
+                    poly_c[k, c] = next_c[k, c]
+                for c in range(3):
+                    poly_b[k, c] = next_b[k, c]
         for j in range(1, m - 1):  # fan (0, j, j + 1)
-            out_clip[n, 0] = poly_c[0]
-            out_clip[n, 1] = poly_c[j]
-            out_clip[n, 2] = poly_c[j + 1]
-            out_bary[n, 0] = poly_b[0]
-            out_bary[n, 1] = poly_b[j]
-            out_bary[n, 2] = poly_b[j + 1]
+            for c in range(4):
+                out_clip[n, 0, c] = poly_c[0, c]
+                out_clip[n, 1, c] = poly_c[j, c]
+                out_clip[n, 2, c] = poly_c[j + 1, c]
+            for c in range(3):
+                out_bary[n, 0, c] = poly_b[0, c]
+                out_bary[n, 1, c] = poly_b[j, c]
+                out_bary[n, 2, c] = poly_b[j + 1, c]
             out_face[n] = f
             n += 1
     return n
 
 
-@parjit
-def setup_kernel(clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox, ok):
+@ngjit
+def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox, ok):
     """Screen positions, 1 / w and pixel bounding box of every triangle.
 
     Triangles 0..F-1 are the mesh faces (drawn when ``state`` is 0), F..T-1
@@ -281,10 +304,12 @@ def setup_kernel(clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, 
 
     Parameters
     ----------
+    lo, hi : int
+        The triangles to set up.
     clip_v : (V, 4) float64
     faces : (F, 3) int64
     state : (F,) int8
-        From ``project_kernel``.
+        From ``classify_range``.
     clip_c : (T - F, 3, 4) float64
     width, height : int
     cull : bool
@@ -305,8 +330,7 @@ def setup_kernel(clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, 
         Whether the triangle is to be rasterised.
     """
     n_faces = faces.shape[0]
-    n_tri = n_faces + clip_c.shape[0]
-    for t in prange(n_tri):
+    for t in range(lo, hi):
         ok[t] = False
         if t < n_faces and state[t] != 0:
             continue
@@ -393,12 +417,14 @@ def bin_fill_kernel(bbox, ok, band_h, starts, items):
                 fill[b] += 1
 
 
-@parjit
-def raster_bands(sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
+@ngjit
+def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     """Z-buffer rasterisation: the nearest triangle at every pixel centre.
 
     Parameters
     ----------
+    b0, b1 : int
+        The bands to draw (bands are independent: run them in parallel).
     sxy : (T, 3, 2) float64
     inv_w : (T, 3) float64
     bbox : (T, 4) int64
@@ -406,14 +432,14 @@ def raster_bands(sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     items : (N,) int64
         Triangles per band, from ``bin_fill_kernel``.
     band_h : int
-        Rows per band; bands run in parallel.
+        Rows per band.
     inv_far : float
         Pixels with interpolated 1 / w below 1 / far are beyond the far plane.
     ids : (H, W) int32, output, filled with -1 by the caller
         Triangle drawn at each pixel. On equal depth the earlier triangle wins.
     """
     height, width = ids.shape
-    for b in prange(starts.shape[0] - 1):
+    for b in range(b0, b1):
         r0 = b * band_h
         zbuf = np.full((band_h, width), -1.0)  # interpolated 1 / w: larger is nearer
         for q in range(starts[b], starts[b + 1]):
@@ -457,19 +483,21 @@ def raster_bands(sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
                     e2 += by - ay
 
 
-@parjit
-def shade(ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
-          smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos, pt_c, pt_att,
-          specular, shininess, eye, background, image, depth, want_depth):
+@ngjit
+def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
+               smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos, pt_c, pt_att,
+               specular, shininess, eye, background, image, depth, want_depth):
     """Deferred shading of every pixel (paper eq. 5-7), averaging ``ssaa`` x ``ssaa`` samples.
 
     Parameters
     ----------
+    r0, r1 : int
+        The output rows to shade (rows are independent: run them in parallel).
     ids : (ssaa H, ssaa W) int32
         Triangle at each sample, -1 for background.
     ssaa : int
     plane : (T, 3, 3) float64
-        Interpolation planes of the triangles, from ``setup_kernel``.
+        Interpolation planes of the triangles, from ``setup_range``.
     n_faces : int
         Triangles below ``n_faces`` are mesh faces; the others are near-clipped
         pieces ``k = t - n_faces`` of face ``clip_face[k]`` with corner weights
@@ -503,7 +531,7 @@ def shade(ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices, faces, uvs,
     scale = 255.0 / (ssaa * ssaa)
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
     ex = ey = ez = 0.0
-    for i in prange(height):
+    for i in range(r0, r1):
         for j in range(width):
             acc_r = acc_g = acc_b = 0.0
             dmin = np.inf
