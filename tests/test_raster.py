@@ -225,6 +225,21 @@ def test_near_plane_clipping_keeps_crossing_faces():
     assert np.nanmin(np.where(np.isfinite(depth), depth, np.nan)) >= 0.5
 
 
+def test_threads_do_not_change_the_image():
+    import numba
+
+    m = nr.torus(TEX, sections=24, tube=12)
+    cam = Camera.frame(m)
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = render(m, cam, LIGHTS, size=(64, 300), specular=0.3, return_depth=True)
+    finally:
+        numba.set_num_threads(before)
+    many = render(m, cam, LIGHTS, size=(64, 300), specular=0.3, return_depth=True)
+    assert np.array_equal(one[0], many[0]) and np.array_equal(one[1], many[1])
+
+
 # --------------------------------------------------------------- normals, weld
 def test_mesh_normals_match_numpy_and_weld():
     rng = np.random.default_rng(0)

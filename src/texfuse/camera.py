@@ -29,7 +29,7 @@ def _normalize(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-@dataclass
+@dataclass(eq=False)  # arrays inside: compare fields yourself
 class Camera:
     """A perspective camera looking from ``eye`` to ``target``.
 

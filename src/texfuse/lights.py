@@ -36,7 +36,7 @@ def _color_intensity(color, intensity):
     return color, intensity
 
 
-@dataclass
+@dataclass(eq=False)  # arrays inside: compare fields yourself
 class DirectionalLight:
     """A light at infinity.
 
@@ -65,7 +65,7 @@ class DirectionalLight:
         return -self.direction / np.linalg.norm(self.direction)
 
 
-@dataclass
+@dataclass(eq=False)  # arrays inside: compare fields yourself
 class PointLight:
     """A light at a point.
 

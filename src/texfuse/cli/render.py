@@ -7,7 +7,8 @@ Examples:
 A light is dir:X,Y,Z (travelling along X,Y,Z) or point:X,Y,Z (at X,Y,Z), with
 optional :color=R,G,B (0..1) and :intensity=I. Without --light, one light
 dir:-1,-1,-1 is used. A model without UVs or texture is drawn in flat grey.
-The camera frames the whole model unless --eye is given.
+The camera frames the whole model unless --eye is given (write a leading
+minus as --eye=-3,2,4).
 """
 
 from __future__ import annotations
