@@ -17,6 +17,7 @@ float64 and the top-left fill rule draws a shared edge once.
 """
 
 import numpy as np
+
 from . import ngjit
 
 #: sub-pixel precision of the snapped vertex positions (8 bits, as GL rasterisers)
@@ -297,7 +298,7 @@ def clip_kernel(clip_v, faces, cross, outcode, near, gx, gy, out_clip, out_bary,
 
 @ngjit
 def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox, ok):
-    """Screen positions, 1 / w and pixel bounding box of every triangle.
+    """Screen positions, 1 / w, interpolation planes and pixel bounding box of triangles lo..hi-1.
 
     Triangles 0..F-1 are the mesh faces (drawn when ``state`` is 0), F..T-1
     the near-clipped pieces ``clip_c``.
@@ -439,9 +440,10 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
         Triangle drawn at each pixel. On equal depth the earlier triangle wins.
     """
     height, width = ids.shape
+    zbuf = np.empty((band_h, width))  # interpolated 1 / w of the band: larger is nearer
     for b in range(b0, b1):
         r0 = b * band_h
-        zbuf = np.full((band_h, width), -1.0)  # interpolated 1 / w: larger is nearer
+        zbuf[:] = -1.0
         for q in range(starts[b], starts[b + 1]):
             t = items[q]
             ax, ay, wa = sxy[t, 0, 0], sxy[t, 0, 1], inv_w[t, 0]
