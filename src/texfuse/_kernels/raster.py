@@ -24,6 +24,8 @@ from . import ngjit
 SUBPIXEL = 256.0
 #: the smallest positive edge-function value: (p - a) is on the 1/256 grid, so is (b - a): 2^-16
 EDGE_STEP = 2.0 ** -16
+#: 1 / 255: texel bytes to 0..1
+INV255 = 1.0 / 255.0
 
 
 @ngjit
@@ -591,18 +593,18 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                         w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
                         w10, w11 = (1 - fx) * fy, fx * fy
                         tr = (w00 * texture[r0, c0, 0] + w01 * texture[r0, c1, 0]
-                              + w10 * texture[r1, c0, 0] + w11 * texture[r1, c1, 0]) / 255.0
+                              + w10 * texture[r1, c0, 0] + w11 * texture[r1, c1, 0]) * INV255
                         tg = (w00 * texture[r0, c0, 1] + w01 * texture[r0, c1, 1]
-                              + w10 * texture[r1, c0, 1] + w11 * texture[r1, c1, 1]) / 255.0
+                              + w10 * texture[r1, c0, 1] + w11 * texture[r1, c1, 1]) * INV255
                         tb = (w00 * texture[r0, c0, 2] + w01 * texture[r0, c1, 2]
-                              + w10 * texture[r1, c0, 2] + w11 * texture[r1, c1, 2]) / 255.0
+                              + w10 * texture[r1, c0, 2] + w11 * texture[r1, c1, 2]) * INV255
                     else:
                         c0, r0 = int(np.floor(u * tw)), int(np.floor((1.0 - v) * th))
                         if repeat:
                             c0, r0 = c0 % tw, r0 % th
                         else:
                             c0, r0 = min(max(c0, 0), tw - 1), min(max(r0, 0), th - 1)
-                        tr, tg, tb = texture[r0, c0, 0] / 255.0, texture[r0, c0, 1] / 255.0, texture[r0, c0, 2] / 255.0
+                        tr, tg, tb = texture[r0, c0, 0] * INV255, texture[r0, c0, 1] * INV255, texture[r0, c0, 2] * INV255
                     # surface normal N
                     if smooth:
                         nx = u0 * vert_n[va, 0] + u1 * vert_n[vb, 0] + u2 * vert_n[vc, 0]
@@ -610,7 +612,8 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                         nz = u0 * vert_n[va, 2] + u1 * vert_n[vb, 2] + u2 * vert_n[vc, 2]
                         nl = np.sqrt(nx * nx + ny * ny + nz * nz)
                         if nl > 0.0:
-                            nx, ny, nz = nx / nl, ny / nl, nz / nl
+                            nl = 1.0 / nl
+                            nx, ny, nz = nx * nl, ny * nl, nz * nl
                         else:
                             nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
                     else:
