@@ -133,6 +133,14 @@ def test_ssaa_is_the_mean_of_the_samples():
     assert np.array_equal(d_small, d_big.reshape(20, 2, 24, 2).min(axis=(1, 3)))
 
 
+def test_lights_as_specs():
+    m = nr.icosphere(1, TEX)
+    specs = ["dir:1,-1,-1", "point:0,2,3:color=1,0.5,0.5"]
+    objects = [DirectionalLight((1, -1, -1)), PointLight((0, 2, 3), color=(1, 0.5, 0.5))]
+    assert np.array_equal(render(m, None, specs, size=(16, 16)), render(m, None, objects, size=(16, 16)))
+    assert np.array_equal(render(m, None, specs[0], size=(16, 16)), render(m, None, objects[0], size=(16, 16)))
+
+
 def test_render_per_light():
     m = nr.icosphere(1, TEX)
     lights = [DirectionalLight((1, -1, -1)), PointLight((0, 2, 3), color=(1, 0.5, 0.5))]
@@ -307,7 +315,8 @@ def test_zero_area_faces_draw_nothing():
     (dict(size=(9000, 10), ssaa=2), "ssaa"), (dict(shading="phong"), "shading"),
     (dict(sampling="cubic"), "sampling"), (dict(wrap="mirror"), "wrap"), (dict(ambient=-1), "ambient"),
     (dict(background=(0, 0, 300)), "background"), (dict(specular=np.nan), "specular"),
-    (dict(shininess=0), "shininess"), (dict(lights=["dir:1,1,1"]), "lights"),
+    (dict(shininess=0), "shininess"), (dict(lights=[3]), "lights"), (dict(lights=5), "lights"),
+    (dict(lights="sun:1,1,1"), "unknown kind"),
     (dict(camera="front"), "camera"),
 ])
 def test_bad_parameters(kwargs, match):

@@ -19,7 +19,7 @@ import numpy as np
 
 from .camera import Camera
 from .errors import TexfuseError
-from .lights import DirectionalLight, PointLight
+from .lights import DirectionalLight, PointLight, parse_light
 from .progress import ensure
 
 log = logging.getLogger("texfuse")
@@ -113,13 +113,24 @@ def _check_mesh(mesh):
     return vertices, faces, uvs, texture
 
 
-def _check_lights(lights):
-    if isinstance(lights, (DirectionalLight, PointLight)):
+def _as_lights(lights) -> list:
+    """A list of light objects from one light, one spec string or a sequence of them."""
+    if isinstance(lights, (DirectionalLight, PointLight, str)):
         lights = [lights]
-    lights = list(lights or [])
+    try:
+        lights = list(lights or [])
+    except TypeError:
+        raise TexfuseError(f"`lights` must be a light or a sequence of lights, got {type(lights).__name__}") from None
+    lights = [parse_light(light) if isinstance(light, str) else light for light in lights]
     for light in lights:
         if not isinstance(light, (DirectionalLight, PointLight)):
-            raise TexfuseError(f"`lights` must hold DirectionalLight / PointLight objects, got {type(light).__name__}")
+            raise TexfuseError(f"`lights` must hold DirectionalLight / PointLight objects or specs like "
+                               f"'dir:1,-1,-1', got {type(light).__name__}")
+    return lights
+
+
+def _check_lights(lights):
+    lights = _as_lights(lights)
     dirs = [l for l in lights if isinstance(l, DirectionalLight)]
     pts = [l for l in lights if isinstance(l, PointLight)]
     dir_l = np.array([l.to_light for l in dirs], dtype=np.float64).reshape(-1, 3)
@@ -274,8 +285,9 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
         ``None`` frames the whole mesh (:meth:`Camera.frame`). A camera inside
         the mesh is allowed: it sees the inside, faces crossing the near plane
         are clipped there.
-    lights : DirectionalLight, PointLight or a sequence of them
-        May be empty: ambient light only.
+    lights : DirectionalLight, PointLight, a spec string or a sequence of them
+        Specs as :func:`texfuse.lights.parse_light` reads them (``"dir:1,-1,-1"``,
+        ``"point:0,2,3:intensity=0.5"``). May be empty: ambient light only.
     size : (W, H), int or "WxH"
         Output size; each side 1..16384 (supersampling included).
     shading : {"smooth", "flat"}
@@ -304,6 +316,13 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     depth : (H, W) float64, only with ``return_depth``
         View-space distance along the camera axis (the nearest sample with
         ``ssaa``), inf where nothing is drawn.
+
+    Notes
+    -----
+    The passes run on ``numba.get_num_threads()`` threads (``NUMBA_NUM_THREADS``);
+    the image does not depend on the thread count. Working memory is about
+    220 bytes per face, 120 per vertex and 4 per sample (``ssaa^2`` per
+    pixel), besides the mesh and the output.
 
     References
     ----------
@@ -378,9 +397,7 @@ def render_per_light(textured_mesh, camera=None, lights=(), **kwargs) -> dict:
     dict of str -> (H, W, 3) uint8
         ``"light1"``, ``"light2"``, ... in the order of ``lights``, then ``"all"``.
     """
-    if isinstance(lights, (DirectionalLight, PointLight)):
-        lights = [lights]
-    lights = list(lights or [])
+    lights = _as_lights(lights)
     if camera is None:
         vertices, _, _, _ = _check_mesh(textured_mesh)
         w, h = parse_size(kwargs.get("size", (512, 512)))
