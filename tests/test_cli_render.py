@@ -40,6 +40,16 @@ def test_render_per_light(model, tmp_path):
     assert np.all(np.asarray(Image.open(out))[0, 0] == [10, 20, 30])
 
 
+def test_texture_option_replaces_the_texture(model, tmp_path):
+    red = tmp_path / "red.png"
+    Image.fromarray(np.full((4, 4, 3), [255, 0, 0], np.uint8)).save(red)
+    out = tmp_path / "red_ball.png"
+    assert main(["render", str(model), "-o", str(out), "--texture", str(red), "--size", "16x16",
+                 "--ambient", "1", "-q"]) == 0
+    img = np.asarray(Image.open(out))
+    assert np.all(img[8, 8] == [255, 0, 0])
+
+
 def test_untextured_model_renders_grey(tmp_path):
     path = tmp_path / "box.stl"
     trimesh.creation.box().export(path)
