@@ -31,7 +31,7 @@ BAND_ROWS = 16
 #: faces reaching further than this outside the image are clipped (exact edge functions)
 GUARD_PIXELS = 32768
 
-_POOL = None
+_POOL = None  # (thread count, ThreadPoolExecutor), made on first use
 _POOL_LOCK = threading.Lock()
 
 
@@ -53,9 +53,9 @@ def _in_parallel(kernel, n, *args, tasks_per_thread=8, min_chunk=1):
             kernel(lo, hi, *args)
         return
     with _POOL_LOCK:
-        if _POOL is None or _POOL._max_workers != threads:
-            _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="texfuse-raster")
-        pool = _POOL
+        if _POOL is None or _POOL[0] != threads:
+            _POOL = (threads, ThreadPoolExecutor(max_workers=threads, thread_name_prefix="texfuse-raster"))
+        pool = _POOL[1]
     for future in [pool.submit(kernel, lo, hi, *args) for lo, hi in bounds]:
         future.result()
 
