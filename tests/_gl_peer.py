@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from naive_raster import naive_normals  # the reference normals, one definition for both
+
 VERTEX = """
 #version 330
 uniform mat4 mvp;
@@ -82,21 +84,6 @@ void main() {{
 """
 
 
-def numpy_normals(vertices, faces):
-    """Unit face normals (F, 3) and welded, area-weighted vertex normals (V, 3)."""
-    cross = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    length = np.linalg.norm(cross, axis=1, keepdims=True)
-    face_n = np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
-    _, weld = np.unique(vertices, axis=0, return_inverse=True)
-    weld = weld.ravel()
-    acc = np.zeros((weld.max() + 1, 3))
-    for k in range(3):
-        np.add.at(acc, weld[faces[:, k]], cross)
-    vn = acc[weld]
-    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
-    return face_n, vn
-
-
 class GLPeer:
     """An EGL moderngl context; ``upload`` a mesh once, then ``draw`` it.
 
@@ -124,7 +111,7 @@ class GLPeer:
     def upload(self, mesh, shading):
         """Vertex buffer (one vertex per face corner) and texture of a TexturedMesh."""
         v, f = np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces)
-        face_n, vert_n = numpy_normals(v, f)
+        face_n, vert_n = naive_normals(v, f)
         normals = np.repeat(face_n[:, None, :], 3, axis=1) if shading == "flat" else vert_n[f]
         data = np.concatenate([v[f], normals, mesh.uvs], axis=2).astype(np.float32)
         vbo = self.ctx.buffer(data.tobytes())

@@ -143,12 +143,14 @@ def as_image(image, name="image") -> np.ndarray:
     return arr
 
 
-def to_gray(image) -> np.ndarray:
+def to_gray(image, out: np.ndarray | None = None) -> np.ndarray:
     """BT.601 gray version of an image, float64 on the 0..255 scale.
 
     Parameters
     ----------
     image : (H, W) or (H, W, 3) uint8 or uint16 ndarray
+    out : (H, W) float64 C-contiguous ndarray, optional
+        Where to write the result (for example one slice of a stack).
 
     Returns
     -------
@@ -157,14 +159,14 @@ def to_gray(image) -> np.ndarray:
     """
     arr = np.asarray(image)
     scale = 257.0 if arr.dtype == np.uint16 else 1.0
+    gray = np.empty(arr.shape[:2], dtype=np.float64) if out is None else out
     if arr.ndim == 2:
-        gray = arr.astype(np.float64)
+        np.copyto(gray, arr)
         if scale != 1.0:
             gray /= scale
     else:
         from ._kernels.pixel_fusion import luma
 
-        gray = np.empty(arr.shape[:2], dtype=np.float64)
         luma(np.ascontiguousarray(arr[:, :, :3]), scale, gray)
     return gray
 

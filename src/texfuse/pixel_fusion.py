@@ -29,18 +29,25 @@ def _prepare(images, allow_single=False):
     if len(shapes) > 1:
         listing = ", ".join(f"images[{k}] {im.shape[1]}x{im.shape[0]}" for k, im in enumerate(images))
         raise TexfuseError(f"images differ in size: {listing}")
-    gray = np.stack([to_gray(im) for im in images])
-    colour = np.stack([to_rgb8(im) for im in images])
+    K, (H, W) = len(images), images[0].shape[:2]
+    gray = np.empty((K, H, W), dtype=np.float64)
+    colour = np.empty((K, H, W, 3), dtype=np.uint8)
+    for k, im in enumerate(images):  # straight into the stacks: no per-image copies
+        to_gray(im, out=gray[k])
+        colour[k] = to_rgb8(im)
     return gray, colour
 
 
-def gather(colour: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """Colour image taking pixel (i, j) from input ``index[i, j]``.
+def gather(colour: np.ndarray, index: np.ndarray, lut: np.ndarray | None = None) -> np.ndarray:
+    """Colour image taking pixel (i, j) from input ``index[i, j]``, or ``lut[index[i, j]]``.
 
-    colour : (K, H, W, 3) uint8; index : (H, W) int. Returns (H, W, 3) uint8.
+    colour : (K, H, W, 3) uint8; index : (H, W) int; lut : (N,) int mapping
+    index values to inputs (for example a region -> input choice). Returns
+    (H, W, 3) uint8.
     """
     out = np.empty(colour.shape[1:], dtype=colour.dtype)
-    _k.gather(colour, np.ascontiguousarray(index, dtype=np.int32), out)
+    lut = np.arange(colour.shape[0], dtype=np.int32) if lut is None else np.ascontiguousarray(lut, dtype=np.int32)
+    _k.gather(colour, np.ascontiguousarray(index, dtype=np.int32), lut, out)
     return out
 
 

@@ -59,9 +59,9 @@ def fused_texture(colour: np.ndarray, labels: np.ndarray, choice: np.ndarray, fe
     -------
     fused : (H, W, 3) uint8
     """
-    decision = np.asarray(choice, dtype=np.int32)[labels]
     if feather <= 0:
-        return gather(colour, decision)
+        return gather(colour, labels, choice)
+    decision = np.asarray(choice, dtype=np.int32)[labels]
     from scipy.ndimage import gaussian_filter
 
     acc = np.zeros(colour.shape[1:], dtype=np.float32)

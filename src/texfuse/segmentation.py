@@ -68,9 +68,13 @@ def mean_filter(gray: np.ndarray, passes: int = 2) -> np.ndarray:
 
     Returns a new (H, W) float64 array; ``gray`` is not modified.
     """
-    out = np.array(gray, dtype=np.float64)
-    tmp = np.empty_like(out)
-    for _ in range(passes):
+    src = np.ascontiguousarray(gray, dtype=np.float64)
+    if passes == 0:
+        return src.copy()
+    out = np.empty_like(src)
+    _k.mean3x3(src, out)
+    tmp = np.empty_like(out) if passes > 1 else None
+    for _ in range(passes - 1):
         _k.mean3x3(out, tmp)
         out, tmp = tmp, out
     return out

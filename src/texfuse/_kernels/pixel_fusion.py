@@ -7,6 +7,23 @@ from . import ngjit, parjit
 
 
 @ngjit
+def seed_row(gray, use_max, i, fused, source):
+    """Row i of the seed: the max (min) over k of gray[k, i, j], source the lowest such k."""
+    K, H, W = gray.shape
+    sign = 1.0 if use_max else -1.0
+    for j in range(W):
+        best = gray[0, i, j]
+        bk = 0
+        for k in range(1, K):
+            g = gray[k, i, j]
+            better = (g - best) * sign > 0.0  # strictly larger (smaller): ties keep the lowest k
+            best = g if better else best
+            bk = k if better else bk
+        fused[i, j] = best
+        source[i, j] = bk
+
+
+@ngjit
 def variance_scan(gray, use_max, fused, source):
     """Fill ``fused`` (H, W) float64 and ``source`` (H, W) int32 by the raster scan.
 
@@ -20,25 +37,20 @@ def variance_scan(gray, use_max, fused, source):
     ``|n G_k - S|`` (S the neighbours' sum, n their count) avoids a division.
     """
     K, H, W = gray.shape
-    # seed: pixel-level max (min) fusion
-    for i in range(H):
-        for j in range(W):
-            best = gray[0, i, j]
-            bk = 0
-            for k in range(1, K):
-                g = gray[k, i, j]
-                if (g > best) if use_max else (g < best):
-                    best = g
-                    bk = k
-            fused[i, j] = best
-            source[i, j] = bk
+    sign = 1.0 if use_max else -1.0  # ties: the larger (max) or smaller (min) value
+    # seed: pixel-level max (min) fusion, one row ahead of the scan
+    seed_row(gray, use_max, 0, fused, source)
     # scan, row by row, left to right
     for i in range(H):
+        if i + 1 < H:
+            seed_row(gray, use_max, i + 1, fused, source)
         for j in range(W):
             if 0 < i < H - 1 and 0 < j < W - 1:  # interior: all 8 neighbours
                 n = 8
-                s = (fused[i - 1, j - 1] + fused[i - 1, j] + fused[i - 1, j + 1] + fused[i, j - 1]
-                     + fused[i, j + 1] + fused[i + 1, j - 1] + fused[i + 1, j] + fused[i + 1, j + 1])
+                # the left neighbour, just updated, is added last: the sum of the
+                # other seven does not wait for the previous pixel
+                s = (fused[i - 1, j - 1] + fused[i - 1, j] + fused[i - 1, j + 1] + fused[i, j + 1]
+                     + fused[i + 1, j - 1] + fused[i + 1, j] + fused[i + 1, j + 1]) + fused[i, j - 1]
             else:
                 s = 0.0
                 n = 0
@@ -60,22 +72,28 @@ def variance_scan(gray, use_max, fused, source):
             for k in range(1, K):
                 g = gray[k, i, j]
                 d = abs(n * g - s)
-                # nearer wins; on a tie the seed rule (larger / smaller value), then lowest k
-                if d < bd or (d == bd and ((g > bg) if use_max else (g < bg))):
-                    bd = d
-                    bg = g
-                    bk = k
+                # nearer wins; on a tie the seed rule (larger / smaller value), then
+                # lowest k. Written without branches: the choice is data-dependent
+                # and mispredicted branches dominated the scan's time.
+                better = (d < bd) | ((d == bd) & ((g - bg) * sign > 0.0))
+                bd = d if better else bd
+                bg = g if better else bg
+                bk = k if better else bk
             fused[i, j] = bg
             source[i, j] = bk
 
 
 @parjit
-def gather(stack, index, out):
-    """out[i, j] = stack[index[i, j], i, j] for a (K, H, W, C) stack."""
+def gather(stack, index, lut, out):
+    """out[i, j] = stack[lut[index[i, j]], i, j] for a (K, H, W, C) stack.
+
+    ``lut`` maps index values to inputs: the identity for a source map, the
+    region -> input choice for a label map.
+    """
     K, H, W, C = stack.shape
     for i in prange(H):
         for j in range(W):
-            k = index[i, j]
+            k = lut[index[i, j]]
             for c in range(C):
                 out[i, j, c] = stack[k, i, j, c]
 
