@@ -66,7 +66,7 @@ class RegionIndex:
         self.count = int(self.labels.max()) + 1 if labels.size else 0
         self.starts = np.empty(self.count + 1, dtype=np.int64)
         self.order = np.empty(self.labels.size, dtype=np.int32 if self.labels.size < 2**31 else np.int64)
-        _k.group_pixels(self.labels, self.count, self.starts, self.order)
+        _k.group_pixels(self.labels, self.count, max(1, numba.get_num_threads()), self.starts, self.order)
 
     def features(self, g: np.ndarray, levels: int, offs) -> tuple[np.ndarray, np.ndarray]:
         """Contrast and entropy, (K, R) float64 each, of the (K, H, W) gray levels ``g``, averaged over ``offs``."""

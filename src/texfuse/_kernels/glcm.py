@@ -6,24 +6,35 @@ from numba import prange
 from . import ngjit, parjit
 
 
-@ngjit
-def group_pixels(labels, n_regions, starts, order):
-    """Counting sort of the flat pixel indices by label.
+@parjit
+def group_pixels(labels, n_regions, n_blocks, starts, order):
+    """Counting sort of the flat pixel indices by label, in ``n_blocks`` parallel row blocks.
 
-    Region r's pixels are ``order[starts[r]:starts[r + 1]]``, in raster order.
+    Region r's pixels are ``order[starts[r]:starts[r + 1]]``, in raster order
+    (block b's pixels of region r are placed after those of blocks < b).
     """
     flat = labels.ravel()
-    for r in range(n_regions + 1):
-        starts[r] = 0
-    for p in range(flat.size):
-        starts[flat[p] + 1] += 1
+    n = flat.size
+    step = (n + n_blocks - 1) // n_blocks
+    counts = np.zeros((n_blocks, n_regions), dtype=np.int64)
+    for b in prange(n_blocks):
+        for p in range(b * step, min(n, (b + 1) * step)):
+            counts[b, flat[p]] += 1
+    # offsets: region-major, block-minor
+    starts[0] = 0
+    total = 0
     for r in range(n_regions):
-        starts[r + 1] += starts[r]
-    fill = starts[:n_regions].copy()
-    for p in range(flat.size):
-        r = flat[p]
-        order[fill[r]] = p
-        fill[r] += 1
+        for b in range(n_blocks):
+            c = counts[b, r]
+            counts[b, r] = total
+            total += c
+        starts[r + 1] = total
+    for b in prange(n_blocks):
+        fill = counts[b]
+        for p in range(b * step, min(n, (b + 1) * step)):
+            r = flat[p]
+            order[fill[r]] = p
+            fill[r] += 1
 
 
 @parjit

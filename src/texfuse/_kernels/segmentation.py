@@ -182,6 +182,7 @@ def fill_from_nearest(labels, keep, feat, out):
         if todo == 0:
             continue
         g = np.empty(W, dtype=np.int64)  # columns on the lower envelope
+        gw = np.empty(W, dtype=np.float64)  # their squared row distance to row i
         n = -1
         for col in range(W):
             fr = feat[i, col]
@@ -189,31 +190,26 @@ def fill_from_nearest(labels, keep, feat, out):
                 continue
             wR = float(fr - i) * float(fr - i)
             while n >= 1:
-                c1 = g[n]
-                c2 = g[n - 1]
-                a = float(c1 - c2)
-                b = float(col - c1)
+                a = float(g[n] - g[n - 1])
+                b = float(col - g[n])
                 c = a + b
-                tu = float(feat[i, c2] - i)
-                tv = float(feat[i, c1] - i)
-                if c * (tv * tv) - b * (tu * tu) - a * wR - a * b * c <= 0.0:
+                if c * gw[n] - b * gw[n - 1] - a * wR - a * b * c <= 0.0:
                     break
                 n -= 1
             n += 1
             g[n] = col
+            gw[n] = wR
         # the nearest envelope column never moves left as col grows, so kept
         # pixels can be skipped without changing any answer (or tie)
         l = 0
         for col in range(W):
             if keep[labels[i, col]]:
                 continue
-            dr = float(feat[i, g[l]] - i)
             dc = float(g[l] - col)
-            d1 = dc * dc + dr * dr
+            d1 = dc * dc + gw[l]
             while l < n:
-                dr2 = float(feat[i, g[l + 1]] - i)
                 dc2 = float(g[l + 1] - col)
-                d2 = dc2 * dc2 + dr2 * dr2
+                d2 = dc2 * dc2 + gw[l + 1]
                 if d1 <= d2:
                     break
                 d1 = d2
