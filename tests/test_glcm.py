@@ -98,5 +98,9 @@ def test_quantise_gray_equals_gray_u8_then_quantise():
 
     gray = np.random.default_rng(2).random((30, 40)) * 300 - 20
     gray[0, :4] = [0.5, 1.5, 254.5, 255.49]  # rint ties go to even
+    stack = np.stack([gray, 255 - gray, gray / 2])
     for levels in (2, 7, 64, 256):
-        assert np.array_equal(quantise_gray(gray, levels), quantise(gray_u8(gray), levels))
+        q = quantise_gray(stack, levels)
+        assert q.shape == (30, 40, 3)
+        for k in range(3):
+            assert np.array_equal(q[:, :, k], quantise(gray_u8(stack[k]), levels))

@@ -18,6 +18,18 @@ def test_mean_filter_matches_reference_and_scipy():
     assert np.array_equal(mean_filter(img, 0), img)
 
 
+def test_smooth_and_reduce_equals_the_full_size_passes():
+    from texfuse.segmentation import smooth_and_reduce
+
+    rng = np.random.default_rng(6)
+    for shape in [(1, 1), (2, 5), (33, 7), (70, 41), (100, 3)]:  # one block, several, ragged last block
+        img = rng.random(shape) * 255
+        for passes in (0, 1, 2, 3, 5):
+            for levels in (20, 7):
+                assert np.array_equal(smooth_and_reduce(img, passes, levels),
+                                      reduce_levels(mean_filter(img, passes), levels))
+
+
 def test_mean_filter_hand_worked_corner():
     img = np.array([[9.0, 0.0], [0.0, 0.0]])
     # corner (0, 0) with replicated borders sees 9 four times

@@ -69,8 +69,8 @@ class RegionIndex:
         _k.group_pixels(self.labels, self.count, max(1, numba.get_num_threads()), self.starts, self.order)
 
     def features(self, g: np.ndarray, levels: int, offs) -> tuple[np.ndarray, np.ndarray]:
-        """Contrast and entropy, (K, R) float64 each, of the (K, H, W) gray levels ``g``, averaged over ``offs``."""
-        K = g.shape[0]
+        """Contrast and entropy, (K, R) float64 each, of the (H, W, K) gray levels ``g``, averaged over ``offs``."""
+        K = g.shape[2]
         contrast = np.zeros((K, self.count), dtype=np.float64)
         entropy = np.zeros((K, self.count), dtype=np.float64)
         c = np.empty((K, self.count), dtype=np.float64)
@@ -94,15 +94,16 @@ def quantise(gray_u8: np.ndarray, levels: int) -> np.ndarray:
 
 
 def quantise_gray(gray: np.ndarray, levels: int) -> np.ndarray:
-    """The GLCM levels of float gray images in one pass: ``floor(clip(rint(gray), 0, 255) * levels / 256)``.
+    """The GLCM levels of K float gray images in one pass, interleaved for ``RegionIndex.features``.
 
-    Equal to ``quantise(images.gray_u8(gray), levels)``; (H, W) or (K, H, W) in, uint8 of that shape out.
+    gray : (K, H, W) float. Returns (H, W, K) uint8 with
+    ``out[..., k] = quantise(images.gray_u8(gray[k]), levels)``, that is
+    ``floor(clip(rint(gray), 0, 255) * levels / 256)``.
     """
     gray = np.ascontiguousarray(gray, dtype=np.float64)
-    flat = gray.reshape(-1, gray.shape[-1])
-    out = np.empty(flat.shape, dtype=np.uint8)
-    _k.gray_levels(flat, levels, out)
-    return out.reshape(gray.shape)
+    out = np.empty(gray.shape[1:] + gray.shape[:1], dtype=np.uint8)
+    _k.gray_levels(gray, levels, out)
+    return out
 
 
 def _check(gray_u8, labels, levels):
@@ -162,5 +163,5 @@ def glcm_features(gray_u8, labels, levels: int = 256, distances=(1,), angles=(0.
     """
     gray_u8, labels = _check(gray_u8, labels, levels)
     offs = offsets(distances, angles)
-    contrast, entropy = RegionIndex(labels).features(quantise(gray_u8, levels)[None], levels, offs)
+    contrast, entropy = RegionIndex(labels).features(quantise(gray_u8, levels)[:, :, None], levels, offs)
     return GLCMFeatures(contrast=contrast[0], entropy=entropy[0])

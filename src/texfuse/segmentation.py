@@ -87,6 +87,13 @@ def reduce_levels(smoothed: np.ndarray, levels: int = 20) -> np.ndarray:
     return q
 
 
+def smooth_and_reduce(gray: np.ndarray, passes: int = 2, levels: int = 20) -> np.ndarray:
+    """``reduce_levels(mean_filter(gray, passes), levels)`` in one pass over the image (equal, bit for bit)."""
+    q = np.empty(gray.shape, dtype=np.uint8)
+    _k.smooth_reduce(np.ascontiguousarray(gray, dtype=np.float64), passes, float(levels), 32, q)
+    return q
+
+
 def arrow_dams(reduced: np.ndarray, arrow_threshold: int = 2) -> np.ndarray:
     """Dam pixels: those receiving more than ``arrow_threshold`` arrows (lower 8-neighbours).
 
@@ -200,14 +207,15 @@ def segment(gray, method: str = "arrows", smooth_passes: int = 2, levels: int = 
     H, W = gray.shape
     min_region = max(16, H * W // 10000) if min_region is None else int(min_region)
 
-    smoothed = mean_filter(gray, smooth_passes)
-    reduced = reduce_levels(smoothed, levels)
     if method == "arrows":
+        reduced = smooth_and_reduce(gray, smooth_passes, levels)
         dams = close_dams(arrow_dams(reduced, arrow_threshold), dam_width)
         raw, n = ndi.label(~dams)  # 4-connected: scipy's default cross
     else:
+        smoothed = mean_filter(gray, smooth_passes)
+        reduced = reduce_levels(smoothed, levels)
         raw, n, dams = _marker_watershed(smoothed)
-    del smoothed
+        del smoothed
     labels, count = fill_regions(raw.astype(np.int32, copy=False), int(n), min_region)
     return Segmentation(labels=labels, dams=dams, count=count, reduced=reduced)
 

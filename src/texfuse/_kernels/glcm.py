@@ -41,7 +41,8 @@ def group_pixels(labels, n_regions, n_blocks, starts, order):
 def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, contrast, entropy):
     """Contrast and entropy of each region's GLCM in each of K images, for the offset (dr, dc).
 
-    g : (K, H, W) gray levels; contrast, entropy : (K, R) outputs.
+    g : (H, W, K) gray levels, the K images interleaved so that one pixel's
+    K values share a cache line; contrast, entropy : (K, R) outputs.
     For region r, the matrix counts the pairs (p, p + (dr, dc)) with both
     pixels in r (not symmetric) and is normalised to probabilities P. Then
     contrast = sum (i - j)^2 P(i, j) and entropy = -sum P ln P over P > 0;
@@ -49,7 +50,7 @@ def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, con
     chunk of regions is reused: only the cells a region touched are read and
     cleared. The K images share the walk over the region's pixel pairs.
     """
-    K = g.shape[0]
+    K = g.shape[2]
     H, W = labels.shape
     n_regions = starts.size - 1
     max_area = 0
@@ -74,8 +75,8 @@ def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, con
                     continue
                 n_pairs += 1
                 for k in range(K):
-                    a = np.int32(g[k, i, j])
-                    b = np.int32(g[k, ii, jj])
+                    a = np.int32(g[i, j, k])
+                    b = np.int32(g[ii, jj, k])
                     cell = a * levels + b
                     if hist[k, cell] == 0:
                         touched[k, n_touched[k]] = cell
@@ -98,9 +99,13 @@ def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, con
 
 @parjit
 def gray_levels(gray, levels, out):
-    """out = floor(clip(rint(gray), 0, 255) * levels / 256): the 8-bit gray quantised for the GLCM."""
-    H, W = gray.shape
+    """out[i, j, k] = floor(clip(rint(gray[k, i, j]), 0, 255) * levels / 256).
+
+    The K gray images (K, H, W) quantised for the GLCM and interleaved (H, W, K).
+    """
+    K, H, W = gray.shape
     for i in prange(H):
         for j in range(W):
-            v = min(max(np.rint(gray[i, j]), 0.0), 255.0)
-            out[i, j] = (np.int64(v) * levels) // 256
+            for k in range(K):
+                v = min(max(np.rint(gray[k, i, j]), 0.0), 255.0)
+                out[i, j, k] = (np.int64(v) * levels) // 256

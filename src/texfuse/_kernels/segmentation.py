@@ -93,6 +93,48 @@ def mean3x3(src, dst):
 
 
 @parjit
+def smooth_reduce(src, passes, levels, block, q):
+    """q = reduce_levels(mean3x3 applied ``passes`` times to src), without the full-size smoothed images.
+
+    Each block of ``block`` output rows is smoothed in two small row buffers,
+    with ``passes`` halo rows recomputed per side; the sums and borders are
+    those of ``mean3x3`` (replicated at the image border at every pass), so the
+    result equals the full-size passes exactly.
+    """
+    H, W = src.shape
+    n_blocks = (H + block - 1) // block
+    for bi in prange(n_blocks):
+        r0 = bi * block
+        r1 = min(H, r0 + block)
+        lo = max(0, r0 - passes)
+        hi = min(H, r1 + passes)
+        a = np.empty((hi - lo, W), dtype=np.float64)
+        b = np.empty((hi - lo, W), dtype=np.float64)
+        for i in range(lo, hi):
+            for j in range(W):
+                a[i - lo, j] = src[i, j]
+        for k in range(1, passes + 1):
+            nlo = max(0, r0 - (passes - k))
+            nhi = min(H, r1 + (passes - k))
+            for i in range(nlo, nhi):
+                i0 = max(i - 1, 0) - lo
+                i1 = i - lo
+                i2 = min(i + 1, H - 1) - lo
+                for j in range(W):
+                    j0 = max(j - 1, 0)
+                    j2 = min(j + 1, W - 1)
+                    s = (a[i0, j0] + a[i0, j] + a[i0, j2]
+                         + a[i1, j0] + a[i1, j] + a[i1, j2]
+                         + a[i2, j0] + a[i2, j] + a[i2, j2])
+                    b[i - lo, j] = s / 9.0
+            a, b = b, a
+        for i in range(r0, r1):
+            for j in range(W):
+                v = np.floor(levels * a[i - lo, j] / 255.0 + 1e-9)
+                q[i, j] = min(max(v, 0.0), 255.0)
+
+
+@parjit
 def reduce_levels(smoothed, levels, q):
     """q = floor(levels * P / 255 + 1e-9), clipped to 0..255 (paper eq. 2)."""
     H, W = smoothed.shape
