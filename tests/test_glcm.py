@@ -104,3 +104,17 @@ def test_quantise_gray_equals_gray_u8_then_quantise():
         assert q.shape == (30, 40, 3)
         for k in range(3):
             assert np.array_equal(q[:, :, k], quantise(gray_u8(stack[k]), levels))
+
+
+def test_large_regions_sweep_the_matrix_small_ones_list_cells():
+    # regions of at least L*L/8 = 8192 pixels take the dense path, the others the touched-cell list
+    from skimage import data
+
+    img = data.camera()[:200, :300]
+    labels = np.zeros(img.shape, int)
+    labels[:, 150:] = 1  # two 30,000-pixel regions: dense
+    labels[:20, :20] = 2  # 400 pixels: listed
+    f = glcm_features(img, labels, distances=(1, 2), angles=(0.0, np.pi / 2))
+    for r in range(3):
+        c, e = reference.glcm_region(img, labels == r, 256, (1, 2), (0.0, np.pi / 2))
+        assert f.contrast[r] == pytest.approx(c, rel=1e-12) and f.entropy[r] == pytest.approx(e, rel=1e-12)

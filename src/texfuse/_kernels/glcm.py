@@ -47,21 +47,26 @@ def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, con
     pixels in r (not symmetric) and is normalised to probabilities P. Then
     contrast = sum (i - j)^2 P(i, j) and entropy = -sum P ln P over P > 0;
     a region with no pair gets 0 and 0. One L x L count matrix per image and
-    chunk of regions is reused: only the cells a region touched are read and
-    cleared. The K images share the walk over the region's pixel pairs.
+    chunk of regions is reused, and the K images share the walk over the
+    region's pixel pairs. A small region lists the cells it touched, to read
+    and clear only those; a region with at least L x L / 8 pixels skips that
+    bookkeeping (a branch per pair) and sweeps the whole matrix instead.
     """
     K = g.shape[2]
     H, W = labels.shape
     n_regions = starts.size - 1
+    n_cells = levels * levels
+    dense_from = max(n_cells // 8, 1)
     max_area = 0
     for r in range(n_regions):
         max_area = max(max_area, starts[r + 1] - starts[r])
     for c in prange(n_chunks):
-        hist = np.zeros((K, levels * levels), dtype=np.int32)
-        touched = np.empty((K, max(max_area, 1)), dtype=np.int32)
+        hist = np.zeros((K, n_cells), dtype=np.int32)
+        touched = np.empty((K, max(min(max_area, dense_from), 1)), dtype=np.int32)
         n_touched = np.zeros(K, dtype=np.int64)
         csum = np.zeros(K, dtype=np.float64)
         for r in range(c, n_regions, n_chunks):
+            dense = starts[r + 1] - starts[r] >= dense_from
             n_touched[:] = 0
             csum[:] = 0.0
             n_pairs = 0
@@ -78,22 +83,26 @@ def region_glcm_features(g, labels, starts, order, dr, dc, levels, n_chunks, con
                     a = np.int32(g[i, j, k])
                     b = np.int32(g[ii, jj, k])
                     cell = a * levels + b
-                    if hist[k, cell] == 0:
+                    if not dense and hist[k, cell] == 0:
                         touched[k, n_touched[k]] = cell
                         n_touched[k] += 1
                     hist[k, cell] += 1
                     csum[k] += (a - b) * (a - b)
             for k in range(K):
-                if n_pairs == 0:
-                    contrast[k, r] = 0.0
-                    entropy[k, r] = 0.0
-                    continue
                 e = 0.0
-                for t in range(n_touched[k]):
-                    pr = hist[k, touched[k, t]] / n_pairs
-                    e -= pr * np.log(pr)
-                    hist[k, touched[k, t]] = 0
-                contrast[k, r] = csum[k] / n_pairs
+                if dense:
+                    for cell in range(n_cells):
+                        count = hist[k, cell]
+                        if count > 0:
+                            pr = count / n_pairs
+                            e -= pr * np.log(pr)
+                            hist[k, cell] = 0
+                else:
+                    for t in range(n_touched[k]):
+                        pr = hist[k, touched[k, t]] / n_pairs
+                        e -= pr * np.log(pr)
+                        hist[k, touched[k, t]] = 0
+                contrast[k, r] = csum[k] / n_pairs if n_pairs > 0 else 0.0
                 entropy[k, r] = e
 
 
