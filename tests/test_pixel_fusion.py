@@ -99,3 +99,28 @@ def test_bad_parameters():
         variance_fuse([a, np.zeros((3, 4), np.uint8)])
     with pytest.raises(TexfuseError, match="only one"):
         variance_fuse([a])
+
+
+@pytest.mark.parametrize("chunks", [2, 3, 7, 40])
+def test_banded_scan_equals_the_sequential_scan(chunks):
+    from skimage import data
+
+    rng = np.random.default_rng(chunks)
+    cases = [
+        np.stack([data.camera()[:120, :90], data.coins()[:120, :90], data.moon()[:120, :90]]).astype(float),
+        rng.integers(0, 3, (2, 45, 30)).astype(float),  # many ties
+        rng.random((4, 41, 17)) * 255,
+    ]
+    for gray in cases:
+        for seed in ("max", "min"):
+            f1, s1 = scan_gray(gray, seed, chunks=1)
+            fk, sk = scan_gray(gray, seed, chunks=chunks)
+            assert np.array_equal(s1, sk) and np.array_equal(f1, fk)
+
+
+def test_banded_scan_matches_exact_reference():
+    rng = np.random.default_rng(11)
+    gray = rng.integers(0, 5, (3, 12, 9)).astype(float)
+    rf, rs = reference.scan_fuse(gray)
+    f, s = scan_gray(gray, chunks=4)
+    assert np.array_equal(s, rs) and np.array_equal(f, rf)

@@ -51,18 +51,55 @@ def gather(colour: np.ndarray, index: np.ndarray, lut: np.ndarray | None = None)
     return out
 
 
-def scan_gray(gray: np.ndarray, seed: str = "max"):
+def scan_gray(gray: np.ndarray, seed: str = "max", chunks: int | None = None):
     """The ``scan`` rule on a (K, H, W) float64 gray stack.
+
+    The scan is sequential, but exactly so only through the row above: the
+    rows are cut into ``chunks`` bands (default: one per numba thread) that
+    are scanned at once on threads, each band after the first starting from
+    a guess (the seed) for the row above it. Then, band after band, the
+    first rows are scanned again from the true row above until a row comes
+    out as it did from the guess; from there on every row is the same. The
+    result is the sequential scan's, bit for bit; ``chunks=1`` is the plain
+    sequential scan.
 
     Returns
     -------
     fused_gray : (H, W) float64
     source : (H, W) int32
     """
+    from concurrent.futures import ThreadPoolExecutor
+
+    import numba
+
+    gray = np.ascontiguousarray(gray, dtype=np.float64)
     K, H, W = gray.shape
     fused = np.empty((H, W), dtype=np.float64)
     source = np.empty((H, W), dtype=np.int32)
-    _k.variance_scan(np.ascontiguousarray(gray, dtype=np.float64), seed == "max", fused, source)
+    use_max = seed == "max"
+    # default: a band per thread, of at least 64 rows; an explicit count is honoured up to one row a band
+    chunks = max(1, min(numba.get_num_threads(), H // 64) if chunks is None else min(chunks, H))
+    bounds = [H * t // chunks for t in range(chunks + 1)]
+
+    def guess_above(r0):
+        """The seed of row r0 - 1, the guess a band starts from."""
+        f = np.zeros(W)
+        if r0 > 0:
+            _k.seed_row(gray, 1.0 if use_max else -1.0, r0 - 1, f, np.empty(W, dtype=np.int32))
+        return f
+
+    def band(t):
+        r0, r1 = bounds[t], bounds[t + 1]
+        _k.scan_rows(gray, use_max, r0, r1, guess_above(r0), fused, source, False)
+
+    if chunks == 1:
+        band(0)
+    else:
+        with ThreadPoolExecutor(chunks) as pool:  # the kernels release the GIL
+            list(pool.map(band, range(chunks)))
+        for t in range(1, chunks):  # mend each band's first rows from the true row above
+            r0, r1 = bounds[t], bounds[t + 1]
+            _k.scan_rows(gray, use_max, r0, r1, fused[r0 - 1].copy(), fused, source, True)
     return fused, source
 
 
