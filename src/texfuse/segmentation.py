@@ -105,13 +105,19 @@ def arrow_dams(reduced: np.ndarray, arrow_threshold: int = 2) -> np.ndarray:
 
 
 def close_dams(dams: np.ndarray, dam_width: int = 1) -> np.ndarray:
-    """Dilate the dam mask by a 3 x 3 square ``dam_width`` times (a (2 w + 1) square once)."""
-    if dam_width == 0:
-        return dams.copy()
-    rows = np.empty_like(dams)
-    out = np.empty_like(dams)
-    _k.dilate_rows(dams, dam_width, rows)
-    _k.dilate_cols(rows, dam_width, out)
+    """Dilate the dam mask by a 3 x 3 square ``dam_width`` times (outside the image is not a dam).
+
+    Each 3 x 3 dilation is two separable passes of shifted ORs over the whole
+    mask, which NumPy runs as vector code.
+    """
+    out = np.array(dams, dtype=np.bool_)
+    for _ in range(dam_width):
+        rows = out.copy()
+        rows[:, 1:] |= out[:, :-1]
+        rows[:, :-1] |= out[:, 1:]
+        out = rows.copy()
+        out[1:] |= rows[:-1]
+        out[:-1] |= rows[1:]
     return out
 
 
@@ -135,19 +141,21 @@ def fill_regions(labels: np.ndarray, n_labels: int, min_region: int):
     kept, the largest is; with no region at all the image is one region.
     Returns the renumbered (H, W) int32 labels and their count.
     """
+    threads = numba.get_num_threads()
     sizes = np.empty(n_labels + 1, dtype=np.int64)
-    _k.label_sizes(labels, sizes)
+    _k.label_sizes(labels, threads, sizes)
     sizes[0] = 0  # dams are never a region
     keep = sizes >= max(min_region, 1)
     if not keep.any():
         if n_labels == 0:
             return np.zeros(labels.shape, dtype=np.int32), 1
         keep[np.argmax(sizes)] = True
-    if not _k.all_kept(labels, keep):
+    kept = np.empty(labels.shape, dtype=np.bool_)
+    if _k.kept_mask(labels, keep, kept):
         feat = np.empty(labels.shape, dtype=np.int32)
         filled = np.empty(labels.shape, dtype=np.int32)
-        _k.nearest_kept_rows(labels, keep, max(1, 4 * numba.get_num_threads()), feat)
-        _k.fill_from_nearest(labels, keep, feat, filled)
+        _k.nearest_kept_rows(kept, 4 * threads, feat)
+        _k.fill_from_nearest(labels, kept, feat, filled)
         labels = filled
         del feat
     return renumber(labels, n_labels + 1)

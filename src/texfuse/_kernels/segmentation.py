@@ -30,23 +30,32 @@ def dam_pixels(q, threshold, dams):
             dams[i, j] = arrows > threshold
 
 
-@ngjit
-def label_sizes(labels, sizes):
-    """sizes[l] = number of pixels with label l (sizes zeroed here)."""
+@parjit
+def label_sizes(labels, n_blocks, sizes):
+    """sizes[l] = number of pixels with label l, counted in ``n_blocks`` parallel row blocks."""
+    H, W = labels.shape
+    counts = np.zeros((n_blocks, sizes.size), dtype=np.int64)
+    step = (H + n_blocks - 1) // n_blocks
+    for b in prange(n_blocks):
+        for i in range(b * step, min(H, (b + 1) * step)):
+            for j in range(W):
+                counts[b, labels[i, j]] += 1
     sizes[:] = 0
-    flat = labels.ravel()
-    for p in range(flat.size):
-        sizes[flat[p]] += 1
+    for b in range(n_blocks):
+        sizes += counts[b]
 
 
-@ngjit
-def all_kept(labels, keep):
-    """True when every pixel's label is kept."""
-    flat = labels.ravel()
-    for p in range(flat.size):
-        if not keep[flat[p]]:
-            return False
-    return True
+@parjit
+def kept_mask(labels, keep, kept):
+    """kept[i, j] = keep[labels[i, j]]; returns the number of pixels not kept."""
+    H, W = labels.shape
+    dropped = 0
+    for i in prange(H):
+        for j in range(W):
+            k = keep[labels[i, j]]
+            kept[i, j] = k
+            dropped += 0 if k else 1
+    return dropped
 
 
 @ngjit
@@ -145,43 +154,13 @@ def reduce_levels(smoothed, levels, q):
 
 
 @parjit
-def dilate_rows(src, radius, dst):
-    """dst[i, j] = any(src[i, j - radius .. j + radius]) (outside the image is False)."""
-    H, W = src.shape
-    for i in prange(H):
-        for j in range(W):
-            v = False
-            for jj in range(max(j - radius, 0), min(j + radius + 1, W)):
-                if src[i, jj]:
-                    v = True
-                    break
-            dst[i, j] = v
-
-
-@parjit
-def dilate_cols(src, radius, dst):
-    """dst[i, j] = any(src[i - radius .. i + radius, j]) (outside the image is False)."""
-    H, W = src.shape
-    for i in prange(H):
-        lo = max(i - radius, 0)
-        hi = min(i + radius + 1, H)
-        for j in range(W):
-            v = False
-            for ii in range(lo, hi):
-                if src[ii, j]:
-                    v = True
-                    break
-            dst[i, j] = v
-
-
-@parjit
-def nearest_kept_rows(labels, keep, n_chunks, feat):
+def nearest_kept_rows(kept, n_chunks, feat):
     """Pass 1 of the feature transform: per column, the row of the nearest kept pixel.
 
-    A pixel is kept when ``keep[labels[i, j]]``. Ties go to the upper row, as
+    ``kept`` (H, W) bool marks the pixels that keep their label. Ties go to the upper row, as
     in scipy's ``distance_transform_edt``; -1 where the column has none.
     """
-    H, W = labels.shape
+    H, W = kept.shape
     step = (W + n_chunks - 1) // n_chunks
     for c in prange(n_chunks):
         j0 = c * step
@@ -189,14 +168,14 @@ def nearest_kept_rows(labels, keep, n_chunks, feat):
         if j0 >= j1:
             continue
         for j in range(j0, j1):
-            feat[0, j] = 0 if keep[labels[0, j]] else -1
+            feat[0, j] = 0 if kept[0, j] else -1
         for i in range(1, H):  # nearest kept row above (or at) i
             for j in range(j0, j1):
-                feat[i, j] = i if keep[labels[i, j]] else feat[i - 1, j]
+                feat[i, j] = i if kept[i, j] else feat[i - 1, j]
         below = np.full(j1 - j0, -1, dtype=np.int64)
         for i in range(H - 1, -1, -1):  # nearest kept row below i, if nearer
             for j in range(j0, j1):
-                if keep[labels[i, j]]:
+                if kept[i, j]:
                     below[j - j0] = i
                 b = below[j - j0]
                 a = feat[i, j]
@@ -205,7 +184,7 @@ def nearest_kept_rows(labels, keep, n_chunks, feat):
 
 
 @parjit
-def fill_from_nearest(labels, keep, feat, out):
+def fill_from_nearest(labels, kept, feat, out):
     """Pass 2 of the feature transform, per row, then the fill.
 
     Each pixel that is not kept takes the label of its nearest kept pixel
@@ -217,7 +196,7 @@ def fill_from_nearest(labels, keep, feat, out):
     for i in prange(H):
         todo = 0
         for col in range(W):
-            if keep[labels[i, col]]:
+            if kept[i, col]:
                 out[i, col] = labels[i, col]
             else:
                 todo += 1
@@ -245,7 +224,7 @@ def fill_from_nearest(labels, keep, feat, out):
         # pixels can be skipped without changing any answer (or tie)
         l = 0
         for col in range(W):
-            if keep[labels[i, col]]:
+            if kept[i, col]:
                 continue
             dc = float(g[l] - col)
             d1 = dc * dc + gw[l]
