@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
-import time
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,6 +12,7 @@ from .glcm import RegionIndex, check_levels, offsets, quantise_gray
 from .images import load_images
 from .pixel_fusion import RULES, SEEDS, _prepare, fuse_stack
 from .progress import ensure
+from .progress import timed as timed_stage
 from .region_fusion import SELECTS, choose_regions, fused_texture
 from .segmentation import check_params, segment
 
@@ -120,14 +120,7 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
     offs = check_fuse_params(**params)
     progress = ensure(progress)
     timings = {}
-
-    @contextlib.contextmanager
-    def timed(name):
-        with progress.stage(name):
-            t0 = time.perf_counter()
-            yield
-            timings[name] = time.perf_counter() - t0
-
+    timed = functools.partial(timed_stage, progress, timings)
     with timed("prepare"):
         images = list(images)
         if images and all(isinstance(im, (str, bytes)) or hasattr(im, "__fspath__") for im in images):

@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from .errors import TexfuseError
-from .progress import ensure
+from ._io import save_image, save_text
+from .progress import ensure, timed
+from .report import versions
 
 #: default lights of a run: key light from the upper left front, fill light from the right
 DEFAULT_LIGHTS = ("dir:-1,-1,-1", "point:3,1,3:intensity=0.8")
@@ -99,15 +101,11 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
         render_all.png, panel.png, report.json and report.html.
     """
     from . import fuse, map_texture
-    from ._io import save_image, save_text
-    from .export import export_glb, export_obj
     from .fusion import check_fuse_params
+    from .images import as_image, load_images, to_rgb8
     from .lights import parse_light
     from .mapping import check_parameters
-    from .pictures import decision_picture, segmentation_picture
-    from .raster import parse_size, render_per_light
-    from .region_fusion import region_table, table_csv
-    from .report import panel_figure, report_html, report_json, versions
+    from .raster import parse_size
 
     fusion, mapping, render = dict(fusion or {}), dict(mapping or {}), dict(render or {})
     render.setdefault("size", (768, 768))
@@ -116,8 +114,10 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
     parse_size(render["size"])
     lights = [parse_light(x) if isinstance(x, str) else x for x in lights]
     output = check_output_folder(output, overwrite)
-    if input_names is None:
-        input_names = [str(p) if isinstance(p, (str, os.PathLike)) else f"input {k}" for k, p in enumerate(images)]
+    if all(isinstance(p, (str, os.PathLike)) for p in images):
+        input_names = input_names or [str(p) for p in images]
+        images = load_images(images, allow_single=fusion.get("allow_single", False))
+    input_names = input_names or [f"input {k}" for k in range(len(images))]
     progress = ensure(progress)
     timings = {}
     t_start = time.perf_counter()
@@ -125,94 +125,101 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
     with staged_folder(output) as tmp:
         result = fuse(images, progress=progress, **fusion)
         timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
-        sources = [_as_rgb(im) for im in (images if not isinstance(images[0], (str, os.PathLike)) else _load(images))]
-
-        t0 = time.perf_counter()
-        with progress.stage("write fusion images"):
-            files = {
-                "intermediate": save_image(tmp / "intermediate.png", result.intermediate),
-                "segmentation": save_image(tmp / "segmentation.png", segmentation_picture(result.labels, result.dams)),
-                "decision": save_image(tmp / "decision.png", decision_picture(result.labels, result.choice)),
-                "fused": save_image(tmp / "fused.png", result.fused),
-                "regions": save_text(tmp / "regions.csv", table_csv(
-                    region_table(result.labels, result.choice, result.contrast, result.entropy))),
-            }
-        timings["write fusion images"] = time.perf_counter() - t0
-
+        files = write_fusion(tmp, result, progress, timings)
         textured, mreport = map_texture(mesh, result, progress=progress, **mapping)
         timings.update({f"mapping: {k}": v for k, v in mreport.timings.items()})
-        t0 = time.perf_counter()
-        with progress.stage("export"):
-            files["atlas"] = save_image(tmp / "atlas.png", textured.texture)
-            files["obj"] = export_obj(textured, tmp / "model.obj")
-            files["mtl"], files["obj_texture"] = tmp / "model.mtl", tmp / "model.png"
-            files["glb"] = export_glb(textured, tmp / "model.glb")
-            files["mapping"] = save_text(tmp / "mapping.json", report_json(mreport.to_dict()))
-        timings["export"] = time.perf_counter() - t0
+        files.update(write_model(tmp, textured, mreport, progress, timings))
+        renders = render_all(textured, lights, render, progress, timings)
+        files.update({name: save_image(tmp / f"{name}.png", img) for name, img in renders.items()})
+        sources = [to_rgb8(as_image(im)) for im in images]
+        with timed(progress, timings, "metrics"):
+            metrics = _metrics(sources, result.fused)
+        timings["total"] = time.perf_counter() - t_start
+        report = {
+            "texfuse": versions()["texfuse"],
+            "inputs": list(input_names),
+            "mesh": mesh_name or getattr(mesh, "name", ""),
+            "image_size": [int(result.fused.shape[1]), int(result.fused.shape[0])],
+            "parameters": {"fusion": dict(result.params), "mapping": dict(mreport.params),
+                           "render": dict(render), "lights": [repr(x) for x in lights]},
+            "versions": versions(),
+            "timings": timings,
+            "fusion": {"regions": result.count,
+                       "regions_per_input": np.bincount(result.choice, minlength=len(sources)).tolist()},
+            "mapping": {k: v for k, v in mreport.to_dict().items() if k not in ("tiles", "params", "timings")},
+            "metrics": metrics,
+        }
+        files.update(write_report(tmp, report, sources, result, renders, len(lights), files, progress))
+    return RunResult(output=output, files={k: output / Path(v).name for k, v in files.items()}, report=report)
 
-        t0 = time.perf_counter()
-        with progress.stage("render", total=len(lights) + 2) as task:
-            unlit_kwargs = dict(render, ambient=1.0, specular=0.0)
-            from .raster import render as render_one
 
-            renders = {"unlit": render_one(textured, None, [], **unlit_kwargs)}
+def write_fusion(folder: Path, result, progress=None, timings=None) -> dict:
+    """The image side's files: IF image, segmentation picture, decision map, fused texture, regions.csv."""
+    from .pictures import decision_picture, segmentation_picture
+    from .region_fusion import region_table, table_csv
+
+    with timed(progress, {} if timings is None else timings, "write fusion images"):
+        return {
+            "intermediate": save_image(folder / "intermediate.png", result.intermediate),
+            "segmentation": save_image(folder / "segmentation.png", segmentation_picture(result.labels, result.dams)),
+            "decision": save_image(folder / "decision.png", decision_picture(result.labels, result.choice)),
+            "fused": save_image(folder / "fused.png", result.fused),
+            "regions": save_text(folder / "regions.csv", table_csv(
+                region_table(result.labels, result.choice, result.contrast, result.entropy))),
+        }
+
+
+def write_model(folder: Path, textured, mapping_report, progress=None, timings=None) -> dict:
+    """The atlas, model.obj (+ .mtl, .png), model.glb and mapping.json."""
+    from .export import export_glb, export_obj
+    from .report import report_json
+
+    with timed(progress, {} if timings is None else timings, "export"):
+        return {
+            "atlas": save_image(folder / "atlas.png", textured.texture),
+            "obj": export_obj(textured, folder / "model.obj"),
+            "mtl": folder / "model.mtl",
+            "obj_texture": folder / "model.png",
+            "glb": export_glb(textured, folder / "model.glb"),
+            "mapping": save_text(folder / "mapping.json", report_json(mapping_report.to_dict())),
+        }
+
+
+def render_all(textured, lights, render: dict, progress=None, timings=None) -> dict:
+    """The unlit object, one render per light and one with all: {"unlit", "render_light1", ..., "render_all"}."""
+    from .raster import render as render_one
+    from .raster import render_per_light
+
+    with timed(progress, {} if timings is None else timings, "render", total=len(lights) + 2) as task:
+        renders = {"unlit": render_one(textured, None, [], **dict(render, ambient=1.0, specular=0.0))}
+        task.advance()
+        for name, img in render_per_light(textured, None, lights, **render).items():
+            renders[f"render_{name}"] = img
             task.advance()
-            for name, img in render_per_light(textured, None, lights, **render).items():
-                renders[name] = img
-                task.advance()
-            for name, img in renders.items():
-                key = name if name == "unlit" else f"render_{name}"
-                files[key] = save_image(tmp / f"{key}.png", img)
-        timings["render"] = time.perf_counter() - t0
+    return renders
 
+
+def write_report(folder: Path, report: dict, sources, result, renders, n_lights: int, files: dict,
+                 progress=None) -> dict:
+    """panel.png (paper Fig. 11), report.json and the self-contained report.html."""
+    from .report import panel_figure, report_html, report_json
+
+    with timed(progress, report["timings"], "report"):
         panels = [(f"Texture {k + 1}", im) for k, im in enumerate(sources)]
         panels += [("Fused image", result.fused), ("Mapped object", renders["unlit"])]
-        panels += [(f"Light {k + 1} effect", renders[f"light{k + 1}"]) for k in range(len(lights))]
-        if len(lights) > 1:
-            panels.append(("All lights", renders["all"]))
-        t0 = time.perf_counter()
-        with progress.stage("report"):
-            files["panel"] = save_image(tmp / "panel.png", panel_figure(panels))
-            timings["report"] = time.perf_counter() - t0
-            timings["total"] = time.perf_counter() - t_start
-            report = {
-                "texfuse": versions()["texfuse"],
-                "inputs": list(input_names),
-                "mesh": mesh_name or getattr(mesh, "name", ""),
-                "image_size": [int(result.fused.shape[1]), int(result.fused.shape[0])],
-                "parameters": {"fusion": dict(result.params), "mapping": dict(mreport.params),
-                               "render": {k: v for k, v in render.items()},
-                               "lights": [repr(x) for x in lights]},
-                "versions": versions(),
-                "timings": timings,
-                "fusion": {"regions": result.count,
-                           "regions_per_input": np.bincount(result.choice, minlength=len(sources)).tolist()},
-                "mapping": {k: v for k, v in mreport.to_dict().items() if k not in ("tiles", "params", "timings")},
-                "metrics": _metrics(sources, result.fused),
-                "files": {k: Path(v).name for k, v in files.items()},
-            }
-            report["files"].update(report="report.json", html="report.html")
-            save_text(tmp / "report.json", report_json(report))
-            shown = [("panel", Path(files["panel"]).read_bytes())]
-            shown += [(name, Path(files[key]).read_bytes()) for key, name in (
-                ("segmentation", "segmentation: regions and dams"), ("decision", "decision map: input of each region"),
-                ("atlas", "texture atlas"))]
-            save_text(tmp / "report.html", report_html(report, shown))
-    files = {k: output / Path(v).name for k, v in files.items()}
-    files.update(report=output / "report.json", html=output / "report.html")
-    return RunResult(output=output, files=files, report=report)
-
-
-def _load(paths):
-    from .images import load_images
-
-    return load_images(paths, resize=True, allow_single=True)
-
-
-def _as_rgb(image):
-    from .images import as_image, to_rgb8
-
-    return to_rgb8(as_image(image))
+        panels += [(f"Light {k + 1} effect", renders[f"render_light{k + 1}"]) for k in range(n_lights)]
+        if n_lights > 1:
+            panels.append(("All lights", renders["render_all"]))
+        out = {"panel": save_image(folder / "panel.png", panel_figure(panels))}
+        names = {**files, **out}
+        report["files"] = {k: Path(v).name for k, v in names.items()}
+        report["files"].update(report="report.json", html="report.html")
+        shown = [(caption, Path(names[key]).read_bytes()) for key, caption in (
+            ("panel", "panel"), ("segmentation", "segmentation: regions and dams"),
+            ("decision", "decision map: input of each region"), ("atlas", "texture atlas"))]
+        out["report"] = save_text(folder / "report.json", report_json(report))
+        out["html"] = save_text(folder / "report.html", report_html(report, shown))
+    return out
 
 
 def _metrics(sources, fused) -> dict:

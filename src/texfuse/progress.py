@@ -27,3 +27,14 @@ class NullProgress:
 def ensure(progress):
     """Return ``progress`` or a :class:`NullProgress` when it is None."""
     return NullProgress() if progress is None else progress
+
+
+@contextlib.contextmanager
+def timed(progress, timings: dict, name: str, total: int | None = None):
+    """A progress stage that also records its wall time in ``timings[name]`` (seconds)."""
+    import time
+
+    with ensure(progress).stage(name, total) as task:
+        t0 = time.perf_counter()
+        yield task
+        timings[name] = time.perf_counter() - t0
