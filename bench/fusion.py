@@ -132,26 +132,32 @@ def bench(size: int, repeat: int, skip_peer: bool):
 
     images = make_inputs(size)
     texfuse.fuse([im[:64, :64] for im in images])  # load the kernels
-    ours, peer = [], []
+    ours, peer, ratios = [], [], []
+    # interleaved, so that both see the same state of this shared machine; the
+    # ratio of each pair is kept as well as each side's time
     for _ in range(repeat):
         t0 = time.perf_counter()
         r = texfuse.fuse(images)
         ours.append(time.perf_counter() - t0)
+        if not skip_peer:
+            fused, t, (c, e) = peer_fuse(images, r.labels)
+            peer.append(t["total"])
+            ratios.append(peer[-1] / ours[-1])
     print(f"\n== {size} x {size}, 3 RGB inputs, {r.count} regions ==")
     print("texfuse stages (last run): " + ", ".join(f"{k} {v:.3f} s" for k, v in r.timings.items()))
     t_ours = statistics.median(ours)
     mp = size * size / 1e6
-    print(f"texfuse.fuse  median {t_ours:8.3f} s  over {repeat} runs  ({mp / t_ours:6.1f} MP/s)")
+    print(f"texfuse.fuse  median {t_ours:8.3f} s  over {repeat} runs  ({mp / t_ours:6.1f} MP/s)"
+          f"  runs: {', '.join(f'{x:.2f}' for x in ours)}")
     if not skip_peer:
-        for _ in range(repeat):
-            fused, t, (c, e) = peer_fuse(images, r.labels)
-            peer.append(t["total"])
         print("peer stages (last run):    " + ", ".join(f"{k} {v:.3f} s" for k, v in t.items()))
         np.testing.assert_allclose(c, r.contrast, rtol=1e-9, atol=1e-9)  # same features, same regions
         np.testing.assert_allclose(e, r.entropy, rtol=1e-9, atol=1e-9)
         t_peer = statistics.median(peer)
-        print(f"peer          median {t_peer:8.3f} s  over {repeat} runs  ({mp / t_peer:6.1f} MP/s)")
-        print(f"ratio peer / texfuse: {t_peer / t_ours:.1f} x  (GLCM features equal to 1e-9)")
+        print(f"peer          median {t_peer:8.3f} s  over {repeat} runs  ({mp / t_peer:6.1f} MP/s)"
+              f"  runs: {', '.join(f'{x:.2f}' for x in peer)}")
+        print(f"ratio peer / texfuse: {t_peer / t_ours:.1f} x of the medians; median of the {repeat} paired"
+              f" ratios {statistics.median(ratios):.1f} x (GLCM features equal to 1e-9)")
     rss, base = peak_memory(images)
     print(f"texfuse peak resident memory (child process, inputs included): {rss:.0f} MiB"
           f" (inputs and interpreter alone: {base:.0f} MiB)")

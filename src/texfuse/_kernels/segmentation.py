@@ -85,20 +85,31 @@ def relabel(labels, new_id, out):
             out[i, j] = new_id[labels[i, j]]
 
 
+@ngjit
+def mean_row(src, i0, i1, i2, dst, d):
+    """dst[d, j] = (sum of src[i0 | i1 | i2, j - 1 .. j + 1], columns replicated) / 9, in row-major order."""
+    W = src.shape[1]
+    for j in range(W):
+        j0 = max(j - 1, 0)
+        j2 = min(j + 1, W - 1)
+        s = (src[i0, j0] + src[i0, j] + src[i0, j2]
+             + src[i1, j0] + src[i1, j] + src[i1, j2]
+             + src[i2, j0] + src[i2, j] + src[i2, j2])
+        dst[d, j] = s / 9.0
+
+
+@ngjit
+def level(v, levels):
+    """floor(levels * v / 255 + 1e-9), clipped to 0..255 (paper eq. 2)."""
+    return min(max(np.floor(levels * v / 255.0 + 1e-9), 0.0), 255.0)
+
+
 @parjit
 def mean3x3(src, dst):
     """dst = 3 x 3 mean of src (paper eq. 1), borders replicated: (sum of the 9 values) / 9."""
     H, W = src.shape
     for i in prange(H):
-        i0 = max(i - 1, 0)
-        i2 = min(i + 1, H - 1)
-        for j in range(W):
-            j0 = max(j - 1, 0)
-            j2 = min(j + 1, W - 1)
-            s = (src[i0, j0] + src[i0, j] + src[i0, j2]
-                 + src[i, j0] + src[i, j] + src[i, j2]
-                 + src[i2, j0] + src[i2, j] + src[i2, j2])
-            dst[i, j] = s / 9.0
+        mean_row(src, max(i - 1, 0), i, min(i + 1, H - 1), dst, i)
 
 
 @parjit
@@ -126,21 +137,11 @@ def smooth_reduce(src, passes, levels, block, q):
             nlo = max(0, r0 - (passes - k))
             nhi = min(H, r1 + (passes - k))
             for i in range(nlo, nhi):
-                i0 = max(i - 1, 0) - lo
-                i1 = i - lo
-                i2 = min(i + 1, H - 1) - lo
-                for j in range(W):
-                    j0 = max(j - 1, 0)
-                    j2 = min(j + 1, W - 1)
-                    s = (a[i0, j0] + a[i0, j] + a[i0, j2]
-                         + a[i1, j0] + a[i1, j] + a[i1, j2]
-                         + a[i2, j0] + a[i2, j] + a[i2, j2])
-                    b[i - lo, j] = s / 9.0
+                mean_row(a, max(i - 1, 0) - lo, i - lo, min(i + 1, H - 1) - lo, b, i - lo)
             a, b = b, a
         for i in range(r0, r1):
             for j in range(W):
-                v = np.floor(levels * a[i - lo, j] / 255.0 + 1e-9)
-                q[i, j] = min(max(v, 0.0), 255.0)
+                q[i, j] = level(a[i - lo, j], levels)
 
 
 @parjit
@@ -149,8 +150,7 @@ def reduce_levels(smoothed, levels, q):
     H, W = smoothed.shape
     for i in prange(H):
         for j in range(W):
-            v = np.floor(levels * smoothed[i, j] / 255.0 + 1e-9)
-            q[i, j] = min(max(v, 0.0), 255.0)
+            q[i, j] = level(smoothed[i, j], levels)
 
 
 @parjit
