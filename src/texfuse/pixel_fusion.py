@@ -54,14 +54,15 @@ def gather(colour: np.ndarray, index: np.ndarray, lut: np.ndarray | None = None)
 def scan_gray(gray: np.ndarray, seed: str = "max", chunks: int | None = None):
     """The ``scan`` rule on a (K, H, W) float64 gray stack.
 
-    The scan is sequential, but exactly so only through the row above: the
-    rows are cut into ``chunks`` bands (default: one per numba thread) that
-    are scanned at once on threads, each band after the first starting from
-    a guess (the seed) for the row above it. Then, band after band, the
-    first rows are scanned again from the true row above until a row comes
-    out as it did from the guess; from there on every row is the same. The
-    result is the sequential scan's, bit for bit; ``chunks=1`` is the plain
-    sequential scan.
+    The scan is sequential, but a row depends on the rows before it only
+    through the final row just above it (the rest it reads is the seed). So
+    the rows are cut into ``chunks`` bands (default: one per numba thread,
+    of at least 64 rows) scanned at once on threads, each band after the
+    first starting from a guess (the seed) for the row above it. Then, band
+    after band, the band's first rows are scanned again from the true row
+    above until a row comes out as it did from the guess; every later row
+    then comes out the same too. The result is the sequential scan's, bit
+    for bit; ``chunks=1`` is the plain sequential scan.
 
     Returns
     -------
