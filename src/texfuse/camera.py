@@ -25,6 +25,14 @@ def _vec3(value, name) -> np.ndarray:
     return v
 
 
+def _number(value, name) -> float:
+    """``float(value)``, or a TexfuseError naming the camera parameter."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise TexfuseError(f"camera `{name}` must be a number, got {value!r}") from None
+
+
 def _normalize(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
@@ -72,10 +80,10 @@ class Camera:
             raise TexfuseError("camera `up` must not be the zero vector")
         if np.linalg.norm(np.cross(_normalize(forward), _normalize(self.up))) < 1e-9:
             raise TexfuseError(f"camera `up` {tuple(self.up)} is parallel to the view direction")
-        self.fov_y_deg = float(self.fov_y_deg)
+        self.fov_y_deg = _number(self.fov_y_deg, "fov_y_deg")
         if not (0.0 < self.fov_y_deg < 180.0):
             raise TexfuseError(f"camera `fov_y_deg` must be in (0, 180), got {self.fov_y_deg}")
-        self.near, self.far = float(self.near), float(self.far)
+        self.near, self.far = _number(self.near, "near"), _number(self.far, "far")
         if not (np.isfinite(self.near) and np.isfinite(self.far) and 0.0 < self.near < self.far):
             raise TexfuseError(f"camera needs 0 < near < far, got near={self.near}, far={self.far}")
 
@@ -157,6 +165,10 @@ class Camera:
         direction = _vec3(direction, "direction")
         if np.linalg.norm(direction) == 0:
             raise TexfuseError("camera `direction` must not be the zero vector")
+        fov_y_deg, aspect, margin = (_number(fov_y_deg, "fov_y_deg"), _number(aspect, "aspect"),
+                                     _number(margin, "margin"))
+        if not 0.0 < fov_y_deg < 180.0:
+            raise TexfuseError(f"camera `fov_y_deg` must be in (0, 180), got {fov_y_deg}")
         if not (np.isfinite(aspect) and aspect > 0):
             raise TexfuseError(f"`aspect` must be > 0, got {aspect}")
         if not (np.isfinite(margin) and margin >= 1):

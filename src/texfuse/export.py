@@ -90,6 +90,8 @@ def export_obj(textured_mesh, path) -> Path:
     """
     textured = _check(textured_mesh)
     path = check_output_path(path, "OBJ file")
+    if path.suffix.lower() != ".obj":
+        raise TexfuseError(f"OBJ file '{path}' must end in .obj (its .mtl and .png are written beside it)")
     mtl, png = path.with_suffix(".mtl"), path.with_suffix(".png")
     for p in (mtl, png):
         check_output_path(p, "OBJ companion file")

@@ -30,7 +30,10 @@ def _color_intensity(color, intensity):
     color = _vec(color, "color")
     if np.any(color < 0):
         raise TexfuseError(f"light `color` must be >= 0, got {tuple(color)}")
-    intensity = float(intensity)
+    try:
+        intensity = float(intensity)
+    except (TypeError, ValueError):
+        raise TexfuseError(f"light `intensity` must be a number, got {intensity!r}") from None
     if not (np.isfinite(intensity) and intensity >= 0):
         raise TexfuseError(f"light `intensity` must be a finite number >= 0, got {intensity}")
     return color, intensity

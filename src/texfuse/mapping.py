@@ -579,8 +579,8 @@ def _map_uv(mesh, fused, labels, fusion_result, chart_set, projection, params, t
     """``mapping="uv"``: the mesh's own UVs or a projection, onto the whole fused texture."""
     t0 = time.perf_counter()
     valid = chart_set.face_chart >= 0
+    skipped = dict(chart_set.skipped)
     h, w = fused.shape[:2]
-    corners = mesh.vertices[mesh.faces[valid]]
     used = projection
     if projection in ("auto", "mesh"):
         if mesh.uvs is not None:
@@ -589,7 +589,13 @@ def _map_uv(mesh, fused, labels, fusion_result, chart_set, projection, params, t
             raise TexfuseError(f"`projection` 'mesh': mesh {mesh.name!r} has no UVs of its own")
         else:
             used = "box"
-    texture = fused
+    if used == "mesh":  # faces whose own UVs are not finite are skipped like bad geometry
+        bad_uv = valid & ~np.isfinite(mesh.uvs).all(axis=(1, 2))
+        if bad_uv.any():
+            skipped["non_finite_uv"] = int(bad_uv.sum())
+            valid = valid & ~bad_uv
+    corners = mesh.vertices[mesh.faces[valid]]
+    texture = fused.copy()  # the textured mesh owns its texture
     if used == "mesh":
         uvs = mesh.uvs[valid]
     elif used == "box":
@@ -612,7 +618,7 @@ def _map_uv(mesh, fused, labels, fusion_result, chart_set, projection, params, t
     vertices, faces, uvs = _compact(mesh, valid, uvs)
     timings["uvs"] = time.perf_counter() - t0
     report = MappingReport(mapping="uv", texel_scale=0.0, segments=int(labels.max()) + 1,
-                           charts=0, skipped_faces=dict(chart_set.skipped), assignment="none",
+                           charts=0, skipped_faces=skipped, assignment="none",
                            atlas_size=texture.shape[:2], projection=used, timings=timings, params=params)
     return TexturedMesh(vertices, faces, uvs, texture), report
 

@@ -270,6 +270,8 @@ def primitive(name: str, **size) -> Mesh:
                            f"(it takes {', '.join(defaults[name])})")
     p = {**defaults[name], **size}
     for key, value in p.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise TexfuseError(f"`{key}` of primitive '{name}' must be a number, got {value!r}")
         integer = key in ("subdivisions", "major_sections", "minor_sections", "segments", "sections")
         low = (0 if key == "subdivisions" else 3 if "sections" in key else 1) if integer else 0.0
         if not np.isfinite(value) or value < low or (not integer and value == 0) or (integer and value != int(value)):

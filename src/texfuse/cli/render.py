@@ -64,12 +64,11 @@ def _textured(mesh, texture_path):
 
     texture = mesh.texture
     if texture_path is not None:
-        from PIL import Image
+        from ..images import load_images, to_rgb8
 
-        with Image.open(texture_path) as im:
-            texture = np.asarray(im.convert("RGB"))
         if mesh.uvs is None:
             raise TexfuseError(f"--texture '{texture_path}': model has no UVs to map it with")
+        texture = to_rgb8(load_images([texture_path], allow_single=True)[0])
     if mesh.uvs is None or texture is None:
         log.info("render: model has no UVs or texture; drawing it in flat grey")
         return TexturedMesh(mesh.vertices, mesh.faces, np.zeros((len(mesh.faces), 3, 2)),
