@@ -54,6 +54,17 @@ def atomic_path(path, what="output"):
             tmp.unlink()
 
 
+def image_format(path, what="output image") -> str:
+    """Pillow's format name for ``path``'s suffix, or a TexfuseError naming the file."""
+    from PIL import Image
+
+    path = Path(path)
+    fmt = Image.registered_extensions().get(path.suffix.lower())
+    if fmt is None:
+        raise TexfuseError(f"{what} '{path}': unknown image format '{path.suffix}' (use .png, .jpg, .tif or .bmp)")
+    return fmt
+
+
 def save_image(path, image, what="output image") -> Path:
     """Write an (H, W) or (H, W, 3|4) uint8 image atomically; the format follows the suffix."""
     from PIL import Image
@@ -62,9 +73,7 @@ def save_image(path, image, what="output image") -> Path:
     if image.dtype != np.uint8:
         image = np.clip(np.rint(image), 0, 255).astype(np.uint8)
     path = Path(path)
-    fmt = Image.registered_extensions().get(path.suffix.lower())
-    if fmt is None:
-        raise TexfuseError(f"{what} '{path}': unknown image format '{path.suffix}' (use .png, .jpg, .tif or .bmp)")
+    fmt = image_format(path, what)
     options = {}
     if fmt == "PNG":
         # zlib level 1 above a megapixel: 3-4 x faster to write, files about a fifth larger

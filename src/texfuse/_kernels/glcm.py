@@ -3,7 +3,7 @@
 import numpy as np
 from numba import prange
 
-from . import ngjit, parjit
+from . import parjit
 
 
 @parjit

@@ -530,7 +530,7 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
         where nothing is drawn.
     want_depth : bool
     """
-    height, width = image.shape[0], image.shape[1]
+    width = image.shape[1]
     th, tw = texture.shape[0], texture.shape[1]
     scale = 255.0 / (ssaa * ssaa)
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
@@ -583,28 +583,28 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                         x0 = np.floor(x)
                         y0 = np.floor(y)
                         fx, fy = x - x0, y - y0
-                        c0, r0 = int(x0), int(y0)
-                        c1, r1 = c0 + 1, r0 + 1
+                        ca, ra = int(x0), int(y0)
+                        cb, rb = ca + 1, ra + 1
                         if repeat:
-                            c0, c1, r0, r1 = c0 % tw, c1 % tw, r0 % th, r1 % th
+                            ca, cb, ra, rb = ca % tw, cb % tw, ra % th, rb % th
                         else:  # clamp to edge
-                            c0, c1 = min(max(c0, 0), tw - 1), min(max(c1, 0), tw - 1)
-                            r0, r1 = min(max(r0, 0), th - 1), min(max(r1, 0), th - 1)
+                            ca, cb = min(max(ca, 0), tw - 1), min(max(cb, 0), tw - 1)
+                            ra, rb = min(max(ra, 0), th - 1), min(max(rb, 0), th - 1)
                         w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
                         w10, w11 = (1 - fx) * fy, fx * fy
-                        tr = (w00 * texture[r0, c0, 0] + w01 * texture[r0, c1, 0]
-                              + w10 * texture[r1, c0, 0] + w11 * texture[r1, c1, 0]) * INV255
-                        tg = (w00 * texture[r0, c0, 1] + w01 * texture[r0, c1, 1]
-                              + w10 * texture[r1, c0, 1] + w11 * texture[r1, c1, 1]) * INV255
-                        tb = (w00 * texture[r0, c0, 2] + w01 * texture[r0, c1, 2]
-                              + w10 * texture[r1, c0, 2] + w11 * texture[r1, c1, 2]) * INV255
+                        tr = (w00 * texture[ra, ca, 0] + w01 * texture[ra, cb, 0]
+                              + w10 * texture[rb, ca, 0] + w11 * texture[rb, cb, 0]) * INV255
+                        tg = (w00 * texture[ra, ca, 1] + w01 * texture[ra, cb, 1]
+                              + w10 * texture[rb, ca, 1] + w11 * texture[rb, cb, 1]) * INV255
+                        tb = (w00 * texture[ra, ca, 2] + w01 * texture[ra, cb, 2]
+                              + w10 * texture[rb, ca, 2] + w11 * texture[rb, cb, 2]) * INV255
                     else:
-                        c0, r0 = int(np.floor(u * tw)), int(np.floor((1.0 - v) * th))
+                        ca, ra = int(np.floor(u * tw)), int(np.floor((1.0 - v) * th))
                         if repeat:
-                            c0, r0 = c0 % tw, r0 % th
+                            ca, ra = ca % tw, ra % th
                         else:
-                            c0, r0 = min(max(c0, 0), tw - 1), min(max(r0, 0), th - 1)
-                        tr, tg, tb = texture[r0, c0, 0] * INV255, texture[r0, c0, 1] * INV255, texture[r0, c0, 2] * INV255
+                            ca, ra = min(max(ca, 0), tw - 1), min(max(ra, 0), th - 1)
+                        tr, tg, tb = texture[ra, ca, 0] * INV255, texture[ra, ca, 1] * INV255, texture[ra, ca, 2] * INV255
                     # surface normal N
                     if smooth:
                         nx = u0 * vert_n[va, 0] + u1 * vert_n[vb, 0] + u2 * vert_n[vc, 0]

@@ -81,14 +81,13 @@ def run(args) -> int:
     import numpy as np
 
     from .. import fuse, load_images
-    from .._io import check_output_path, save_image
+    from .._io import check_output_path, image_format, save_image
     from ..fusion import check_fuse_params
     from ._progress import CliProgress
 
     check_fuse_params(**fusion_kwargs(args))
     output = check_output_path(args.output, "output")
-    if Path(output).suffix.lower() not in (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp"):
-        raise TexfuseError(f"output '{output}': unknown image format '{output.suffix}' (use .png, .jpg, .tif or .bmp)")
+    image_format(output, "output")
     if args.save_intermediates is not None and args.save_intermediates.exists() and not args.save_intermediates.is_dir():
         raise TexfuseError(f"--save-intermediates '{args.save_intermediates}' is a file, not a folder")
     progress = CliProgress(quiet=args.quiet or args.json)

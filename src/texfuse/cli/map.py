@@ -53,7 +53,7 @@ def mapping_kwargs(args) -> dict:
                 outside_color=None if args.outside_color is None else tuple(args.outside_color))
 
 
-def parse_size(items) -> dict:
+def parse_primitive_size(items) -> dict:
     """``["radius=2", "subdivisions=4"]`` -> ``{"radius": 2.0, "subdivisions": 4}``."""
     size = {}
     for item in items or ():
@@ -86,7 +86,7 @@ def load_object(args):
         if args.size:
             raise TexfuseError("--size goes with --primitive, not --mesh")
         return load_mesh(args.mesh)
-    return primitive(args.primitive, **parse_size(args.size))
+    return primitive(args.primitive, **parse_primitive_size(args.size))
 
 
 def add_arguments(parser) -> None:

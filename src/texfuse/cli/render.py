@@ -14,7 +14,6 @@ minus as --eye=-3,2,4).
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
 import numpy as np
 
@@ -76,25 +75,16 @@ def _textured(mesh, texture_path):
     return TexturedMesh(mesh.vertices, mesh.faces, mesh.uvs, texture)
 
 
-def _check_image_suffix(path):
-    from PIL import Image
-
-    from ..errors import TexfuseError
-
-    if path.suffix.lower() not in Image.registered_extensions():
-        raise TexfuseError(f"output image '{path}': unknown image format '{path.suffix}' (use .png, .jpg, .tif or .bmp)")
-
-
 def run(args) -> int:
     from .. import load_mesh
-    from .._io import check_output_path, save_image
+    from .._io import check_output_path, image_format, save_image
     from ..camera import Camera
     from ..lights import parse_light
     from ..raster import parse_size, render, render_per_light
     from ._progress import CliProgress
 
     out = check_output_path(args.output, "output image")
-    _check_image_suffix(out)
+    image_format(out, "output image")
     size = parse_size(args.size)
     lights = [parse_light(spec) for spec in (args.light or [DEFAULT_LIGHT])]
     background = _floats(args.background, 3, "background")

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..errors import TexfuseError
 from .fuse import add_fusion_arguments, fusion_kwargs
-from .map import PRIMITIVES, add_mapping_arguments, mapping_kwargs, parse_size
+from .map import PRIMITIVES, add_mapping_arguments, mapping_kwargs, parse_primitive_size
 
 DEFAULT_LIGHTS = ["dir:-1,-1,-1", "point:3,1,3:intensity=0.8"]
 
@@ -108,7 +108,7 @@ def run(args) -> int:
     progress = CliProgress(quiet=args.quiet or args.json)
     with progress.stage("load"):
         mesh = load_mesh(args.mesh) if args.mesh is not None else primitive(
-            args.primitive, **parse_size(args.primitive_size))
+            args.primitive, **parse_primitive_size(args.primitive_size))
         images = load_images(args.images, resize=args.resize, allow_single=args.allow_single)
     result = run_pipeline(images, mesh, args.output, fusion=fusion_kwargs(args), mapping=mapping_kwargs(args),
                           render=render_kwargs(args), lights=args.light or DEFAULT_LIGHTS,
