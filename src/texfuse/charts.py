@@ -200,6 +200,19 @@ def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
     return nbr_ptr, nbr_idx
 
 
+def check_chart_parameters(method="planar", chart_angle=30.0) -> float:
+    """Check the chart method and angle; return the angle as a float (degrees)."""
+    if method not in CHART_METHODS:
+        raise TexfuseError(f"`charts` must be one of {', '.join(CHART_METHODS)}, got {method!r}")
+    try:
+        angle = float(chart_angle)
+    except (TypeError, ValueError):
+        raise TexfuseError(f"`chart_angle` must be a number of degrees, got {chart_angle!r}") from None
+    if not 0.0 <= angle <= 180.0:
+        raise TexfuseError(f"`chart_angle` must be in [0, 180] degrees, got {chart_angle}")
+    return angle
+
+
 def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0, progress=None) -> Charts:
     """Group the faces of ``mesh`` into charts and compute their features (SPEC stage 5).
 
@@ -244,14 +257,7 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
     from ._kernels.charts import grow_planar_charts
 
     # validate
-    if method not in CHART_METHODS:
-        raise TexfuseError(f"`charts` must be one of {', '.join(CHART_METHODS)}, got {method!r}")
-    try:
-        chart_angle = float(chart_angle)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`chart_angle` must be a number of degrees, got {chart_angle!r}") from None
-    if not 0.0 <= chart_angle <= 180.0:
-        raise TexfuseError(f"`chart_angle` must be in [0, 180] degrees, got {chart_angle}")
+    chart_angle = check_chart_parameters(method, chart_angle)
     if not isinstance(mesh, Mesh):
         raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
     progress = ensure(progress)

@@ -321,6 +321,14 @@ def _box_axes(normal):
     return table[main, positive.astype(int)]
 
 
+def box_frame(corners, h, w):
+    """Origin (3,) and texels per world unit that fit the bounding box of ``corners`` into an h x w tile."""
+    flat = corners.reshape(-1, 3)
+    lo = flat.min(axis=0)
+    extent = float(np.max(flat.max(axis=0) - lo))
+    return lo, min(h, w) / max(extent, 1e-300)
+
+
 def box_texels(corners, normal, lo, scale):
     """Box projection: (N, 3, 2) texel coordinates (x right, y up) of triangle ``corners (N, 3, 3)``.
 
@@ -381,18 +389,11 @@ def check_parameters(mapping="segments", charts="planar", chart_angle=30.0, texe
     TexfuseError
         Naming the first bad parameter.
     """
-    from .charts import CHART_METHODS
+    from .charts import check_chart_parameters
 
     if mapping not in MAPPINGS:
         raise TexfuseError(f"`mapping` must be one of {', '.join(MAPPINGS)}, got {mapping!r}")
-    if charts not in CHART_METHODS:
-        raise TexfuseError(f"`charts` must be one of {', '.join(CHART_METHODS)}, got {charts!r}")
-    try:
-        angle = float(chart_angle)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`chart_angle` must be a number of degrees, got {chart_angle!r}") from None
-    if not 0.0 <= angle <= 180.0:
-        raise TexfuseError(f"`chart_angle` must be in [0, 180] degrees, got {chart_angle}")
+    check_chart_parameters(charts, chart_angle)
     if projection not in PROJECTIONS:
         raise TexfuseError(f"`projection` must be one of {', '.join(PROJECTIONS)}, got {projection!r}")
     if not (isinstance(texel_scale, str) and texel_scale in ("auto", "cover")):
@@ -599,10 +600,9 @@ def _map_uv(mesh, fused, labels, fusion_result, chart_set, projection, params, t
     if used == "mesh":
         uvs = mesh.uvs[valid]
     elif used == "box":
-        lo = corners.reshape(-1, 3).min(axis=0)
-        extent = float(np.max(corners.reshape(-1, 3).max(axis=0) - lo))
+        lo, scale = box_frame(corners, h, w)
         normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        tex = box_texels(corners, normal, lo, min(h, w) / max(extent, 1e-300))
+        tex = box_texels(corners, normal, lo, scale)
         uvs = tex / np.array([w, h], dtype=np.float64)
     else:
         flat = corners.reshape(-1, 3)
@@ -789,10 +789,8 @@ def _map_segments(mesh, fused, labels, fusion_result, chart_set, texel_scale, to
         tex[on, :, 1] = dest[t, 0] + y - window[t, 0]
         off = ~on
         if off.any():
-            flat = corners.reshape(-1, 3)
-            lo = flat.min(axis=0)
-            extent = float(np.max(flat.max(axis=0) - lo))
-            bt = box_texels(corners[off], chart_set.normal[fchart[off]], lo, min(h, w) / max(extent, 1e-300))
+            lo, scale = box_frame(corners, h, w)
+            bt = box_texels(corners[off], chart_set.normal[fchart[off]], lo, scale)
             tex[off, :, 0] = dest[0, 1] + bt[..., 0]
             tex[off, :, 1] = dest[0, 0] + h - bt[..., 1]
         uvs = np.empty_like(tex)
