@@ -95,6 +95,18 @@ def chart_sums(corners, cross, area, chart, c_area, c_cross, c_centre, c_lo, c_h
 
 
 @ngjit
+def project(corners, f, i, origin, e1, e2, c):
+    """Corner i of face f in chart c's plane: its (e1, e2) coordinates about ``origin[c]``."""
+    a = 0.0
+    b = 0.0
+    for k in range(3):
+        d = corners[f, i, k] - origin[c, k]
+        a += d * e1[c, k]
+        b += d * e2[c, k]
+    return a, b
+
+
+@ngjit
 def footprint_moments(corners, area, chart, centre, t1, t2, moments):
     """Second pass: area-weighted first and second moments of the projected faces.
 
@@ -122,12 +134,7 @@ def footprint_moments(corners, area, chart, centre, t1, t2, moments):
         q22 = 0.0
         q12 = 0.0
         for i in range(3):
-            a = 0.0
-            b = 0.0
-            for k in range(3):
-                d = corners[f, i, k] - centre[c, k]
-                a += d * t1[c, k]
-                b += d * t2[c, k]
+            a, b = project(corners, f, i, centre, t1, t2, c)
             s1 += a
             s2 += b
             q11 += a * a
@@ -156,12 +163,7 @@ def footprint_bounds(corners, chart, origin, e1, e2, lo, hi):
     for f in range(chart.shape[0]):
         c = chart[f]
         for i in range(3):
-            a = 0.0
-            b = 0.0
-            for k in range(3):
-                d = corners[f, i, k] - origin[c, k]
-                a += d * e1[c, k]
-                b += d * e2[c, k]
+            a, b = project(corners, f, i, origin, e1, e2, c)
             lo[c, 0] = min(lo[c, 0], a)
             lo[c, 1] = min(lo[c, 1], b)
             hi[c, 0] = max(hi[c, 0], a)
