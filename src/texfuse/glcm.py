@@ -86,11 +86,11 @@ class RegionIndex:
 
 
 def quantise(gray_u8: np.ndarray, levels: int) -> np.ndarray:
-    """``g = floor(G * levels / 256)`` of an 8-bit gray image, as uint8 (uint16 if levels > 256)."""
+    """``g = floor(G * levels / 256)`` of an 8-bit gray image (levels <= 256), as uint8."""
     g = np.asarray(gray_u8)
     if levels == 256:
         return np.ascontiguousarray(g, dtype=np.uint8)
-    return (g.astype(np.int64) * levels // 256).astype(np.uint8 if levels <= 256 else np.uint16)
+    return (g.astype(np.int64) * levels // 256).astype(np.uint8)
 
 
 def quantise_gray(gray: np.ndarray, levels: int) -> np.ndarray:

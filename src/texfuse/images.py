@@ -53,11 +53,7 @@ def _read_one(path) -> np.ndarray:
         raise TexfuseError(f"image '{path}' is not a readable image (PNG, JPEG, TIFF or BMP)") from None
     except (OSError, SyntaxError, ValueError) as exc:
         raise TexfuseError(f"image '{path}' could not be read: {exc}") from None
-    if arr.ndim == 3 and arr.shape[2] == 4:  # 16-bit RGBA from tifffile-like modes
-        arr = arr[:, :, :3]
-    if arr.size == 0:
-        raise TexfuseError(f"image '{path}' is empty ({arr.shape[1] if arr.ndim > 1 else 0} x {arr.shape[0]})")
-    return np.ascontiguousarray(arr)
+    return np.ascontiguousarray(as_image(arr, str(path)))  # the same shape checks as in-memory images
 
 
 def _resize_to(image: np.ndarray, height: int, width: int) -> np.ndarray:
@@ -155,7 +151,8 @@ def to_gray(image, out: np.ndarray | None = None) -> np.ndarray:
     Returns
     -------
     gray : (H, W) float64
-        ``0.299 R + 0.587 G + 0.114 B``; 16-bit values are divided by 257 first.
+        ``0.299 R + 0.587 G + 0.114 B``; for 16-bit images the luma is then divided by
+        257 (equal to dividing the channels first, up to rounding).
     """
     arr = np.asarray(image)
     scale = 257.0 if arr.dtype == np.uint16 else 1.0

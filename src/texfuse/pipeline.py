@@ -153,20 +153,26 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
     return RunResult(output=output, files={k: output / Path(v).name for k, v in files.items()}, report=report)
 
 
-def write_fusion(folder: Path, result, progress=None, timings=None) -> dict:
-    """The image side's files: IF image, segmentation picture, decision map, fused texture, regions.csv."""
+def write_intermediates(folder: Path, result) -> dict:
+    """The IF image, segmentation picture, decision map and regions.csv of a FusionResult."""
     from .pictures import decision_picture, segmentation_picture
     from .region_fusion import region_table, table_csv
 
+    return {
+        "intermediate": save_image(folder / "intermediate.png", result.intermediate),
+        "segmentation": save_image(folder / "segmentation.png", segmentation_picture(result.labels, result.dams)),
+        "decision": save_image(folder / "decision.png", decision_picture(result.labels, result.choice)),
+        "regions": save_text(folder / "regions.csv", table_csv(
+            region_table(result.labels, result.choice, result.contrast, result.entropy))),
+    }
+
+
+def write_fusion(folder: Path, result, progress=None, timings=None) -> dict:
+    """The image side's files: the intermediates (``write_intermediates``) and fused.png."""
     with timed(progress, {} if timings is None else timings, "write fusion images"):
-        return {
-            "intermediate": save_image(folder / "intermediate.png", result.intermediate),
-            "segmentation": save_image(folder / "segmentation.png", segmentation_picture(result.labels, result.dams)),
-            "decision": save_image(folder / "decision.png", decision_picture(result.labels, result.choice)),
-            "fused": save_image(folder / "fused.png", result.fused),
-            "regions": save_text(folder / "regions.csv", table_csv(
-                region_table(result.labels, result.choice, result.contrast, result.entropy))),
-        }
+        files = write_intermediates(folder, result)
+        files["fused"] = save_image(folder / "fused.png", result.fused)
+        return files
 
 
 def write_model(folder: Path, textured, mapping_report, progress=None, timings=None) -> dict:

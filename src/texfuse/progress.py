@@ -9,6 +9,7 @@ rich-based one (``texfuse.cli._progress``).
 from __future__ import annotations
 
 import contextlib
+import time
 
 
 class _NullTask:
@@ -32,8 +33,6 @@ def ensure(progress):
 @contextlib.contextmanager
 def timed(progress, timings: dict, name: str, total: int | None = None):
     """A progress stage that also records its wall time in ``timings[name]`` (seconds)."""
-    import time
-
     with ensure(progress).stage(name, total) as task:
         t0 = time.perf_counter()
         yield task

@@ -137,8 +137,8 @@ def fill_regions(labels: np.ndarray, n_labels: int, min_region: int):
     Euclidean distance transform, computed by the two-pass algorithm of
     Maurer et al. (2003) that ``scipy.ndimage.distance_transform_edt`` uses,
     with its comparisons, hence its ties (and without its (2, H, W) index
-    array). If no region is
-    kept, the largest is; with no region at all the image is one region.
+    array). If no region is kept, the largest is; with no region at all the
+    image is one region.
     Returns the renumbered (H, W) int32 labels and their count.
     """
     threads = numba.get_num_threads()

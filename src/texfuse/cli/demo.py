@@ -8,7 +8,7 @@ Writes the same folder as ``texfuse run`` (open demo-out/report.html).
 
 from __future__ import annotations
 
-from .run import DEFAULT_LIGHTS, add_output_arguments, finish
+from .run import add_output_arguments, finish
 
 DEMO_SIZE = 512
 
@@ -34,7 +34,7 @@ def run(args) -> int:
     with progress.stage("make demo data"):
         images = demo_images(DEMO_SIZE, 3)
         mesh = primitive(args.primitive)
-    result = run_pipeline(images, mesh, output, lights=DEFAULT_LIGHTS, overwrite=args.overwrite,
+    result = run_pipeline(images, mesh, output, overwrite=args.overwrite,
                           input_names=[f"astronaut, sharp in band {k + 1} of 3" for k in range(3)],
                           mesh_name=f"primitive {args.primitive}", progress=progress)
     return finish(result, args, progress)

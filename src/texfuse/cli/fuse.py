@@ -62,19 +62,10 @@ def add_arguments(parser) -> None:
 
 def save_intermediates(result, folder: Path) -> dict:
     """Write the IF image, segmentation picture, decision map and region table into ``folder``."""
-    from .._io import save_image, save_text
-    from ..pictures import decision_picture, segmentation_picture
-    from ..region_fusion import region_table, table_csv
+    from ..pipeline import write_intermediates
 
     folder.mkdir(parents=True, exist_ok=True)
-    files = {
-        "intermediate": save_image(folder / "intermediate.png", result.intermediate),
-        "segmentation": save_image(folder / "segmentation.png", segmentation_picture(result.labels, result.dams)),
-        "decision": save_image(folder / "decision.png", decision_picture(result.labels, result.choice)),
-        "regions": save_text(folder / "regions.csv", table_csv(
-            region_table(result.labels, result.choice, result.contrast, result.entropy))),
-    }
-    return {k: str(v) for k, v in files.items()}
+    return {k: str(v) for k, v in write_intermediates(folder, result).items()}
 
 
 def run(args) -> int:

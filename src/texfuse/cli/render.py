@@ -34,21 +34,26 @@ def _floats(text, n, name):
     return values
 
 
+def add_shading_arguments(parser) -> None:
+    """The shading and sampling options ``render`` and ``run`` share (``parser`` may be an argument group)."""
+    parser.add_argument("--shading", choices=("smooth", "flat"), default="smooth", help="default smooth")
+    parser.add_argument("--sampling", choices=("bilinear", "nearest"), default="bilinear", help="default bilinear")
+    parser.add_argument("--wrap", choices=("clamp", "repeat"), default="clamp", help="default clamp")
+    parser.add_argument("--ambient", type=float, default=0.1, help="ambient light (default 0.1)")
+    parser.add_argument("--specular", type=float, default=0.0, help="Blinn-Phong weight (default 0: off)")
+    parser.add_argument("--shininess", type=float, default=32.0, help="Blinn-Phong exponent (default 32)")
+    parser.add_argument("--ssaa", type=int, default=1, help="supersampling factor (default 1)")
+    parser.add_argument("--cull", action="store_true", help="skip back faces")
+
+
 def add_arguments(parser) -> None:
     parser.add_argument("model", help="mesh file: OBJ, PLY, STL, OFF, GLB / glTF")
     parser.add_argument("-o", "--output", required=True, help="output image (.png, .jpg, .tif, .bmp)")
     parser.add_argument("--light", action="append", default=None, metavar="SPEC",
                         help=f"a light, repeatable (default {DEFAULT_LIGHT})")
-    parser.add_argument("--shading", choices=("smooth", "flat"), default="smooth")
-    parser.add_argument("--sampling", choices=("bilinear", "nearest"), default="bilinear")
-    parser.add_argument("--wrap", choices=("clamp", "repeat"), default="clamp")
     parser.add_argument("--size", default="1024x1024", help="W x H, default 1024x1024")
-    parser.add_argument("--ambient", type=float, default=0.1, help="ambient light, default 0.1")
-    parser.add_argument("--specular", type=float, default=0.0, help="Blinn-Phong weight, default 0 (off)")
-    parser.add_argument("--shininess", type=float, default=32.0)
     parser.add_argument("--background", default="0,0,0", help="R,G,B in 0..255, default 0,0,0")
-    parser.add_argument("--ssaa", type=int, default=1, help="supersampling factor, default 1")
-    parser.add_argument("--cull", action="store_true", help="skip back faces")
+    add_shading_arguments(parser)
     parser.add_argument("--texture", help="image to use as the texture (the model must have UVs)")
     parser.add_argument("--eye", help="camera position X,Y,Z (default: framed)")
     parser.add_argument("--target", help="point looked at X,Y,Z (default: the model's centre)")

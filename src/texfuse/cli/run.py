@@ -20,29 +20,22 @@ import sys
 from pathlib import Path
 
 from ..errors import TexfuseError
+from ..pipeline import DEFAULT_LIGHTS
 from .fuse import add_fusion_arguments, fusion_kwargs
 from .map import PRIMITIVES, add_mapping_arguments, mapping_kwargs, parse_primitive_size
-
-DEFAULT_LIGHTS = ["dir:-1,-1,-1", "point:3,1,3:intensity=0.8"]
+from .render import add_shading_arguments
 
 
 def add_render_arguments(parser) -> None:
-    """The options of stage 7 for ``run`` and ``demo``."""
+    """The options of stage 7 for ``run`` (in the [render] section of a config file)."""
     g = parser.add_argument_group("render")
     g.add_argument("--light", action="append", default=None, metavar="SPEC",
                    help="a light, repeatable: dir:X,Y,Z or point:X,Y,Z, optional :color=R,G,B :intensity=I "
                         f"(default {' and '.join(DEFAULT_LIGHTS)})")
     g.add_argument("--size", default="768x768", metavar="WxH", help="render size (default 768x768)")
-    g.add_argument("--shading", choices=("smooth", "flat"), default="smooth", help="default smooth")
-    g.add_argument("--sampling", choices=("bilinear", "nearest"), default="bilinear", help="default bilinear")
-    g.add_argument("--wrap", choices=("clamp", "repeat"), default="clamp", help="default clamp")
-    g.add_argument("--ambient", type=float, default=0.1, help="ambient light (default 0.1)")
-    g.add_argument("--specular", type=float, default=0.0, help="Blinn-Phong weight (default 0: off)")
-    g.add_argument("--shininess", type=float, default=32.0, help="Blinn-Phong exponent (default 32)")
     g.add_argument("--background", type=int, nargs=3, default=[0, 0, 0], metavar=("R", "G", "B"),
                    help="background colour 0..255 (default 0 0 0)")
-    g.add_argument("--ssaa", type=int, default=1, help="supersampling factor (default 1)")
-    g.add_argument("--cull", action="store_true", help="skip back faces")
+    add_shading_arguments(g)
 
 
 def render_kwargs(args) -> dict:
@@ -91,6 +84,7 @@ def finish(result, args, progress) -> int:
 
 def run(args) -> int:
     from .. import load_images, load_mesh, primitive
+    from ..pipeline import check_output_folder
     from ..pipeline import run as run_pipeline
     from ._progress import CliProgress
 
@@ -102,16 +96,14 @@ def run(args) -> int:
         raise TexfuseError("give exactly one of --mesh FILE or --primitive NAME")
     if args.mesh is not None and args.primitive_size:
         raise TexfuseError("--primitive-size goes with --primitive, not --mesh")
-    from ..pipeline import check_output_folder
-
-    check_output_folder(args.output, args.overwrite)
+    check_output_folder(args.output, args.overwrite)  # before loading anything (run_pipeline checks again)
     progress = CliProgress(quiet=args.quiet or args.json)
     with progress.stage("load"):
         mesh = load_mesh(args.mesh) if args.mesh is not None else primitive(
             args.primitive, **parse_primitive_size(args.primitive_size))
         images = load_images(args.images, resize=args.resize, allow_single=args.allow_single)
     result = run_pipeline(images, mesh, args.output, fusion=fusion_kwargs(args), mapping=mapping_kwargs(args),
-                          render=render_kwargs(args), lights=args.light or DEFAULT_LIGHTS,
+                          render=render_kwargs(args), lights=args.light or list(DEFAULT_LIGHTS),
                           overwrite=args.overwrite, input_names=[str(p) for p in args.images],
                           mesh_name=str(args.mesh or args.primitive), progress=progress)
     return finish(result, args, progress)
