@@ -104,6 +104,7 @@ def run(args) -> int:
     from .. import fuse, load_images, map_texture
     from .._io import save_image, save_text
     from ..export import export_glb, export_obj
+    from ..fusion import check_fuse_params
     from ..mapping import check_parameters
     from ._progress import CliProgress
 
@@ -114,6 +115,7 @@ def run(args) -> int:
         raise TexfuseError(f"output folder '{out}': its parent '{out.parent}' does not exist")
     kwargs = mapping_kwargs(args)
     check_parameters(**kwargs)
+    check_fuse_params(**fusion_kwargs(args))  # both before any loading
     progress = CliProgress(quiet=args.quiet or args.json)
     with progress.stage("load"):
         mesh = load_object(args)
