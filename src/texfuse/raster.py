@@ -11,12 +11,11 @@ Lambert light plus optional Blinn-Phong specular. Kernels live in
 from __future__ import annotations
 
 import logging
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
+from ._threads import in_parallel as _in_parallel
 from .camera import Camera
 from .errors import TexfuseError
 from .lights import DirectionalLight, PointLight, parse_light
@@ -30,35 +29,6 @@ MAX_SIZE = 16384
 BAND_ROWS = 16
 #: faces reaching further than this outside the image are clipped (exact edge functions)
 GUARD_PIXELS = 32768
-
-_POOL = None  # (thread count, ThreadPoolExecutor), made on first use
-_POOL_LOCK = threading.Lock()
-
-
-def _in_parallel(kernel, n, *args, tasks_per_thread=8, min_chunk=1):
-    """Run ``kernel(lo, hi, *args)`` over ``range(n)`` in chunks on a thread pool.
-
-    The kernels release the GIL (``nogil=True``) and write disjoint parts of
-    their outputs; chunks are handed out as threads become free. The thread
-    count is ``numba.get_num_threads()`` (``NUMBA_NUM_THREADS``).
-    """
-    import numba
-
-    global _POOL
-    threads = numba.get_num_threads()
-    chunk = max(min_chunk, -(-n // (threads * tasks_per_thread)))
-    bounds = [(lo, min(n, lo + chunk)) for lo in range(0, n, chunk)]
-    if threads == 1 or len(bounds) <= 1:
-        for lo, hi in bounds:
-            kernel(lo, hi, *args)
-        return
-    with _POOL_LOCK:
-        if _POOL is None or _POOL[0] != threads:
-            _POOL = (threads, ThreadPoolExecutor(max_workers=threads, thread_name_prefix="texfuse-raster"))
-        pool = _POOL[1]
-    for future in [pool.submit(kernel, lo, hi, *args) for lo, hi in bounds]:
-        future.result()
-
 
 _SHADINGS = ("flat", "smooth")
 _SAMPLINGS = ("nearest", "bilinear")
