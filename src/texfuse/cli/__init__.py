@@ -19,7 +19,7 @@ from .. import __version__
 from ..errors import TexfuseError
 
 #: subcommands in the order ``--help`` lists them
-SUBCOMMANDS = ("run", "demo", "fuse", "map", "render")
+SUBCOMMANDS = ("run", "demo", "fuse", "map", "render", "metrics", "batch")
 
 
 def _subcommand_modules():
