@@ -11,15 +11,94 @@ from __future__ import annotations
 import numpy as np
 
 from ._kernels import pixel_fusion as _k
+from ._threads import in_parallel, map_tasks, thread_count
 from .errors import TexfuseError
-from .images import as_image, check_count, to_gray, to_rgb8
+from .images import LUMA, as_image, check_count, to_gray, to_rgb8
 
 RULES = ("scan", "max", "min", "mean")
 SEEDS = ("max", "min")
 
 
-def _prepare(images, allow_single=False):
-    """Check the inputs; return the (K, H, W) float64 gray stack and (K, H, W, 3) uint8 colour stack."""
+class Stack:
+    """The K checked inputs as the stages read them: the colour stack and the gray images.
+
+    Attributes
+    ----------
+    colour : (K, H, W, 3) uint8
+        Gray inputs replicated to three channels, 16-bit ones divided by 257
+        and rounded.
+    values : (K, H, W) float64 or None
+        The BT.601 gray images (SPEC 0), stored only when an input is 16-bit.
+        For 8-bit inputs they are not stored: the kernels compute each value
+        where they need it from ``colour`` and ``tables``, equal bit for bit
+        to ``images.to_gray`` (the same products and sums, in the same order).
+    tables : (K, 3, 256) float64
+        ``tables[k, c, v] = w_c * v`` with the BT.601 weights (1, 0, 0 for a
+        gray input): gray = (tables[k, 0, R] + tables[k, 1, G]) + tables[k, 2, B].
+    """
+
+    def __init__(self, colour, values=None, tables=None):
+        self.colour = colour
+        self.values = values
+        K = colour.shape[0]
+        self.tables = np.zeros((K, 3, 256)) if tables is None else tables
+        # what the kernels read: a (K, 0, 0) stand-in when the gray stack is not stored
+        self._values = values if values is not None else np.empty((K, 0, 0))
+
+    @property
+    def shape(self):
+        """(K, H, W)."""
+        return self.colour.shape[:3]
+
+    def kernel_args(self):
+        """(values, colour, tables), as the gray-reading kernels take them."""
+        return self._values, self.colour, self.tables
+
+    def gray(self) -> np.ndarray:
+        """The (K, H, W) float64 gray stack (made now for 8-bit inputs)."""
+        if self.values is not None:
+            return self.values
+        out = np.empty(self.shape, dtype=np.float64)
+        in_parallel(_k.gray_rows, self.shape[1], *self.kernel_args(), out, min_chunk=8)
+        return out
+
+    def picked(self, index: np.ndarray) -> "PickedGray":
+        """The gray image taking pixel (i, j) from input ``index[i, j]`` (read on the fly)."""
+        return PickedGray(self, index)
+
+
+class PickedGray:
+    """An (H, W) gray image picked pixel by pixel from a ``Stack``: the IF image's gray.
+
+    ``stack.picked(source_map)`` equals ``np.take_along_axis(stack.gray(),
+    source_map[None], 0)[0]`` without making the stack or the image:
+    ``segmentation`` reads its rows straight from the colour stack.
+    """
+
+    def __init__(self, stack: Stack, index: np.ndarray):
+        self.stack = stack
+        self.index = np.ascontiguousarray(index, dtype=np.int32)
+        self.shape = self.index.shape
+
+    def kernel_args(self):
+        """(values, colour, tables, index), as ``_kernels.pixel_fusion.picked_gray_row`` takes them."""
+        return (*self.stack.kernel_args(), self.index)
+
+    def array(self) -> np.ndarray:
+        """The (H, W) float64 image."""
+        out = np.empty(self.shape, dtype=np.float64)
+        in_parallel(_k.picked_gray_rows, self.shape[0], *self.stack.kernel_args(), self.index, out, min_chunk=8)
+        return out
+
+
+def _luma_tables(images) -> np.ndarray:
+    """(K, 3, 256) float64: BT.601 weight x value for colour inputs, (1, 0, 0) x value for gray ones."""
+    weights = np.array([(1.0, 0.0, 0.0) if im.ndim == 2 else LUMA for im in images])
+    return weights[:, :, None] * np.arange(256.0)[None, None, :]
+
+
+def prepare(images, allow_single=False) -> Stack:
+    """Check the inputs and stack them (SPEC 0): a ``Stack``, gray values stored only for 16-bit inputs."""
     if isinstance(images, np.ndarray) and images.ndim < 3:
         raise TexfuseError(f"`images` must be a sequence of images or a (K, H, W[, 3]) stack, got shape {images.shape}")
     images = list(images)  # a (K, H, W) or (K, H, W, 3) stack is K images
@@ -30,12 +109,24 @@ def _prepare(images, allow_single=False):
         listing = ", ".join(f"images[{k}] {im.shape[1]}x{im.shape[0]}" for k, im in enumerate(images))
         raise TexfuseError(f"images differ in size: {listing}")
     K, (H, W) = len(images), images[0].shape[:2]
-    gray = np.empty((K, H, W), dtype=np.float64)
     colour = np.empty((K, H, W, 3), dtype=np.uint8)
-    for k, im in enumerate(images):  # straight into the stacks: no per-image copies
-        to_gray(im, out=gray[k])
-        colour[k] = to_rgb8(im)
-    return gray, colour
+
+    def fill(k):  # straight into the stack: no per-image copies (NumPy copies release the GIL)
+        colour[k] = to_rgb8(images[k])
+
+    map_tasks(fill, range(K))
+    if all(im.dtype == np.uint8 for im in images):
+        return Stack(colour, tables=_luma_tables(images))
+    values = np.empty((K, H, W), dtype=np.float64)
+    for k, im in enumerate(images):
+        to_gray(im, out=values[k])
+    return Stack(colour, values=values)
+
+
+def _prepare(images, allow_single=False):
+    """Check the inputs; return the (K, H, W) float64 gray stack and (K, H, W, 3) uint8 colour stack."""
+    stack = prepare(images, allow_single)
+    return stack.gray(), stack.colour
 
 
 def gather(colour: np.ndarray, index: np.ndarray, lut: np.ndarray | None = None) -> np.ndarray:
@@ -47,61 +138,107 @@ def gather(colour: np.ndarray, index: np.ndarray, lut: np.ndarray | None = None)
     """
     out = np.empty(colour.shape[1:], dtype=colour.dtype)
     lut = np.arange(colour.shape[0], dtype=np.int32) if lut is None else np.ascontiguousarray(lut, dtype=np.int32)
-    _k.gather(colour, np.ascontiguousarray(index, dtype=np.int32), lut, out)
+    in_parallel(_k.gather_rows, colour.shape[1], colour, np.ascontiguousarray(index, dtype=np.int32), lut, out,
+                min_chunk=8)
     return out
 
 
-def scan_gray(gray: np.ndarray, seed: str = "max", chunks: int | None = None):
-    """The ``scan`` rule on a (K, H, W) float64 gray stack.
+def _check_valid(valid, shape):
+    """The (K, H, W) bool mask as the kernels take it: (K, 0, 0) for None; input 0 always valid."""
+    if valid is None:
+        return np.empty((shape[0], 0, 0), dtype=np.bool_)
+    valid = np.asarray(valid)
+    if valid.shape != tuple(shape) or valid.dtype != np.bool_:
+        raise TexfuseError(f"`valid` must be a {tuple(shape)} bool array, got {valid.dtype} shape {valid.shape}")
+    return np.ascontiguousarray(valid)
+
+
+def _scan(stack: Stack, seed: str, valid, chunks: int | None = None):
+    """The ``scan`` rule on a ``Stack``: (source (H, W) int32, intermediate (H, W, 3) uint8).
 
     The scan is sequential, but a row depends on the rows before it only
     through the final row just above it (the rest it reads is the seed). So
-    the rows are cut into ``chunks`` bands (default: one per numba thread,
-    of at least 64 rows) scanned at once on threads, each band after the
+    the rows are cut into ``chunks`` bands (default: one per thread, of at
+    least 64 rows) scanned at once on the shared pool, each band after the
     first starting from a guess (the seed) for the row above it. Then, band
     after band, the band's first rows are scanned again from the true row
     above until a row comes out as it did from the guess; every later row
     then comes out the same too. The result is the sequential scan's, bit
     for bit; ``chunks=1`` is the plain sequential scan.
+    """
+    K, H, W = stack.shape
+    source = np.empty((H, W), dtype=np.int32)
+    intermediate = np.empty((H, W, 3), dtype=np.uint8)
+    use_max = seed == "max"
+    # default: a band per thread, of at least 64 rows; an explicit count is honoured up to one row a band
+    chunks = max(1, min(thread_count(), H // 64) if chunks is None else min(chunks, H))
+    bounds = [H * t // chunks for t in range(chunks + 1)]
+    args = (*stack.kernel_args(), valid, use_max)
+
+    def band(t, mend=False):
+        return _k.scan_band(*args, bounds[t], bounds[t + 1], mend, source, intermediate, K)
+
+    map_tasks(band, range(chunks))
+    for t in range(1, chunks):  # mend each band's first rows from the true row above
+        band(t, mend=True)
+    return source, intermediate
+
+
+def fuse_inputs(stack: Stack, rule: str = "scan", seed: str = "max", valid=None):
+    """Stage 1 on a ``Stack`` (``prepare``), with no float64 gray stack for 8-bit inputs.
+
+    valid : (K, H, W) bool, optional
+        Where valid[k, i, j] is False, input k is not a candidate at (i, j):
+        neither for the seed nor in the scan (for ``max`` / ``min`` it is not
+        compared, for ``mean`` not averaged). Input 0 is always a candidate
+        (valid[0] is not read). None: every input everywhere.
+
+    Returns
+    -------
+    intermediate : (H, W, 3) uint8
+    source_map : (H, W) int32
+        -1 everywhere for ``mean``.
+    if_gray : PickedGray or (H, W) float64
+        The IF image's gray values: picked from the stack by ``source_map``
+        (``mean``: the mean of the gray images, an array).
+    """
+    K, H, W = stack.shape
+    valid = _check_valid(valid, (K, H, W))
+    if rule == "mean":
+        gray = stack.gray()
+        if valid.shape[1] == 0:
+            mean = np.rint(stack.colour.mean(axis=0, dtype=np.float64)).astype(np.uint8)
+            return mean, np.full((H, W), -1, dtype=np.int32), gray.mean(axis=0)
+        used = valid.copy()
+        used[0] = True
+        n = used.sum(axis=0, dtype=np.float64)
+        colour = np.where(used[..., None], stack.colour, 0).sum(axis=0, dtype=np.float64) / n[..., None]
+        return (np.rint(colour).astype(np.uint8), np.full((H, W), -1, dtype=np.int32),
+                np.where(used, gray, 0.0).sum(axis=0) / n)
+    if rule == "scan":
+        source, intermediate = _scan(stack, seed, valid)
+    else:
+        # the seed of the scan is the max (min) rule: the first (lowest) k on ties, as argmax
+        source = np.empty((H, W), dtype=np.int32)
+        intermediate = np.empty((H, W, 3), dtype=np.uint8)
+        in_parallel(_k.pick_rows, H, *stack.kernel_args(), valid, rule == "max", source, intermediate, K,
+                    min_chunk=8)
+    return intermediate, source, stack.picked(source)
+
+
+def scan_gray(gray: np.ndarray, seed: str = "max", chunks: int | None = None):
+    """The ``scan`` rule on a (K, H, W) float64 gray stack (see ``_scan`` for the banded threads).
 
     Returns
     -------
     fused_gray : (H, W) float64
     source : (H, W) int32
     """
-    from concurrent.futures import ThreadPoolExecutor
-
-    import numba
-
     gray = np.ascontiguousarray(gray, dtype=np.float64)
     K, H, W = gray.shape
-    fused = np.empty((H, W), dtype=np.float64)
-    source = np.empty((H, W), dtype=np.int32)
-    use_max = seed == "max"
-    # default: a band per thread, of at least 64 rows; an explicit count is honoured up to one row a band
-    chunks = max(1, min(numba.get_num_threads(), H // 64) if chunks is None else min(chunks, H))
-    bounds = [H * t // chunks for t in range(chunks + 1)]
-
-    def guess_above(r0):
-        """The seed of row r0 - 1, the guess a band starts from."""
-        f = np.zeros(W)
-        if r0 > 0:
-            _k.seed_row(gray, 1.0 if use_max else -1.0, r0 - 1, f, np.empty(W, dtype=np.int32))
-        return f
-
-    def band(t):
-        r0, r1 = bounds[t], bounds[t + 1]
-        _k.scan_rows(gray, use_max, r0, r1, guess_above(r0), fused, source, False)
-
-    if chunks == 1:
-        band(0)
-    else:
-        with ThreadPoolExecutor(chunks) as pool:  # the kernels release the GIL
-            list(pool.map(band, range(chunks)))
-        for t in range(1, chunks):  # mend each band's first rows from the true row above
-            r0, r1 = bounds[t], bounds[t + 1]
-            _k.scan_rows(gray, use_max, r0, r1, fused[r0 - 1].copy(), fused, source, True)
-    return fused, source
+    stack = Stack(np.zeros((K, H, W, 3), dtype=np.uint8), values=gray)
+    source, _ = _scan(stack, seed, _check_valid(None, gray.shape), chunks)
+    return stack.picked(source).array(), source
 
 
 def variance_fuse(images, rule: str = "scan", seed: str = "max"):
@@ -142,24 +279,17 @@ def variance_fuse(images, rule: str = "scan", seed: str = "max"):
         raise TexfuseError(f"`rule` must be one of {', '.join(RULES)}, got {rule!r}")
     if seed not in SEEDS:
         raise TexfuseError(f"`seed` must be 'max' or 'min', got {seed!r}")
-    gray, colour = _prepare(images)
-    intermediate, source, _ = fuse_stack(gray, colour, rule, seed)
+    intermediate, source, _ = fuse_inputs(prepare(images), rule, seed)
     return intermediate, source
 
 
-def fuse_stack(gray, colour, rule="scan", seed="max"):
+def fuse_stack(gray, colour, rule="scan", seed="max", valid=None):
     """Stage 1 on prepared stacks; also returns the IF image's gray values.
 
-    gray : (K, H, W) float64; colour : (K, H, W, 3) uint8.
+    gray : (K, H, W) float64; colour : (K, H, W, 3) uint8; valid : optional
+    (K, H, W) bool, see ``fuse_inputs``.
     Returns (intermediate (H, W, 3) uint8, source_map (H, W) int32, if_gray (H, W) float64).
     """
-    if rule == "mean":
-        mean = np.rint(colour.mean(axis=0, dtype=np.float64)).astype(np.uint8)
-        return mean, np.full(gray.shape[1:], -1, dtype=np.int32), gray.mean(axis=0)
-    if rule == "scan":
-        if_gray, source = scan_gray(gray, seed)
-    else:
-        # argmax / argmin return the first (lowest) k on ties
-        source = (np.argmax(gray, axis=0) if rule == "max" else np.argmin(gray, axis=0)).astype(np.int32)
-        if_gray = np.take_along_axis(gray, source[None].astype(np.intp), axis=0)[0]
-    return gather(colour, source), source, if_gray
+    stack = Stack(np.ascontiguousarray(colour, dtype=np.uint8), values=np.ascontiguousarray(gray, dtype=np.float64))
+    intermediate, source, if_gray = fuse_inputs(stack, rule, seed, valid)
+    return intermediate, source, (if_gray.array() if isinstance(if_gray, PickedGray) else if_gray)

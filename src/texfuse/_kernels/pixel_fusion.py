@@ -1,30 +1,83 @@
-"""Kernels of stage 1: the sequential variance scan and the colour gather."""
+"""Kernels of stage 1: the variance scan, the classic rules, the colour gather and the luma.
+
+Gray values are never stored for 8-bit inputs: a row of the K gray images is
+made when it is needed (``gray_row``) from the uint8 colour stack and per-input
+tables ``tables[k, c, v] = weight_c * v`` (BT.601 weights, or 1, 0, 0 for a
+gray input), as ``(tables[k, 0, R] + tables[k, 1, G]) + tables[k, 2, B]``:
+the same products and sums, in the same order, as ``luma``, so the same
+float64 values bit for bit. For 16-bit inputs the float64 gray stack is kept
+(``values``) and rows are copied from it. A kernel tells the two apart by
+``values.shape[1] > 0``.
+
+Every kernel here is serial and releases the GIL; ``texfuse.pixel_fusion``
+runs them over row ranges or bands on the shared pool (``texfuse._threads``).
+"""
 
 import numpy as np
-from numba import prange
+from numba import literally
 
-from . import ngjit, parjit
+from . import ngjit
 
 
 @ngjit
-def seed_row(gray, sign, i, out_f, out_s):
-    """Row i of the seed: the max (min, sign < 0) over k of gray[k, i, :], the lowest such k."""
-    K, H, W = gray.shape
+def gray_row(values, colour, tables, negate, valid, i, out):
+    """out[k, j] = the gray value of input k at (i, j), negated when ``negate`` (out: (K, W)).
+
+    Where ``valid[k, i, j]`` is False (``valid`` has shape (K, 0, 0) when
+    every input is valid everywhere) it is -inf: never the seed, never nearest.
+    """
+    K = colour.shape[0]
+    W = colour.shape[2]
+    for k in range(K):
+        dst = out[k]
+        if values.shape[1] > 0:
+            src = values[k, i]
+            if negate:
+                for j in range(W):
+                    dst[j] = -src[j]
+            else:
+                for j in range(W):
+                    dst[j] = src[j]
+        else:
+            t0 = tables[k, 0]
+            t1 = tables[k, 1]
+            t2 = tables[k, 2]
+            rgb = colour[k, i].reshape(3 * W)
+            if negate:  # (-a - b) - c == -((a + b) + c): rounding is symmetric
+                for j in range(W):
+                    dst[j] = (-t0[rgb[3 * j]] - t1[rgb[3 * j + 1]]) - t2[rgb[3 * j + 2]]
+            else:
+                for j in range(W):
+                    dst[j] = (t0[rgb[3 * j]] + t1[rgb[3 * j + 1]]) + t2[rgb[3 * j + 2]]
+        if k > 0 and valid.shape[1] > 0:
+            ok = valid[k, i]
+            for j in range(W):
+                dst[j] = dst[j] if ok[j] else -np.inf
+
+
+@ngjit
+def seed_row(g, out_f, out_s, K):
+    """The seed of a row: out_f[j] = max over k of g[k, j], out_s[j] its lowest k (K a literal)."""
+    W = out_f.shape[0]
     for j in range(W):
-        best = gray[0, i, j]
+        best = g[0, j]
         bk = 0
         for k in range(1, K):
-            g = gray[k, i, j]
-            better = (g - best) * sign > 0.0  # strictly larger (smaller): ties keep the lowest k
-            best = g if better else best
+            gk = g[k, j]
+            better = gk > best  # strictly larger: ties keep the lowest k
+            best = gk if better else best
             bk = k if better else bk
         out_f[j] = best
         out_s[j] = bk
 
 
 @ngjit
-def _border_sum(prev, has_prev, cur, nxt, has_next, out_f, j):
-    """Sum and count of the in-image neighbours of pixel j of a row, in the order scan_row uses."""
+def _border_sum(prev, has_prev, cur, nxt, has_next, j):
+    """Sum and count of the in-image neighbours of pixel j but the left one, in the scan's order.
+
+    The count includes the left neighbour when there is one (j > 0): it is
+    added last, once chosen.
+    """
     W = cur.shape[0]
     s = 0.0
     n = 0
@@ -39,116 +92,287 @@ def _border_sum(prev, has_prev, cur, nxt, has_next, out_f, j):
         for jj in range(max(j - 1, 0), min(j + 2, W)):
             s += nxt[jj]
             n += 1
-    if j > 0:  # the left neighbour, just chosen, last: the other sums need not wait for it
-        s += out_f[j - 1]
+    if j > 0:
         n += 1
     return s, n
 
 
 @ngjit
-def scan_row(gray, sign, i, prev, has_prev, cur, nxt, has_next, out_f, out_s):
-    """One row of the scan. prev: the final row i - 1; cur, nxt: the seed of rows i and i + 1.
+def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
+    """base[j]: the sum of pixel j's neighbours but the left one; count[j]: the neighbours' number.
 
-    Pixel (i, j) takes the G_k(i, j) nearest the mean of its in-image
-    8-neighbours' current values: row i - 1 final, the left neighbour just
-    chosen (out_f[j - 1]), the right neighbour and row i + 1 still at the
-    seed. Minimising |G_k - m| is minimising the variance of the neighbours
-    with G_k; the test |n G_k - S| (S the sum, n the count) avoids a division.
-    Ties: the seed rule (larger value when sign > 0), then the lowest k,
-    without branches (the choice is data-dependent and would be mispredicted).
-    ``out_s`` holds the seed's source on entry; a pixel with no neighbour
-    (a 1 x 1 image) keeps its seed.
+    Inner pixels add ``prev[j-1] + prev[j] + prev[j+1] + cur[j+1] + nxt[j-1]
+    + nxt[j] + nxt[j+1]`` in that order; border pixels start from 0.0 and
+    skip what lies outside. The left neighbour, added last, makes the sum of
+    the sequential scan exactly.
     """
-    K = gray.shape[0]
     W = cur.shape[0]
-    inner = has_prev and has_next
-    for j in range(W):
-        if inner and 0 < j < W - 1:  # all 8 neighbours, no bounds to test
-            n = 8
-            s = (prev[j - 1] + prev[j] + prev[j + 1] + cur[j + 1] + nxt[j - 1] + nxt[j] + nxt[j + 1]) + out_f[j - 1]
-        else:
-            s, n = _border_sum(prev, has_prev, cur, nxt, has_next, out_f, j)
-        if n == 0:
-            out_f[j] = cur[j]
-            continue
-        bk = 0
-        bg = gray[0, i, j]
-        bd = abs(n * bg - s)
-        for k in range(1, K):
-            g = gray[k, i, j]
-            d = abs(n * g - s)
-            better = (d < bd) | ((d == bd) & ((g - bg) * sign > 0.0))
-            bd = d if better else bd
-            bg = g if better else bg
-            bk = k if better else bk
-        out_f[j] = bg
-        out_s[j] = bk
+    if has_prev and has_next and W > 2:
+        for j in range(1, W - 1):
+            base[j] = prev[j - 1] + prev[j] + prev[j + 1] + cur[j + 1] + nxt[j - 1] + nxt[j] + nxt[j + 1]
+            count[j] = 8.0
+        for j in (0, W - 1):
+            s, n = _border_sum(prev, has_prev, cur, nxt, has_next, j)
+            base[j] = s
+            count[j] = n
+    else:
+        for j in range(W):
+            s, n = _border_sum(prev, has_prev, cur, nxt, has_next, j)
+            base[j] = s
+            count[j] = n
 
 
 @ngjit
-def scan_rows(gray, use_max, r0, r1, prev0, fused, source, stop_if_same):
-    """The scan over rows r0..r1-1 of ``fused`` / ``source`` (H, W); prev0 is row r0 - 1.
+def choices_after(base, ng, g, left, word, shift, K):
+    """The input chosen at pixel j when its left neighbour took value ``left[j - 1]``, into ``word[j]``.
 
-    With ``stop_if_same`` the rows already hold a result computed from
-    another row r0 - 1 (a guess); the scan stops at the first row that comes
-    out the same as before, since every later row then comes out the same
-    too (a row depends only on the row above and on the seed). Returns the
-    row where it stopped, or r1.
+    Pixel j takes the k with the least |n g_k - (base_j + left)| (``ng``
+    holds n g_k), ties to the larger g_k, then to the lowest k: the test of
+    the sequential scan, for one of the K values the left neighbour can take.
+    The choice is or-ed into bits ``shift`` and up of ``word[j]`` (columns
+    1..W-1). K is a literal, so the k loop unrolls and the j loop is vector code
+    (with 2-D indexing: offsets computed as k * W + j defeat it).
     """
-    K, H, W = gray.shape
-    sign = 1.0 if use_max else -1.0
-    prev = prev0.copy()
-    new_f = np.empty(W, dtype=np.float64)
-    new_s = np.empty(W, dtype=np.int32)
-    cur_f = np.empty(W, dtype=np.float64)
-    cur_s = np.empty(W, dtype=np.int32)
-    nxt_f = np.empty(W, dtype=np.float64)
-    nxt_s = np.empty(W, dtype=np.int32)
-    seed_row(gray, sign, r0, cur_f, cur_s)
+    W = base.shape[0]
+    for j in range(1, W):
+        s = base[j] + left[j - 1]
+        bd = abs(ng[0, j] - s)
+        bg = g[0, j]
+        bk = 0
+        for k in range(1, K):
+            d = abs(ng[k, j] - s)
+            gk = g[k, j]
+            better = (d < bd) | ((d == bd) & (gk > bg))
+            bd = d if better else bd
+            bg = gk if better else bg
+            bk = k if better else bk
+        word[j] |= np.uint64(bk) << shift
+
+
+@ngjit
+def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word, out_s, out_f, K):
+    """One row of the scan: out_s (W,) the inputs chosen, out_f (W,) their gray values.
+
+    g : (K, W) the row's gray values; prev : the final
+    row above; cur, nxt : the seed of this row and of the row below (cur_s:
+    the seed's inputs). Pixel (i, j) takes the G_k(i, j) nearest the mean of
+    its in-image 8-neighbours' current values: the row above final, the left
+    neighbour just chosen, the right neighbour and the row below still at the
+    seed. Minimising |G_k - m| is minimising the variance of the neighbours
+    with G_k; the test |n G_k - S| (S the sum, n the count) avoids a division.
+
+    The left neighbour is one of the K inputs, so each pixel's choice is
+    first tabulated for every choice the left neighbour can make
+    (``choices_after``, vector code, the K choices packed in one word), then
+    one serial pass follows the choices from left to right, a shift and a
+    mask per pixel. A pixel with no neighbour (a 1 x 1 image) keeps its seed.
+    """
+    W = cur.shape[0]
+    neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count)
+    for k in range(K):
+        gk = g[k]
+        nk = ng[k]
+        for j in range(W):
+            nk[j] = count[j] * gk[j]
+    c = cur_s[0]
+    if count[0] > 0.0:  # pixel 0 has no left neighbour
+        s = base[0]
+        bd = abs(ng[0, 0] - s)
+        bg = g[0, 0]
+        c = 0
+        for k in range(1, K):
+            d = abs(ng[k, 0] - s)
+            gk = g[k, 0]
+            if (d < bd) | ((d == bd) & (gk > bg)):
+                bd = d
+                bg = gk
+                c = k
+    # the K choices of a pixel packed in words of 64 bits, ``per`` choices of ``bits`` bits a word
+    bits = 1
+    while (1 << bits) < K:
+        bits += 1
+    per = 64 // bits
+    n_words = (K + per - 1) // per
+    for j in range(n_words * W):
+        word[j] = 0
+    for left in range(K):
+        wi = left // per
+        choices_after(base, ng, g, g[left], word[wi * W:(wi + 1) * W],
+                      np.uint64(bits * (left - wi * per)), K)
+    out_s[0] = c
+    out_f[0] = g[c, 0]
+    mask = np.uint64((1 << bits) - 1)
+    b = np.uint64(bits)
+    w = np.uint64(W)
+    cu = np.uint64(c)
+    if n_words == 1:  # K <= 16: a shift and a mask per pixel
+        for j in range(1, W):  # the serial pass
+            cu = (word[j] >> (b * cu)) & mask
+            out_s[j] = cu
+            out_f[j] = g[cu, j]
+    else:
+        pu = np.uint64(per)
+        for j in range(1, W):
+            cu = (word[(cu // pu) * w + np.uint64(j)] >> (b * (cu % pu))) & mask
+            out_s[j] = cu
+            out_f[j] = g[cu, j]
+
+
+@ngjit
+def scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, intermediate, K):
+    """The scan over rows r0..r1-1, writing ``source`` (H, W) int32 and ``intermediate`` (H, W, 3).
+
+    Row r0 - 1 is taken as its seed (a guess, ``mend=False``) or as its final
+    value from ``source`` (``mend=True``). With ``mend`` the rows already hold
+    a result computed from the guess, and the scan stops at the first row
+    that comes out as before: every later row then comes out the same too,
+    since a row depends on the rows above only through the row just above
+    (the rest it reads is the seed). Returns the row where it stopped, or r1.
+    ``seed="min"`` is ``seed="max"`` on the negated gray values (sums and
+    distances negate exactly). ``valid`` (K, H, W) bool, or (K, 0, 0):
+    where valid[k, i, j] is False input k is not a candidate at (i, j).
+    """
+    return _scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, intermediate, literally(K))
+
+
+@ngjit
+def _scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, intermediate, K):
+    H, W = colour.shape[1], colour.shape[2]
+    negate = not use_max
+    g_cur = np.empty((K, W))
+    g_nxt = np.empty((K, W))
+    prev = np.empty(W)
+    cur = np.empty(W)
+    nxt = np.empty(W)
+    cur_s = np.empty(W, np.int32)
+    nxt_s = np.empty(W, np.int32)
+    new_s = np.empty(W, np.int32)
+    new_f = np.empty(W)
+    base = np.empty(W)
+    count = np.empty(W)
+    ng = np.empty((K, W))
+    bits = 1
+    while (1 << bits) < K:
+        bits += 1
+    word = np.empty((K + 64 // bits - 1) // (64 // bits) * W, np.uint64)
+    if r0 > 0:
+        gray_row(values, colour, tables, negate, valid, r0 - 1, g_nxt)
+        if mend:
+            for j in range(W):
+                prev[j] = g_nxt[source[r0 - 1, j], j]
+        else:
+            seed_row(g_nxt, prev, nxt_s, K)
+    gray_row(values, colour, tables, negate, valid, r0, g_cur)
+    seed_row(g_cur, cur, cur_s, K)
     for i in range(r0, r1):
         has_next = i + 1 < H
         if has_next:
-            seed_row(gray, sign, i + 1, nxt_f, nxt_s)
-        new_s[:] = cur_s
-        scan_row(gray, sign, i, prev, i > 0, cur_f, nxt_f, has_next, new_f, new_s)
-        if stop_if_same:
+            gray_row(values, colour, tables, negate, valid, i + 1, g_nxt)
+            seed_row(g_nxt, nxt, nxt_s, K)
+        scan_row(g_cur, prev, i > 0, cur, cur_s, nxt, has_next, base, count, ng, word, new_s, new_f, K)
+        if mend:
             same = True
             for j in range(W):
-                if new_f[j] != fused[i, j] or new_s[j] != source[i, j]:
+                if new_s[j] != source[i, j]:
                     same = False
                     break
             if same:
                 return i
         for j in range(W):
-            fused[i, j] = new_f[j]
-            source[i, j] = new_s[j]
+            k = new_s[j]
+            source[i, j] = k
+            for ch in range(3):
+                intermediate[i, j, ch] = colour[k, i, j, ch]
         prev, new_f = new_f, prev
-        cur_f, nxt_f = nxt_f, cur_f
+        g_cur, g_nxt = g_nxt, g_cur
+        cur, nxt = nxt, cur
         cur_s, nxt_s = nxt_s, cur_s
     return r1
 
 
-@parjit
-def gather(stack, index, lut, out):
-    """out[i, j] = stack[lut[index[i, j]], i, j] for a (K, H, W, C) stack.
+@ngjit
+def pick_rows(lo, hi, values, colour, tables, valid, use_max, source, intermediate, K):
+    """Rule ``max`` (``min``: use_max False) over rows lo..hi-1: the seed's input and its colour."""
+    return _pick_rows(lo, hi, values, colour, tables, valid, use_max, source, intermediate, literally(K))
+
+
+@ngjit
+def _pick_rows(lo, hi, values, colour, tables, valid, use_max, source, intermediate, K):
+    W = colour.shape[2]
+    g = np.empty((K, W))
+    f = np.empty(W)
+    for i in range(lo, hi):
+        gray_row(values, colour, tables, not use_max, valid, i, g)
+        seed_row(g, f, source[i], K)
+        for j in range(W):
+            k = source[i, j]
+            for ch in range(3):
+                intermediate[i, j, ch] = colour[k, i, j, ch]
+
+
+@ngjit
+def picked_gray_row(values, colour, tables, index, i, out):
+    """out[j] = the gray value of input index[i, j] at (i, j) (the IF image's gray, row i)."""
+    W = out.shape[0]
+    if values.shape[1] > 0:
+        for j in range(W):
+            out[j] = values[index[i, j], i, j]
+    else:
+        for j in range(W):
+            k = index[i, j]
+            out[j] = (tables[k, 0, colour[k, i, j, 0]] + tables[k, 1, colour[k, i, j, 1]]) + tables[k, 2, colour[k, i, j, 2]]
+
+
+@ngjit
+def picked_gray_rows(lo, hi, values, colour, tables, index, out):
+    """out[i] = picked_gray_row(..., i) for rows lo..hi-1."""
+    for i in range(lo, hi):
+        picked_gray_row(values, colour, tables, index, i, out[i])
+
+
+@ngjit
+def gray_rows(lo, hi, values, colour, tables, out):
+    """out[:, i] = the K gray rows i, for rows lo..hi-1 (the float64 gray stack)."""
+    K = out.shape[0]
+    W = out.shape[2]
+    row = np.empty((K, W))
+    none = np.empty((K, 0, 0), np.bool_)
+    for i in range(lo, hi):
+        gray_row(values, colour, tables, False, none, i, row)
+        for k in range(K):
+            dst = out[k, i]
+            for j in range(W):
+                dst[j] = row[k, j]
+
+
+@ngjit
+def gather_rows(lo, hi, stack, index, lut, out):
+    """out[i, j] = stack[lut[index[i, j]], i, j] for rows lo..hi-1 of a (K, H, W, C) stack.
 
     ``lut`` maps index values to inputs: the identity for a source map, the
     region -> input choice for a label map.
     """
-    K, H, W, C = stack.shape
-    for i in prange(H):
+    W = stack.shape[2]
+    C = stack.shape[3]
+    for i in range(lo, hi):
         for j in range(W):
             k = lut[index[i, j]]
             for c in range(C):
                 out[i, j, c] = stack[k, i, j, c]
 
 
-@parjit
-def luma(rgb, scale, out):
-    """out = (0.299 R + 0.587 G + 0.114 B) / scale (BT.601), in float64, row-parallel."""
-    H, W, _ = rgb.shape
-    for i in prange(H):
+@ngjit
+def luma_rows(lo, hi, rgb, scale, out):
+    """out = (0.299 R + 0.587 G + 0.114 B) / scale (BT.601), in float64, rows lo..hi-1."""
+    W = rgb.shape[1]
+    for i in range(lo, hi):
         for j in range(W):
             v = 0.299 * np.float64(rgb[i, j, 0]) + 0.587 * np.float64(rgb[i, j, 1]) + 0.114 * np.float64(rgb[i, j, 2])
             out[i, j] = v / scale if scale != 1.0 else v
 
+
+def luma(rgb, scale, out):
+    """``luma_rows`` over every row, on the shared pool (``images.to_gray`` calls this)."""
+    from .._threads import in_parallel
+
+    in_parallel(luma_rows, rgb.shape[0], rgb, scale, out, min_chunk=16)
