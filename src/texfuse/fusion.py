@@ -10,7 +10,7 @@ import numpy as np
 from .errors import TexfuseError
 from .glcm import RegionIndex, check_levels, offsets, quantise_gray
 from .images import load_images
-from .pixel_fusion import RULES, SEEDS, _prepare, fuse_stack
+from .pixel_fusion import RULES, SEEDS, fuse_inputs, prepare
 from .progress import ensure
 from .progress import timed as timed_stage
 from .region_fusion import SELECTS, choose_regions, fused_texture
@@ -125,20 +125,21 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
         images = list(images)
         if images and all(isinstance(im, (str, bytes)) or hasattr(im, "__fspath__") for im in images):
             images = load_images(images, allow_single=allow_single)
-        gray, colour = _prepare(images, allow_single=allow_single)
+        stack = prepare(images, allow_single=allow_single)  # no float64 gray stack for 8-bit inputs
         del images
     with timed("pixel fusion"):
-        intermediate, source_map, if_gray = fuse_stack(gray, colour, pixel_rule, seed)
+        intermediate, source_map, if_gray = fuse_inputs(stack, pixel_rule, seed)
     with timed("segmentation"):
+        if_gray = if_gray if isinstance(if_gray, np.ndarray) else if_gray.array()
         seg = segment(if_gray, method=seg_method, smooth_passes=smooth_passes, levels=seg_levels,
                       arrow_threshold=arrow_threshold, dam_width=dam_width, min_region=min_region)
         del if_gray
     with timed("glcm"):
-        contrast, entropy = RegionIndex(seg.labels).features(quantise_gray(gray, glcm_levels), glcm_levels, offs)
-        del gray
+        contrast, entropy = RegionIndex(seg.labels).features(quantise_gray(stack.gray(), glcm_levels), glcm_levels,
+                                                             offs)
     with timed("region choice"):
         choice = choose_regions(contrast, entropy, select)
-        fused = fused_texture(colour, seg.labels, choice, feather)
+        fused = fused_texture(stack.colour, seg.labels, choice, feather)
     timings["total"] = sum(timings.values())
     return FusionResult(intermediate=intermediate, source_map=source_map, labels=seg.labels, dams=seg.dams,
                         choice=choice, contrast=contrast, entropy=entropy, fused=fused,
