@@ -173,3 +173,104 @@ def test_input_not_modified_and_errors():
         segment(np.zeros((0, 3)))
     with pytest.raises(TexfuseError, match="finite"):
         segment(np.full((3, 3), np.nan))
+
+
+# --- the streaming kernels, the run labeller and the in-place fill (issue 14)
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 50), (37, 1), (2, 2), (150, 7), (70, 41)])
+def test_mean_filter_equals_repeated_reference_across_row_chunks(shape):
+    img = np.random.default_rng(7).random(shape) * 255
+    ref = img.copy()
+    for passes in range(6):
+        assert np.array_equal(mean_filter(img, passes), ref), passes
+        ref = reference.mean3x3(ref)
+
+
+def test_closed_dams_equal_dilated_arrow_dams():
+    from texfuse.segmentation import closed_dams
+
+    rng = np.random.default_rng(8)
+    for shape in [(1, 1), (1, 9), (9, 1), (2, 2), (100, 23), (41, 64)]:  # several row chunks at 100 rows
+        q = rng.integers(0, 5, shape).astype(np.uint8)
+        for t in (0, 2, 4):
+            raw = reference.dams(q, t)
+            for w in (0, 1, 2, 3):
+                ref = ndi.binary_dilation(raw, structure=np.ones((3, 3), bool), iterations=w) if w else raw
+                assert np.array_equal(closed_dams(q, t, w), ref), (shape, t, w)
+
+
+@pytest.mark.parametrize("bands", [1, 2, 3, 7, 64])
+def test_run_labeller_equals_scipy_label(bands):
+    from texfuse.segmentation import _find_runs, label
+
+    rng = np.random.default_rng(bands)
+    for shape in [(1, 1), (1, 17), (17, 1), (5, 5), (64, 33), (120, 90)]:
+        for density in (0.0, 0.2, 0.45, 0.7, 1.0):
+            dams = rng.random(shape) < density
+            ref, n_ref = ndi.label(~dams)  # 4-connected
+            runs = _find_runs(dams, bands)
+            got = runs.write(dams.shape, np.arange(runs.n + 1))
+            assert runs.n == n_ref and np.array_equal(got, ref), (shape, density)
+            assert np.array_equal(runs.sizes[1:], np.bincount(ref.ravel(), minlength=n_ref + 1)[1:])
+            if n_ref:
+                _, first = np.unique(ref.ravel(), return_index=True)
+                assert np.array_equal(runs.first_pixel[1:], first[1:] if ref.min() == 0 else first)
+    labels, n = label(np.zeros((3, 4), bool))
+    assert n == 1 and (labels == 1).all()
+
+
+def test_run_labeller_on_spirals_and_combs():
+    # shapes whose regions join only far below where they start (many merges across bands)
+    from texfuse.segmentation import _find_runs
+
+    comb = np.ones((60, 61), bool)
+    comb[:, ::2] = False  # teeth
+    comb[-1] = False  # joined at the bottom row only
+    spiral = np.ones((41, 41), bool)
+    y, x = np.indices(spiral.shape) - 20
+    spiral[(np.maximum(abs(y), abs(x)) % 4 == 0)] = False
+    spiral[20, 20:] = False
+    for dams in (comb, ~comb, spiral, ~spiral):
+        ref, n = ndi.label(~dams)
+        for bands in (1, 2, 5, 13):
+            runs = _find_runs(dams, bands)
+            assert runs.n == n and np.array_equal(runs.write(dams.shape, np.arange(n + 1)), ref)
+
+
+def test_segment_of_picked_gray_equals_segment_of_the_array():
+    from skimage import data
+    from texfuse.pixel_fusion import prepare
+
+    imgs = [data.astronaut()[:100, :130], data.coffee()[:100, :130], data.camera()[:100, :130]]
+    stack = prepare(imgs)
+    src = np.random.default_rng(9).integers(0, 3, (100, 130)).astype(np.int32)
+    picked = stack.picked(src)
+    a, b = segment(picked), segment(picked.array())
+    assert np.array_equal(a.labels, b.labels) and np.array_equal(a.dams, b.dams) and a.count == b.count
+    assert np.array_equal(a.reduced, b.reduced)
+
+
+def test_fill_of_a_tall_image_uses_wide_row_indices():
+    # 40,000 rows do not fit the int16 nearest-row map: the int32 one is used
+    rng = np.random.default_rng(10)
+    raw = rng.integers(0, 4, (40000, 2)).astype(np.int32)
+    raw[raw == 3] = 0
+    labels, count = fill_regions(raw, 2, 0)
+    ref = reference.fill(raw, 2, 0)
+    assert np.array_equal(labels, ref) and count == ref.max() + 1
+
+
+def test_fill_without_region_pixels_is_one_region():
+    labels, count = fill_regions(np.zeros((3, 5), np.int32), 4, 0)
+    assert count == 1 and (labels == 0).all()
+
+
+def test_non_finite_gray_is_refused_wherever_it_is():
+    for passes in (0, 2):
+        for value in (np.nan, np.inf, -np.inf):
+            g = np.zeros((70, 9))
+            g[55, 8] = value  # in a later row chunk
+            with pytest.raises(TexfuseError, match="finite"):
+                segment(g, smooth_passes=passes)
+    with pytest.raises(TexfuseError, match="finite"):
+        segment(np.full((4, 4), np.nan), method="marker")

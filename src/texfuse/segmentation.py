@@ -11,12 +11,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from scipy import ndimage as ndi
 
 from ._kernels import segmentation as _k
+from ._threads import in_parallel, map_tasks, thread_count
 from .errors import TexfuseError
+from .pixel_fusion import PickedGray
 
 METHODS = ("arrows", "marker")
 
@@ -63,35 +64,66 @@ def check_params(method="arrows", smooth_passes=2, levels=20, arrow_threshold=2,
         _check_int("min_region", min_region, 0)
 
 
+def _ranges(n: int, min_chunk: int = 16) -> list[tuple[int, int]]:
+    """``range(n)`` cut into chunks for the shared pool (as ``_threads.in_parallel`` cuts it)."""
+    chunk = max(min_chunk, -(-n // (thread_count() * 8)))
+    return [(lo, min(n, lo + chunk)) for lo in range(0, n, chunk)]
+
+
+_NO_PLAIN = np.empty((0, 0))
+_NO_Q = np.empty((0, 0), dtype=np.uint8)
+_NO_PICK = (np.empty((0, 0, 0)), np.empty((0, 0, 0, 3), dtype=np.uint8), np.empty((0, 3, 256)),
+            np.empty((0, 0), dtype=np.int32))
+
+
+def _smooth(gray, passes: int, levels: int, reduced: bool = True, smoothed: bool = False):
+    """The gray image smoothed ``passes`` times (eq. 1) and reduced (eq. 2), in one streaming pass.
+
+    ``gray`` is an (H, W) array or a ``pixel_fusion.PickedGray`` (the IF
+    image's gray, read from the input stack). Returns (q (H, W) uint8 or
+    None, smoothed (H, W) float64 or None, the number of non-finite gray values).
+    """
+    if isinstance(gray, PickedGray):
+        plain, pick = _NO_PLAIN, gray.kernel_args()
+    else:
+        plain, pick = np.ascontiguousarray(gray, dtype=np.float64), _NO_PICK
+    H, W = gray.shape
+    q = np.empty((H, W), dtype=np.uint8) if reduced else _NO_Q
+    out = np.empty((H, W)) if smoothed else _NO_PLAIN
+    bad = map_tasks(lambda b: _k.smooth_reduce_rows(b[0], b[1], plain, *pick, passes, float(levels), out, q),
+                    _ranges(H))
+    return (q if reduced else None), (out if smoothed else None), int(sum(bad))
+
+
 def mean_filter(gray: np.ndarray, passes: int = 2) -> np.ndarray:
     """3 x 3 mean filter (paper eq. 1) repeated ``passes`` times, borders replicated.
 
     Returns a new (H, W) float64 array; ``gray`` is not modified.
     """
-    src = np.ascontiguousarray(gray, dtype=np.float64)
-    if passes == 0:
-        return src.copy()
-    out = np.empty_like(src)
-    _k.mean3x3(src, out)
-    tmp = np.empty_like(out) if passes > 1 else None
-    for _ in range(passes - 1):
-        _k.mean3x3(out, tmp)
-        out, tmp = tmp, out
-    return out
+    return _smooth(gray, passes, 20, reduced=False, smoothed=True)[1]
 
 
 def reduce_levels(smoothed: np.ndarray, levels: int = 20) -> np.ndarray:
     """Gray-level reduction (paper eq. 2): ``Q = floor(levels * P / 255 + 1e-9)`` as uint8."""
+    smoothed = np.ascontiguousarray(smoothed, dtype=np.float64)
     q = np.empty(smoothed.shape, dtype=np.uint8)
-    _k.reduce_levels(np.ascontiguousarray(smoothed, dtype=np.float64), float(levels), q)
+    in_parallel(_k.reduce_rows, q.shape[0], smoothed, float(levels), q, min_chunk=16)
     return q
 
 
-def smooth_and_reduce(gray: np.ndarray, passes: int = 2, levels: int = 20) -> np.ndarray:
-    """``reduce_levels(mean_filter(gray, passes), levels)`` in one pass over the image (equal, bit for bit)."""
-    q = np.empty(gray.shape, dtype=np.uint8)
-    _k.smooth_reduce(np.ascontiguousarray(gray, dtype=np.float64), passes, float(levels), 32, q)
-    return q
+def smooth_and_reduce(gray, passes: int = 2, levels: int = 20) -> np.ndarray:
+    """``reduce_levels(mean_filter(gray, passes), levels)`` in one pass over the image (equal, bit for bit).
+
+    ``gray``: an (H, W) array or a ``pixel_fusion.PickedGray``.
+    """
+    return _smooth(gray, passes, levels)[0]
+
+
+def _dams(reduced: np.ndarray, arrow_threshold: int, dam_width: int) -> np.ndarray:
+    reduced = np.ascontiguousarray(reduced, dtype=np.uint8)
+    dams = np.empty(reduced.shape, dtype=np.bool_)
+    in_parallel(_k.dam_rows, reduced.shape[0], reduced, int(arrow_threshold), int(dam_width), dams, min_chunk=16)
+    return dams
 
 
 def arrow_dams(reduced: np.ndarray, arrow_threshold: int = 2) -> np.ndarray:
@@ -99,9 +131,12 @@ def arrow_dams(reduced: np.ndarray, arrow_threshold: int = 2) -> np.ndarray:
 
     Outside the image Q is replicated from the nearest border pixel.
     """
-    dams = np.empty(reduced.shape, dtype=np.bool_)
-    _k.dam_pixels(np.ascontiguousarray(reduced), arrow_threshold, dams)
-    return dams
+    return _dams(reduced, arrow_threshold, 0)
+
+
+def closed_dams(reduced: np.ndarray, arrow_threshold: int = 2, dam_width: int = 1) -> np.ndarray:
+    """``close_dams(arrow_dams(reduced, arrow_threshold), dam_width)`` in one pass (equal)."""
+    return _dams(reduced, arrow_threshold, dam_width)
 
 
 def close_dams(dams: np.ndarray, dam_width: int = 1) -> np.ndarray:
@@ -121,44 +156,148 @@ def close_dams(dams: np.ndarray, dam_width: int = 1) -> np.ndarray:
     return out
 
 
-def renumber(labels: np.ndarray, n_labels: int) -> tuple[np.ndarray, int]:
-    """Renumber labels 0..R-1 in raster order of their first pixel."""
-    new_id = np.empty(n_labels, dtype=np.int32)
-    count = _k.first_seen_order(labels, n_labels, new_id)
-    out = np.empty(labels.shape, dtype=np.int32)
-    _k.relabel(labels, new_id, out)
-    return out, int(count)
+@dataclass
+class _Runs:
+    """The runs of non-dam pixels and their regions (4-connected), ``label`` made them."""
+
+    row_start: np.ndarray  # (H + 1,) int64: row i's runs are row_start[i] .. row_start[i + 1] - 1
+    run_lo: np.ndarray  # (N,) int32: first column
+    run_hi: np.ndarray  # (N,) int32: one past the last column
+    final: np.ndarray  # (N,) int32: region 1..n of each run
+    sizes: np.ndarray  # (n + 1,) int64: pixels per region (0 for index 0, the dams)
+    first_pixel: np.ndarray  # (n + 1,) int64: flat index of each region's first pixel
+    n: int
+
+    def write(self, shape, lut: np.ndarray) -> np.ndarray:
+        """The (H, W) int32 map ``lut[region]``, ``lut[0]`` on the dams."""
+        labels = np.empty(shape, dtype=np.int32)
+        in_parallel(_k.write_labels, shape[0], self.row_start, self.run_lo, self.run_hi, self.final,
+                    np.ascontiguousarray(lut, dtype=np.int32), labels, min_chunk=16)
+        return labels
+
+
+def _find_runs(dams: np.ndarray, bands: int | None = None) -> _Runs:
+    """The 4-connected regions of the non-dam pixels, by runs and union-find in row bands.
+
+    Each band finds its runs and joins them to the touching runs of the row
+    above, at once on the pool; then the bands are joined at their borders
+    and every run gets its region, numbered 1..n in raster order of the
+    regions' first pixels (the root of a set is its first run), as
+    ``scipy.ndimage.label(~dams)`` numbers them.
+    """
+    H, W = dams.shape
+    n_bands = max(1, min(thread_count() if bands is None else bands, H))
+    bands = [(H * t // n_bands, H * (t + 1) // n_bands) for t in range(n_bands)]
+    counts = map_tasks(lambda b: _k.count_runs(b[0], b[1], dams), bands)
+    n_runs = int(sum(counts))
+    firsts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    row_start = np.empty(H + 1, dtype=np.int64)
+    run_lo = np.empty(n_runs, dtype=np.int32)
+    run_hi = np.empty(n_runs, dtype=np.int32)
+    map_tasks(lambda t: _k.find_runs(bands[t][0], bands[t][1], dams, firsts[t], row_start, run_lo, run_hi),
+              range(len(bands)))
+    parent = np.empty(n_runs, dtype=np.int64)
+    map_tasks(lambda b: _k.join_band(b[0], b[1], parent, row_start, run_lo, run_hi), bands)
+    for lo, _ in bands[1:]:  # the band borders, in order
+        _k.join_rows(parent, row_start, run_lo, run_hi, lo)
+    final = np.empty(n_runs, dtype=np.int32)
+    sizes = np.zeros(n_runs + 1, dtype=np.int64)
+    first_pixel = np.zeros(n_runs + 1, dtype=np.int64)
+    n = int(_k.resolve_runs(parent, run_lo, run_hi, row_start, final, sizes, first_pixel, W))
+    return _Runs(row_start, run_lo, run_hi, final, sizes[:n + 1], first_pixel[:n + 1], n)
+
+
+def label(dams: np.ndarray) -> tuple[np.ndarray, int]:
+    """The 4-connected regions of the non-dam pixels: (labels (H, W) int32, 0 on dams and 1..n, n).
+
+    Equal to ``scipy.ndimage.label(~dams)`` (regions numbered in raster order
+    of their first pixel), by runs and a banded union-find.
+    """
+    dams = np.ascontiguousarray(dams, dtype=np.bool_)
+    runs = _find_runs(dams)
+    return runs.write(dams.shape, np.arange(runs.n + 1)), runs.n
+
+
+def _kept(sizes: np.ndarray, min_region: int) -> np.ndarray | None:
+    """Which labels keep their pixels (index 0, the dams, never); None when no region has a pixel."""
+    if sizes.size == 1 or sizes[1:].max() == 0:
+        return None
+    keep = sizes >= max(min_region, 1)
+    keep[0] = False
+    if not keep.any():
+        keep[np.argmax(sizes[1:]) + 1] = True  # the largest; the lowest label on ties
+    return keep
+
+
+def _fill(labels: np.ndarray, first_kept: np.ndarray, n_fill: int):
+    """Fill the pixels labelled -1 from their nearest kept pixel (labels 0..R-1), in place; renumber.
+
+    ``first_kept[r]``: the flat index of region r's first pixel before the
+    fill; ``n_fill``: the number of pixels to fill. Nearest is by the
+    Euclidean distance transform, computed by the two-pass algorithm of
+    Maurer et al. (2003) that ``scipy.ndimage.distance_transform_edt`` uses,
+    with its comparisons, hence its ties (and without its (2, H, W) index
+    array). Regions are then renumbered in raster order of their first pixel.
+    Returns (labels, R).
+    """
+    H, W = labels.shape
+    count = len(first_kept)
+    first = first_kept.astype(np.int64)
+    if n_fill:
+        feat = np.empty((H, W), dtype=np.int16 if H < 2 ** 15 else np.int32)
+        in_parallel(_k.nearest_kept_rows, W, labels, feat, min_chunk=64)
+
+        def fill(b):
+            first_fill = np.full(count, -1, dtype=np.int64)
+            _k.fill_rows(b[0], b[1], labels, feat, first_fill)
+            return first_fill
+
+        for first_fill in map_tasks(fill, _ranges(H)):
+            filled = first_fill >= 0
+            first[filled] = np.minimum(first[filled], first_fill[filled])
+        del feat
+    order = np.argsort(first, kind="stable")
+    if np.any(order != np.arange(count)):
+        new_id = np.empty(count, dtype=np.int32)
+        new_id[order] = np.arange(count, dtype=np.int32)
+        in_parallel(_k.map_rows, H, labels, new_id, labels, min_chunk=16)
+    return labels, count
 
 
 def fill_regions(labels: np.ndarray, n_labels: int, min_region: int):
     """Give dam pixels (label 0) and pixels of regions under ``min_region`` the nearest kept region.
 
     ``labels`` holds 0 for dams and 1..n_labels for regions. Nearest is by the
-    Euclidean distance transform, computed by the two-pass algorithm of
-    Maurer et al. (2003) that ``scipy.ndimage.distance_transform_edt`` uses,
-    with its comparisons, hence its ties (and without its (2, H, W) index
-    array). If no region is kept, the largest is; with no region at all the
-    image is one region.
+    Euclidean distance transform (``_fill``), with the ties of
+    ``scipy.ndimage.distance_transform_edt``. If no region is kept, the
+    largest is; with no region at all the image is one region.
     Returns the renumbered (H, W) int32 labels and their count.
     """
-    threads = numba.get_num_threads()
-    sizes = np.empty(n_labels + 1, dtype=np.int64)
-    _k.label_sizes(labels, threads, sizes)
-    sizes[0] = 0  # dams are never a region
-    keep = sizes >= max(min_region, 1)
-    if not keep.any():
-        if n_labels == 0:
-            return np.zeros(labels.shape, dtype=np.int32), 1
-        keep[np.argmax(sizes)] = True
-    kept = np.empty(labels.shape, dtype=np.bool_)
-    if _k.kept_mask(labels, keep, kept):
-        feat = np.empty(labels.shape, dtype=np.int32)
-        filled = np.empty(labels.shape, dtype=np.int32)
-        _k.nearest_kept_rows(kept, 4 * threads, feat)
-        _k.fill_from_nearest(labels, kept, feat, filled)
-        labels = filled
-        del feat
-    return renumber(labels, n_labels + 1)
+    labels = np.ascontiguousarray(labels, dtype=np.int32)
+    H, W = labels.shape
+    sizes = np.zeros(n_labels + 1, dtype=np.int64)
+    first = np.full(n_labels + 1, H * W, dtype=np.int64)
+    _k.label_stats(0, H, labels, sizes, first)
+    keep = _kept(sizes, min_region)
+    if keep is None:
+        return np.zeros(labels.shape, dtype=np.int32), 1
+    lut = np.full(n_labels + 1, -1, dtype=np.int32)
+    lut[keep] = np.arange(int(keep.sum()), dtype=np.int32)
+    out = np.empty_like(labels)
+    in_parallel(_k.map_rows, H, labels, lut, out, min_chunk=16)
+    return _fill(out, first[keep], H * W - int(sizes[keep].sum()))
+
+
+def _regions(dams: np.ndarray, min_region: int):
+    """The regions of a closed dam mask: labelled, small ones and dams filled, renumbered."""
+    runs = _find_runs(dams)
+    keep = _kept(runs.sizes, min_region)
+    if keep is None:
+        return np.zeros(dams.shape, dtype=np.int32), 1
+    lut = np.full(runs.n + 1, -1, dtype=np.int32)
+    lut[keep] = np.arange(int(keep.sum()), dtype=np.int32)  # raster order of first pixel already
+    labels = runs.write(dams.shape, lut)
+    return _fill(labels, runs.first_pixel[keep], dams.size - int(runs.sizes[keep].sum()))
 
 
 def segment(gray, method: str = "arrows", smooth_passes: int = 2, levels: int = 20,
@@ -167,8 +306,10 @@ def segment(gray, method: str = "arrows", smooth_passes: int = 2, levels: int = 
 
     Parameters
     ----------
-    gray : (H, W) float
-        Gray image on the 0..255 scale (the BT.601 gray of the IF image).
+    gray : (H, W) float or pixel_fusion.PickedGray
+        Gray image on the 0..255 scale (the BT.601 gray of the IF image),
+        or the IF image's gray as ``pixel_fusion.fuse_inputs`` returns it
+        (read from the input stack, never stored).
     method : {"arrows", "marker"}
         ``arrows``: the paper's watershed. The image is smoothed by the 3 x 3
         mean filter (eq. 1) ``smooth_passes`` times, reduced to
@@ -206,25 +347,31 @@ def segment(gray, method: str = "arrows", smooth_passes: int = 2, levels: int = 
     >>> segment(img, min_region=0).count
     2
     """
-    gray = np.asarray(gray)
-    if gray.ndim != 2 or gray.size == 0:
-        raise TexfuseError(f"`gray` must be a non-empty (H, W) image, got shape {gray.shape}")
-    if not np.issubdtype(gray.dtype, np.number) or not np.all(np.isfinite(gray)):
-        raise TexfuseError("`gray` must hold finite numbers")
+    if not isinstance(gray, PickedGray):
+        gray = np.asarray(gray)
+        if gray.ndim != 2 or gray.size == 0:
+            raise TexfuseError(f"`gray` must be a non-empty (H, W) image, got shape {gray.shape}")
+        if not np.issubdtype(gray.dtype, np.number):
+            raise TexfuseError("`gray` must hold finite numbers")
     check_params(method, smooth_passes, levels, arrow_threshold, dam_width, min_region)
     H, W = gray.shape
     min_region = max(16, H * W // 10000) if min_region is None else int(min_region)
 
     if method == "arrows":
-        reduced = smooth_and_reduce(gray, smooth_passes, levels)
-        dams = close_dams(arrow_dams(reduced, arrow_threshold), dam_width)
-        raw, n = ndi.label(~dams)  # 4-connected: scipy's default cross
+        reduced, _, bad = _smooth(gray, smooth_passes, levels)  # the finiteness check, folded in
+        if bad:
+            raise TexfuseError("`gray` must hold finite numbers")
+        dams = closed_dams(reduced, arrow_threshold, dam_width)
+        labels, count = _regions(dams, min_region)
     else:
+        gray = gray.array() if isinstance(gray, PickedGray) else gray
+        if not np.all(np.isfinite(gray)):
+            raise TexfuseError("`gray` must hold finite numbers")
         smoothed = mean_filter(gray, smooth_passes)
         reduced = reduce_levels(smoothed, levels)
         raw, n, dams = _marker_watershed(smoothed)
         del smoothed
-    labels, count = fill_regions(raw.astype(np.int32, copy=False), int(n), min_region)
+        labels, count = fill_regions(raw, int(n), min_region)
     return Segmentation(labels=labels, dams=dams, count=count, reduced=reduced)
 
 

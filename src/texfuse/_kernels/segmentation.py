@@ -1,101 +1,34 @@
-"""Kernels of stage 2: arrows and dams, label renumbering."""
+"""Kernels of stage 2: smoothing and level reduction, dams and their closing, labelling, filling.
+
+Every kernel is serial and releases the GIL; ``texfuse.segmentation`` runs
+them over row ranges, column ranges or bands on the shared pool. Inner loops
+read 1-D row views and handle the border columns apart, so that they are
+vector code without clamped indices.
+"""
 
 import numpy as np
-from numba import prange
 
-from . import ngjit, parjit
-
-
-@parjit
-def dam_pixels(q, threshold, dams):
-    """dams[i, j] = True where more than ``threshold`` 8-neighbours have a smaller Q.
-
-    Every pixel sends an arrow to each 8-neighbour with a greater Q, so pixel p
-    receives one arrow per lower neighbour. Outside the image Q is replicated
-    from the nearest border pixel (coordinates clamped), as in the mean filter.
-    """
-    H, W = q.shape
-    for i in prange(H):
-        for j in range(W):
-            qp = q[i, j]
-            arrows = 0
-            for di in range(-1, 2):
-                ii = min(max(i + di, 0), H - 1)
-                for dj in range(-1, 2):
-                    if di == 0 and dj == 0:
-                        continue
-                    jj = min(max(j + dj, 0), W - 1)
-                    if q[ii, jj] < qp:
-                        arrows += 1
-            dams[i, j] = arrows > threshold
+from . import ngjit
+from .pixel_fusion import picked_gray_row
 
 
-@parjit
-def label_sizes(labels, n_blocks, sizes):
-    """sizes[l] = number of pixels with label l, counted in ``n_blocks`` parallel row blocks."""
-    H, W = labels.shape
-    counts = np.zeros((n_blocks, sizes.size), dtype=np.int64)
-    step = (H + n_blocks - 1) // n_blocks
-    for b in prange(n_blocks):
-        for i in range(b * step, min(H, (b + 1) * step)):
-            for j in range(W):
-                counts[b, labels[i, j]] += 1
-    sizes[:] = 0
-    for b in range(n_blocks):
-        sizes += counts[b]
-
-
-@parjit
-def kept_mask(labels, keep, kept):
-    """kept[i, j] = keep[labels[i, j]]; returns the number of pixels not kept."""
-    H, W = labels.shape
-    dropped = 0
-    for i in prange(H):
-        for j in range(W):
-            k = keep[labels[i, j]]
-            kept[i, j] = k
-            dropped += 0 if k else 1
-    return dropped
-
+# --------------------------------------------------------------------------- smoothing (eq. 1-2)
 
 @ngjit
-def first_seen_order(labels, n_labels, new_id):
-    """new_id[l] = rank of label l by the raster position of its first pixel; -1 if absent.
+def mean_row(a0, a1, a2, out):
+    """out[j] = (the 3 x 3 neighbourhood of column j in rows a0, a1, a2, summed row by row) / 9.
 
-    Returns the number of labels present.
+    Columns are replicated at the row ends; the nine values are added in
+    row-major order, as ``tests/reference.mean3x3``.
     """
-    for l in range(n_labels):
-        new_id[l] = -1
-    count = 0
-    flat = labels.ravel()
-    for p in range(flat.size):
-        l = flat[p]
-        if new_id[l] < 0:
-            new_id[l] = count
-            count += 1
-    return count
-
-
-@parjit
-def relabel(labels, new_id, out):
-    """out = new_id[labels], row-parallel."""
-    H, W = labels.shape
-    for i in prange(H):
-        for j in range(W):
-            out[i, j] = new_id[labels[i, j]]
-
-
-@ngjit
-def mean_row(src, i0, i1, i2, dst, d):
-    """dst[d, j] = (sum of src[i0 | i1 | i2, j - 1 .. j + 1], columns replicated) / 9, in row-major order."""
-    W = src.shape[1]
-    for j in range(W):
+    W = out.shape[0]
+    for j in range(1, W - 1):
+        out[j] = (a0[j - 1] + a0[j] + a0[j + 1] + a1[j - 1] + a1[j] + a1[j + 1]
+                  + a2[j - 1] + a2[j] + a2[j + 1]) / 9.0
+    for j in range(0, W, max(W - 1, 1)):  # the two border columns (one when W == 1)
         j0 = max(j - 1, 0)
         j2 = min(j + 1, W - 1)
-        s = (src[i0, j0] + src[i0, j] + src[i0, j2]
-             + src[i1, j0] + src[i1, j] + src[i1, j2]
-             + src[i2, j0] + src[i2, j] + src[i2, j2])
-        dst[d, j] = s / 9.0
+        out[j] = (a0[j0] + a0[j] + a0[j2] + a1[j0] + a1[j] + a1[j2] + a2[j0] + a2[j] + a2[j2]) / 9.0
 
 
 @ngjit
@@ -104,117 +37,366 @@ def level(v, levels):
     return min(max(np.floor(levels * v / 255.0 + 1e-9), 0.0), 255.0)
 
 
-@parjit
-def mean3x3(src, dst):
-    """dst = 3 x 3 mean of src (paper eq. 1), borders replicated: (sum of the 9 values) / 9."""
-    H, W = src.shape
-    for i in prange(H):
-        mean_row(src, max(i - 1, 0), i, min(i + 1, H - 1), dst, i)
+@ngjit
+def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, levels, smoothed, q):
+    """Rows lo..hi-1 of the gray image smoothed ``passes`` times (eq. 1) and reduced (eq. 2).
 
-
-@parjit
-def smooth_reduce(src, passes, levels, block, q):
-    """q = reduce_levels(mean3x3 applied ``passes`` times to src), without the full-size smoothed images.
-
-    Each block of ``block`` output rows is smoothed in two small row buffers,
-    with ``passes`` halo rows recomputed per side; the sums and borders are
-    those of ``mean3x3`` (replicated at the image border at every pass), so the
-    result equals the full-size passes exactly.
+    The gray rows are ``plain[i]`` when ``plain`` is not empty, else picked
+    from the input stack by ``index`` (``pixel_fusion.picked_gray_row``).
+    Each pass is the 3 x 3 mean with replicated borders. The rows stream
+    through three-row rings, one per pass, each row computed once: pass p's
+    row m is made as soon as pass p - 1's row m + 1 exists. Writes
+    ``smoothed[i]`` (when not empty) and ``q[i]`` (when not empty); returns
+    the number of non-finite gray values read.
     """
-    H, W = src.shape
-    n_blocks = (H + block - 1) // block
-    for bi in prange(n_blocks):
-        r0 = bi * block
-        r1 = min(H, r0 + block)
-        lo = max(0, r0 - passes)
-        hi = min(H, r1 + passes)
-        a = np.empty((hi - lo, W), dtype=np.float64)
-        b = np.empty((hi - lo, W), dtype=np.float64)
-        for i in range(lo, hi):
-            for j in range(W):
-                a[i - lo, j] = src[i, j]
-        for k in range(1, passes + 1):
-            nlo = max(0, r0 - (passes - k))
-            nhi = min(H, r1 + (passes - k))
-            for i in range(nlo, nhi):
-                mean_row(a, max(i - 1, 0) - lo, i - lo, min(i + 1, H - 1) - lo, b, i - lo)
-            a, b = b, a
-        for i in range(r0, r1):
-            for j in range(W):
-                q[i, j] = level(a[i - lo, j], levels)
+    H = q.shape[0] if q.shape[0] > 0 else smoothed.shape[0]
+    W = q.shape[1] if q.shape[0] > 0 else smoothed.shape[1]
+    ring = np.empty((passes + 1, 3, W))
+    bad = 0
+    first = max(0, lo - passes)
+    for r in range(first, hi + passes):
+        if r < min(H, hi + passes):  # pass 0: the gray row r
+            row = ring[0, r % 3]
+            if plain.shape[0] > 0:
+                src = plain[r]
+                for j in range(W):
+                    row[j] = src[j]
+                for j in range(W):
+                    bad += 0 if np.isfinite(row[j]) else 1
+            else:
+                picked_gray_row(values, colour, tables, index, r, row)
+        for p in range(1, passes + 1):
+            m = r - p  # pass p's row m needs pass p - 1's rows m - 1, m, m + 1 (clamped)
+            if m < max(0, lo - (passes - p)) or m > min(H - 1, hi - 1 + passes - p):
+                continue
+            mean_row(ring[p - 1, max(m - 1, 0) % 3], ring[p - 1, m % 3], ring[p - 1, min(m + 1, H - 1) % 3],
+                     ring[p, m % 3])
+        m = r - passes
+        if lo <= m < hi:
+            row = ring[passes, m % 3]
+            if smoothed.shape[0] > 0:
+                out = smoothed[m]
+                for j in range(W):
+                    out[j] = row[j]
+            if q.shape[0] > 0:
+                out_q = q[m]
+                for j in range(W):
+                    out_q[j] = level(row[j], levels)
+    return bad
 
 
-@parjit
-def reduce_levels(smoothed, levels, q):
-    """q = floor(levels * P / 255 + 1e-9), clipped to 0..255 (paper eq. 2)."""
-    H, W = smoothed.shape
-    for i in prange(H):
+@ngjit
+def reduce_rows(lo, hi, smoothed, levels, q):
+    """q = floor(levels * P / 255 + 1e-9), clipped to 0..255 (paper eq. 2), rows lo..hi-1."""
+    W = q.shape[1]
+    for i in range(lo, hi):
+        src = smoothed[i]
+        out = q[i]
         for j in range(W):
-            q[i, j] = level(smoothed[i, j], levels)
+            out[j] = level(src[j], levels)
 
 
-@parjit
-def nearest_kept_rows(kept, n_chunks, feat):
-    """Pass 1 of the feature transform: per column, the row of the nearest kept pixel.
+# --------------------------------------------------------------------------- dams (arrows) and closing
 
-    ``kept`` (H, W) bool marks the pixels that keep their label. Ties go to the upper row, as
-    in scipy's ``distance_transform_edt``; -1 where the column has none.
+@ngjit
+def raw_dam_row(q, i, threshold, out):
+    """out[j] = 1 where pixel (i, j) has more than ``threshold`` lower 8-neighbours (Q replicated outside).
+
+    Every pixel sends an arrow to each 8-neighbour with a greater Q, so a
+    pixel receives one arrow per lower neighbour.
     """
-    H, W = kept.shape
-    step = (W + n_chunks - 1) // n_chunks
-    for c in prange(n_chunks):
-        j0 = c * step
-        j1 = min(W, j0 + step)
-        if j0 >= j1:
-            continue
-        for j in range(j0, j1):
-            feat[0, j] = 0 if kept[0, j] else -1
-        for i in range(1, H):  # nearest kept row above (or at) i
-            for j in range(j0, j1):
-                feat[i, j] = i if kept[i, j] else feat[i - 1, j]
-        below = np.full(j1 - j0, -1, dtype=np.int64)
-        for i in range(H - 1, -1, -1):  # nearest kept row below i, if nearer
-            for j in range(j0, j1):
-                if kept[i, j]:
-                    below[j - j0] = i
-                b = below[j - j0]
-                a = feat[i, j]
-                if b >= 0 and (a < 0 or (b - i) * (b - i) < (i - a) * (i - a)):
-                    feat[i, j] = b
+    H, W = q.shape
+    a = q[max(i - 1, 0)]
+    b = q[i]
+    c = q[min(i + 1, H - 1)]
+    for j in range(1, W - 1):
+        v = b[j]
+        n = (np.int32(a[j - 1] < v) + np.int32(a[j] < v) + np.int32(a[j + 1] < v) + np.int32(b[j - 1] < v)
+             + np.int32(b[j + 1] < v) + np.int32(c[j - 1] < v) + np.int32(c[j] < v) + np.int32(c[j + 1] < v))
+        out[j] = n > threshold
+    for j in range(0, W, max(W - 1, 1)):  # the two border columns (one when W == 1)
+        j0 = max(j - 1, 0)
+        j2 = min(j + 1, W - 1)
+        v = b[j]
+        n = (np.int32(a[j0] < v) + np.int32(a[j] < v) + np.int32(a[j2] < v) + np.int32(b[j0] < v)
+             + np.int32(b[j2] < v) + np.int32(c[j0] < v) + np.int32(c[j] < v) + np.int32(c[j2] < v))
+        out[j] = n > threshold
 
 
-@parjit
-def fill_from_nearest(labels, kept, feat, out):
-    """Pass 2 of the feature transform, per row, then the fill.
+@ngjit
+def widen_row(row, width, tmp):
+    """Dilate a 0/1 row by ``width`` columns each side (``width`` 3-wide ORs, inside the row)."""
+    W = row.shape[0]
+    for _ in range(width):
+        for j in range(W):
+            tmp[j] = row[j]
+        for j in range(1, W - 1):
+            row[j] = tmp[j - 1] | tmp[j] | tmp[j + 1]
+        if W > 1:
+            row[0] = tmp[0] | tmp[1]
+            row[W - 1] = tmp[W - 2] | tmp[W - 1]
 
-    Each pixel that is not kept takes the label of its nearest kept pixel
-    (Euclidean), found among the column-nearest rows ``feat`` of pass 1 by
-    the lower envelope of parabolas (Maurer et al. 2003), with the same
-    comparisons, hence the same ties, as scipy's ``distance_transform_edt``.
+
+@ngjit
+def dam_rows(lo, hi, q, threshold, width, dams):
+    """Rows lo..hi-1 of the closed dam mask: the dam pixels dilated ``width`` times by a 3 x 3 square.
+
+    ``width`` 3 x 3 dilations (outside the image is not a dam) are one
+    (2 width + 1)-square dilation, done as a row dilation and then an OR of
+    the 2 width + 1 rows around: the dam rows stream through a ring of
+    2 width + 1 widened rows, each computed once.
+    """
+    H, W = q.shape
+    span = 2 * width + 1
+    ring = np.zeros((span, W), np.uint8)
+    tmp = np.empty(W, np.uint8)
+    for r in range(max(0, lo - width), min(H, hi + width)):
+        row = ring[r % span]
+        raw_dam_row(q, r, threshold, row)
+        widen_row(row, width, tmp)
+        m = r - width  # its rows m - width .. m + width (inside the image) are in the ring now
+        if r == min(H, hi + width) - 1:
+            last = hi - 1  # the bottom rows: no more rows below
+        else:
+            last = m
+        for i in range(max(lo, m), last + 1):
+            if i < lo:
+                continue
+            out = dams[i]
+            for j in range(W):
+                out[j] = False
+            for rr in range(max(0, i - width), min(H - 1, i + width) + 1):
+                src = ring[rr % span]
+                for j in range(W):
+                    out[j] |= src[j] != 0
+
+
+# --------------------------------------------------------------------------- labelling (4-connected runs)
+
+@ngjit
+def count_runs(lo, hi, dams):
+    """The number of runs of non-dam pixels in rows lo..hi-1."""
+    W = dams.shape[1]
+    n = 0
+    for i in range(lo, hi):
+        row = dams[i]
+        n += 0 if row[0] else 1
+        for j in range(1, W):
+            n += 1 if (row[j - 1] and not row[j]) else 0
+    return n
+
+
+@ngjit
+def find_runs(lo, hi, dams, first, row_start, run_lo, run_hi):
+    """The runs of non-dam pixels of rows lo..hi-1, numbered from ``first`` in raster order.
+
+    Row i's runs are ``row_start[i] .. row_start[i + 1] - 1``; run r covers
+    columns run_lo[r] .. run_hi[r] - 1.
+    """
+    W = dams.shape[1]
+    r = first
+    for i in range(lo, hi):
+        row_start[i] = r
+        row = dams[i]
+        j = 0
+        while j < W:
+            while j < W and row[j]:
+                j += 1
+            if j == W:
+                break
+            run_lo[r] = j
+            while j < W and not row[j]:
+                j += 1
+            run_hi[r] = j
+            r += 1
+    if hi == row_start.shape[0] - 1:
+        row_start[hi] = r
+
+
+@ngjit
+def find_root(parent, r):
+    """The root of run r, halving the path on the way."""
+    while parent[r] != r:
+        parent[r] = parent[parent[r]]
+        r = parent[r]
+    return r
+
+
+@ngjit
+def join_rows(parent, row_start, run_lo, run_hi, i):
+    """Union every run of row i with the runs of row i - 1 it touches (4-connectivity).
+
+    The root of a set is its first run in raster order (the smaller index
+    wins), so the roots come in the order of each region's first pixel.
+    """
+    a = row_start[i - 1]
+    a_end = row_start[i]
+    b = row_start[i]
+    b_end = row_start[i + 1]
+    while a < a_end and b < b_end:
+        if run_lo[a] < run_hi[b] and run_lo[b] < run_hi[a]:  # the columns overlap
+            ra = find_root(parent, a)
+            rb = find_root(parent, b)
+            if ra < rb:
+                parent[rb] = ra
+            elif rb < ra:
+                parent[ra] = rb
+        if run_hi[a] < run_hi[b]:
+            a += 1
+        else:
+            b += 1
+
+
+@ngjit
+def join_band(lo, hi, parent, row_start, run_lo, run_hi):
+    """Union the runs of rows lo..hi-1 with the rows above them inside the band."""
+    for r in range(row_start[lo], row_start[hi]):
+        parent[r] = r
+    for i in range(lo + 1, hi):
+        join_rows(parent, row_start, run_lo, run_hi, i)
+
+
+@ngjit
+def resolve_runs(parent, run_lo, run_hi, row_start, final, sizes, first_pixel, W):
+    """final[r]: the region of run r, 1..n in raster order of the regions' first pixels.
+
+    Also sizes[l] (pixels) and first_pixel[l] (flat index of its first pixel)
+    of every region l (index 0, the dams, is left alone). Returns n.
+    """
+    n = 0
+    i = 0
+    for r in range(parent.shape[0]):
+        while row_start[i + 1] <= r:
+            i += 1
+        root = find_root(parent, r)
+        if root == r:
+            n += 1
+            final[r] = n
+            sizes[n] = 0
+            first_pixel[n] = i * W + run_lo[r]
+        else:
+            final[r] = final[root]
+        sizes[final[r]] += run_hi[r] - run_lo[r]
+    return n
+
+
+@ngjit
+def write_labels(lo, hi, row_start, run_lo, run_hi, final, lut, labels):
+    """Rows lo..hi-1 of the label map: lut[final[r]] over run r, lut[0] elsewhere (the dams)."""
+    W = labels.shape[1]
+    for i in range(lo, hi):
+        out = labels[i]
+        d = lut[0]
+        j = 0
+        for r in range(row_start[i], row_start[i + 1]):
+            for jj in range(j, run_lo[r]):
+                out[jj] = d
+            lab = lut[final[r]]
+            for jj in range(run_lo[r], run_hi[r]):
+                out[jj] = lab
+            j = run_hi[r]
+        for jj in range(j, W):
+            out[jj] = d
+
+
+@ngjit
+def label_stats(lo, hi, labels, sizes, first_pixel):
+    """sizes[l] += pixels of label l in rows lo..hi-1; first_pixel[l] = min(its first flat index there)."""
+    W = labels.shape[1]
+    for i in range(lo, hi):
+        row = labels[i]
+        for j in range(W):
+            lab = row[j]
+            sizes[lab] += 1
+            p = i * W + j
+            if p < first_pixel[lab]:
+                first_pixel[lab] = p
+
+
+@ngjit
+def map_rows(lo, hi, labels, lut, out):
+    """out[i] = lut[labels[i]] for rows lo..hi-1 (in place when out is labels)."""
+    W = labels.shape[1]
+    for i in range(lo, hi):
+        src = labels[i]
+        dst = out[i]
+        for j in range(W):
+            dst[j] = lut[src[j]]
+
+
+# --------------------------------------------------------------------------- filling (nearest kept pixel)
+
+@ngjit
+def nearest_kept_rows(lo, hi, labels, feat):
+    """Pass 1 of the feature transform for columns lo..hi-1: per column, the row of the nearest kept pixel.
+
+    Kept pixels are those with ``labels >= 0``. Ties go to the upper row, as
+    in scipy's ``distance_transform_edt``; -1 where the column has none.
+    ``feat[i, j] == i`` exactly where (i, j) is kept. Branch-free vector code
+    over the columns of each row.
+    """
+    H = labels.shape[0]
+    n = hi - lo
+    if n <= 0:
+        return
+    f = feat[0, lo:hi]
+    lab = labels[0, lo:hi]
+    for t in range(n):
+        f[t] = 0 if lab[t] >= 0 else -1
+    for i in range(1, H):  # nearest kept row above (or at) i
+        f = feat[i, lo:hi]
+        fp = feat[i - 1, lo:hi]
+        lab = labels[i, lo:hi]
+        for t in range(n):
+            f[t] = i if lab[t] >= 0 else fp[t]
+    below = np.full(n, -1, dtype=np.int64)
+    for i in range(H - 1, -1, -1):  # nearest kept row below i, if nearer
+        f = feat[i, lo:hi]
+        lab = labels[i, lo:hi]
+        for t in range(n):
+            b = i if lab[t] >= 0 else below[t]
+            below[t] = b
+            a = np.int64(f[t])
+            nearer = (b >= 0) & ((a < 0) | ((b - i) * (b - i) < (i - a) * (i - a)))
+            f[t] = b if nearer else a
+
+
+@ngjit
+def fill_rows(lo, hi, labels, feat, first_fill):
+    """Pass 2 of the feature transform, per row, then the fill, in place: rows lo..hi-1.
+
+    Each pixel that is not kept (label -1) takes the label of its nearest
+    kept pixel (Euclidean), found among the column-nearest rows ``feat`` of
+    pass 1 by the lower envelope of parabolas (Maurer et al. 2003), with the
+    same comparisons, hence the same ties, as scipy's
+    ``distance_transform_edt``. Only kept pixels are read, and only pixels
+    that are not kept are written, so rows can be filled at once in place.
+    ``first_fill[l]`` becomes the first flat index filled with label l here.
     """
     H, W = labels.shape
-    for i in prange(H):
+    g = np.empty(W, dtype=np.int64)  # columns on the lower envelope
+    gw = np.empty(W, dtype=np.int64)  # their squared row distance to row i
+    for i in range(lo, hi):
+        row = labels[i]
+        fi = feat[i]
         todo = 0
         for col in range(W):
-            if kept[i, col]:
-                out[i, col] = labels[i, col]
-            else:
-                todo += 1
+            todo += 1 if fi[col] != i else 0
         if todo == 0:
             continue
-        g = np.empty(W, dtype=np.int64)  # columns on the lower envelope
-        gw = np.empty(W, dtype=np.float64)  # their squared row distance to row i
+        # scipy computes these in float64; every quantity is an integer below 2^53 (W^3, W H^2),
+        # so integer arithmetic makes the same comparisons, hence the same ties
         n = -1
         for col in range(W):
-            fr = feat[i, col]
+            fr = np.int64(fi[col])
             if fr < 0:
                 continue
-            wR = float(fr - i) * float(fr - i)
+            wR = (fr - i) * (fr - i)
             while n >= 1:
-                a = float(g[n] - g[n - 1])
-                b = float(col - g[n])
+                a = g[n] - g[n - 1]
+                b = col - g[n]
                 c = a + b
-                if c * gw[n] - b * gw[n - 1] - a * wR - a * b * c <= 0.0:
+                if c * gw[n] - b * gw[n - 1] - a * wR - a * b * c <= 0:
                     break
                 n -= 1
             n += 1
@@ -224,15 +406,18 @@ def fill_from_nearest(labels, kept, feat, out):
         # pixels can be skipped without changing any answer (or tie)
         l = 0
         for col in range(W):
-            if kept[i, col]:
+            if fi[col] == i:  # kept
                 continue
-            dc = float(g[l] - col)
+            dc = g[l] - col
             d1 = dc * dc + gw[l]
             while l < n:
-                dc2 = float(g[l + 1] - col)
+                dc2 = g[l + 1] - col
                 d2 = dc2 * dc2 + gw[l + 1]
                 if d1 <= d2:
                     break
                 d1 = d2
                 l += 1
-            out[i, col] = labels[feat[i, g[l]], g[l]]
+            lab = labels[fi[g[l]], g[l]]
+            row[col] = lab
+            if first_fill[lab] < 0:
+                first_fill[lab] = i * W + col
