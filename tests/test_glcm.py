@@ -118,3 +118,91 @@ def test_large_regions_sweep_the_matrix_small_ones_list_cells():
     for r in range(3):
         c, e = reference.glcm_region(img, labels == r, 256, (1, 2), (0.0, np.pi / 2))
         assert f.contrast[r] == pytest.approx(c, rel=1e-12) and f.entropy[r] == pytest.approx(e, rel=1e-12)
+
+
+# --- row runs, the lean level pass and the exact summation order (issue 14)
+
+def test_region_index_runs_cover_each_region_in_raster_order():
+    from texfuse.glcm import RegionIndex
+
+    rng = np.random.default_rng(3)
+    labels = rng.integers(0, 5, (37, 23))
+    labels[5:9] = 2  # long runs too
+    idx = RegionIndex(labels)
+    for r in range(idx.count):
+        runs = range(idx.starts[r], idx.starts[r + 1])
+        pixels = [int(idx.run_row[t]) * 23 + j for t in runs for j in range(idx.run_lo[t], idx.run_hi[t])]
+        assert pixels == np.flatnonzero(labels.ravel() == r).tolist()
+        assert idx.area[r] == len(pixels)
+
+
+def test_quantise_gray_of_a_stack_equals_quantise_gray_of_its_gray():
+    from skimage import data
+    from texfuse.glcm import quantise_gray
+    from texfuse.pixel_fusion import prepare
+
+    stack = prepare([data.astronaut()[:50, :70], data.camera()[:50, :70], data.coffee()[:50, :70]])
+    for levels in (2, 17, 256):
+        assert np.array_equal(quantise_gray(stack, levels), quantise_gray(stack.gray(), levels))
+
+
+def test_contrast_is_exact_for_large_sums():
+    g = np.zeros((300, 401), np.uint8)
+    g[:, 1::2] = 255  # every right-neighbour pair differs by 255; (0, 255) and (255, 0) equally often
+    f = glcm_features(g, np.zeros(g.shape, int))
+    assert f.contrast[0] == 65025.0
+    assert f.entropy[0] == pytest.approx(np.log(2), rel=1e-15)
+
+
+def _entropy_in_order(gray_u8, mask, dr, dc, levels, dense):
+    """The entropy summed term by term: cells in increasing order (dense) or in first-touch order."""
+    g = (gray_u8.astype(np.int64) * levels) // 256
+    H, W = g.shape
+    counts, first_touch = {}, []
+    for i, j in zip(*np.nonzero(mask)):
+        ii, jj = i + dr, j + dc
+        if 0 <= ii < H and 0 <= jj < W and mask[ii, jj]:
+            cell = int(g[i, j]) * levels + int(g[ii, jj])
+            if cell not in counts:
+                first_touch.append(cell)
+            counts[cell] = counts.get(cell, 0) + 1
+    n = sum(counts.values())
+    e = 0.0
+    for cell in (sorted(counts) if dense else first_touch):
+        pr = counts[cell] / n
+        e -= pr * np.log(pr)
+    return e
+
+
+def test_entropy_sums_in_the_documented_order_bit_for_bit():
+    # dense regions (>= L*L/8 pixels) sum by cell, small ones in first-touch order; counts above the
+    # term cache (256) and below it both occur
+    from skimage import data
+
+    img = data.camera()[:200, :300]
+    img = (img // 32 * 32).astype(np.uint8)  # few levels: large counts
+    labels = np.zeros(img.shape, int)
+    labels[:, 150:] = 1
+    labels[:30, :30] = 2  # 900 pixels: small
+    labels[100:110, 10:140] = 3  # 1300 pixels: small
+    for dr, dc in [(0, 1), (1, 0), (1, -1), (2, 2)]:
+        f = glcm_features(img, labels, distances=(np.hypot(dr, dc),), angles=(np.arctan2(dr, dc),))
+        for r in range(4):
+            expected = _entropy_in_order(img, labels == r, dr, dc, 256, dense=(labels == r).sum() >= 8192)
+            assert f.entropy[r] == expected, (dr, dc, r)
+
+
+def test_regions_with_several_runs_per_row():
+    # a U and a comb: pairs at distance 2 jump across other regions' pixels
+    g = np.random.default_rng(4).integers(0, 256, (40, 50), dtype=np.uint8)
+    labels = np.zeros((40, 50), int)
+    labels[5:35, 5:10] = 1
+    labels[5:35, 20:25] = 1
+    labels[30:35, 5:25] = 1
+    labels[:, 30::3] = 2
+    for distances, angles in [((1,), (0.0,)), ((2,), (0.0,)), ((3,), (np.pi,)), ((1, 2), (np.pi / 4, 3 * np.pi / 4))]:
+        f = glcm_features(g, labels, distances=distances, angles=angles)
+        for r in range(3):
+            c, e = reference.glcm_region(g, labels == r, 256, distances, angles)
+            assert f.contrast[r] == pytest.approx(c, rel=1e-12, abs=1e-12)
+            assert f.entropy[r] == pytest.approx(e, rel=1e-12, abs=1e-12)

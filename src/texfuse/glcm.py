@@ -2,7 +2,7 @@
 
 Each region's co-occurrence matrix counts only the pixel pairs that lie wholly
 inside the region (SPEC stage 3). The work is linear in the pixel count: the
-pixels are grouped by region once, and one L x L count matrix per worker is
+regions' row runs are found once, and one L x L count matrix per worker is
 reused, so no R x L x L array is ever made.
 """
 
@@ -11,11 +11,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from ._kernels import glcm as _k
+from ._threads import in_parallel, map_tasks, thread_count
 from .errors import TexfuseError
+from .pixel_fusion import Stack
 
 
 @dataclass
@@ -54,7 +55,18 @@ def offsets(distances=(1,), angles=(0.0,)) -> list[tuple[int, int]]:
 
 
 class RegionIndex:
-    """The pixels of each region, grouped once and reused for every input and offset."""
+    """The row runs of each region, found once and reused for every input and offset.
+
+    Attributes
+    ----------
+    labels : (H, W) int32
+    count : int
+        R, the number of regions (labels 0..R-1).
+    starts : (R + 1,) int64
+        Region r's runs are ``starts[r]`` .. ``starts[r + 1] - 1``, in raster order.
+    run_row, run_lo, run_hi : (N,) int32
+        Run t covers columns ``run_lo[t]`` .. ``run_hi[t] - 1`` of row ``run_row[t]``.
+    """
 
     def __init__(self, labels: np.ndarray):
         labels = np.asarray(labels)
@@ -64,25 +76,56 @@ class RegionIndex:
             raise TexfuseError("`labels` must be >= 0")
         self.labels = np.ascontiguousarray(labels, dtype=np.int32)
         self.count = int(self.labels.max()) + 1 if labels.size else 0
-        self.starts = np.empty(self.count + 1, dtype=np.int64)
-        self.order = np.empty(self.labels.size, dtype=np.int32 if self.labels.size < 2**31 else np.int64)
-        _k.group_pixels(self.labels, self.count, max(1, numba.get_num_threads()), self.starts, self.order)
+        H = self.labels.shape[0]
+        bands = _ranges(H)
+
+        def count(b):
+            c = np.zeros(self.count, dtype=np.int64)
+            _k.count_row_runs(b[0], b[1], self.labels, c)
+            return c
+
+        counts = np.array(map_tasks(count, bands)).reshape(len(bands), self.count)
+        per_region = counts.sum(axis=0)
+        self.starts = np.zeros(self.count + 1, dtype=np.int64)
+        np.cumsum(per_region, out=self.starts[1:])
+        n_runs = int(self.starts[-1])
+        self.run_row = np.empty(n_runs, dtype=np.int32)
+        self.run_lo = np.empty(n_runs, dtype=np.int32)
+        self.run_hi = np.empty(n_runs, dtype=np.int32)
+        # each band places its runs after those of the bands above: raster order within a region
+        fills = self.starts[:-1] + np.cumsum(counts, axis=0) - counts
+        map_tasks(lambda t: _k.fill_row_runs(bands[t][0], bands[t][1], self.labels, fills[t].copy(),
+                                             self.run_row, self.run_lo, self.run_hi), range(len(bands)))
+        self.area = np.zeros(self.count, dtype=np.int64)
+        if n_runs:
+            np.add.at(self.area, np.repeat(np.arange(self.count), per_region), self.run_hi - self.run_lo)
 
     def features(self, g: np.ndarray, levels: int, offs) -> tuple[np.ndarray, np.ndarray]:
         """Contrast and entropy, (K, R) float64 each, of the (H, W, K) gray levels ``g``, averaged over ``offs``."""
+        g = np.ascontiguousarray(g, dtype=np.uint8)
         K = g.shape[2]
         contrast = np.zeros((K, self.count), dtype=np.float64)
         entropy = np.zeros((K, self.count), dtype=np.float64)
         c = np.empty((K, self.count), dtype=np.float64)
         e = np.empty((K, self.count), dtype=np.float64)
-        n_chunks = max(1, min(self.count, 4 * numba.get_num_threads()))
+        # regions dealt by decreasing area to tasks of about equal work, handed out as threads free up
+        n_tasks = max(1, min(self.count, 4 * thread_count()))
+        order = np.argsort(-self.area, kind="stable")
+        tasks = [np.ascontiguousarray(order[t::n_tasks]) for t in range(n_tasks)]
         for dr, dc in offs:
-            _k.region_glcm_features(g, self.labels, self.starts, self.order, dr, dc, levels, n_chunks, c, e)
+            map_tasks(lambda regions: _k.region_features(regions, g, self.labels, self.starts, self.run_row,
+                                                         self.run_lo, self.run_hi, dr, dc, levels, c, e), tasks)
             contrast += c
             entropy += e
         contrast /= len(offs)
         entropy /= len(offs)
         return contrast, entropy
+
+
+def _ranges(n: int, min_chunk: int = 16) -> list[tuple[int, int]]:
+    """``range(n)`` cut into chunks for the shared pool (as ``_threads.in_parallel`` cuts it)."""
+    chunk = max(min_chunk, -(-n // (thread_count() * 8)))
+    return [(lo, min(n, lo + chunk)) for lo in range(0, n, chunk)]
 
 
 def quantise(gray_u8: np.ndarray, levels: int) -> np.ndarray:
@@ -93,17 +136,26 @@ def quantise(gray_u8: np.ndarray, levels: int) -> np.ndarray:
     return (g.astype(np.int64) * levels // 256).astype(np.uint8)
 
 
-def quantise_gray(gray: np.ndarray, levels: int) -> np.ndarray:
+def quantise_gray(gray, levels: int) -> np.ndarray:
     """The GLCM levels of K float gray images in one pass, interleaved for ``RegionIndex.features``.
 
-    gray : (K, H, W) float. Returns (H, W, K) uint8 with
-    ``out[..., k] = quantise(images.gray_u8(gray[k]), levels)``, that is
-    ``floor(clip(rint(gray), 0, 255) * levels / 256)``.
+    gray : (K, H, W) float, or a ``pixel_fusion.Stack`` (8-bit inputs: the gray
+    values are computed from the colour stack, never stored). Returns
+    (H, W, K) uint8 with ``out[..., k] = quantise(images.gray_u8(gray[k]), levels)``,
+    that is ``floor(clip(rint(gray), 0, 255) * levels / 256)``.
     """
-    gray = np.ascontiguousarray(gray, dtype=np.float64)
-    out = np.empty(gray.shape[1:] + gray.shape[:1], dtype=np.uint8)
-    _k.gray_levels(gray, levels, out)
+    if isinstance(gray, Stack):
+        args = gray.kernel_args()
+    else:
+        gray = np.ascontiguousarray(gray, dtype=np.float64)
+        args = (gray, _NO_COLOUR, np.zeros((gray.shape[0], 3, 256)))
+    K, H, W = gray.shape
+    out = np.empty((H, W, K), dtype=np.uint8)
+    in_parallel(_k.level_rows, H, *args, int(levels), out, min_chunk=8)
     return out
+
+
+_NO_COLOUR = np.empty((0, 0, 0, 3), dtype=np.uint8)
 
 
 def _check(gray_u8, labels, levels):

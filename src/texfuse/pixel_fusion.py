@@ -153,8 +153,8 @@ def _check_valid(valid, shape):
     return np.ascontiguousarray(valid)
 
 
-def _scan(stack: Stack, seed: str, valid, chunks: int | None = None):
-    """The ``scan`` rule on a ``Stack``: (source (H, W) int32, intermediate (H, W, 3) uint8).
+def _scan(stack: Stack, seed: str, valid, chunks: int | None = None, gather: bool = True):
+    """The ``scan`` rule on a ``Stack``: (source (H, W) int32, intermediate (H, W, 3) uint8 or None).
 
     The scan is sequential, but a row depends on the rows before it only
     through the final row just above it (the rest it reads is the seed). So
@@ -168,7 +168,7 @@ def _scan(stack: Stack, seed: str, valid, chunks: int | None = None):
     """
     K, H, W = stack.shape
     source = np.empty((H, W), dtype=np.int32)
-    intermediate = np.empty((H, W, 3), dtype=np.uint8)
+    intermediate = np.empty((H, W, 3) if gather else (0, 0, 3), dtype=np.uint8)
     use_max = seed == "max"
     # default: a band per thread, of at least 64 rows; an explicit count is honoured up to one row a band
     chunks = max(1, min(thread_count(), H // 64) if chunks is None else min(chunks, H))
@@ -181,7 +181,7 @@ def _scan(stack: Stack, seed: str, valid, chunks: int | None = None):
     map_tasks(band, range(chunks))
     for t in range(1, chunks):  # mend each band's first rows from the true row above
         band(t, mend=True)
-    return source, intermediate
+    return source, (intermediate if gather else None)
 
 
 def fuse_inputs(stack: Stack, rule: str = "scan", seed: str = "max", valid=None):
@@ -236,8 +236,8 @@ def scan_gray(gray: np.ndarray, seed: str = "max", chunks: int | None = None):
     """
     gray = np.ascontiguousarray(gray, dtype=np.float64)
     K, H, W = gray.shape
-    stack = Stack(np.zeros((K, H, W, 3), dtype=np.uint8), values=gray)
-    source, _ = _scan(stack, seed, _check_valid(None, gray.shape), chunks)
+    stack = Stack(np.empty((K, H, W, 0), dtype=np.uint8), values=gray)  # no colour: nothing gathered
+    source, _ = _scan(stack, seed, _check_valid(None, gray.shape), chunks, gather=False)
     return stack.picked(source).array(), source
 
 

@@ -26,8 +26,7 @@ def gray_row(values, colour, tables, negate, valid, i, out):
     Where ``valid[k, i, j]`` is False (``valid`` has shape (K, 0, 0) when
     every input is valid everywhere) it is -inf: never the seed, never nearest.
     """
-    K = colour.shape[0]
-    W = colour.shape[2]
+    K, W = out.shape
     for k in range(K):
         dst = out[k]
         if values.shape[1] > 0:
@@ -222,6 +221,8 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word
 def scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, intermediate, K):
     """The scan over rows r0..r1-1, writing ``source`` (H, W) int32 and ``intermediate`` (H, W, 3).
 
+    ``intermediate`` of shape (0, 0, 3) is not written (nor ``colour`` read, for stored gray values).
+
     Row r0 - 1 is taken as its seed (a guess, ``mend=False``) or as its final
     value from ``source`` (``mend=True``). With ``mend`` the rows already hold
     a result computed from the guess, and the scan stops at the first row
@@ -237,7 +238,8 @@ def scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, inte
 
 @ngjit
 def _scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, intermediate, K):
-    H, W = colour.shape[1], colour.shape[2]
+    H, W = source.shape
+    gather = intermediate.shape[0] > 0
     negate = not use_max
     g_cur = np.empty((K, W))
     g_nxt = np.empty((K, W))
@@ -278,11 +280,14 @@ def _scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, int
                     break
             if same:
                 return i
+        src = source[i]
         for j in range(W):
-            k = new_s[j]
-            source[i, j] = k
-            for ch in range(3):
-                intermediate[i, j, ch] = colour[k, i, j, ch]
+            src[j] = new_s[j]
+        if gather:
+            for j in range(W):
+                k = new_s[j]
+                for ch in range(3):
+                    intermediate[i, j, ch] = colour[k, i, j, ch]
         prev, new_f = new_f, prev
         g_cur, g_nxt = g_nxt, g_cur
         cur, nxt = nxt, cur
@@ -298,7 +303,7 @@ def pick_rows(lo, hi, values, colour, tables, valid, use_max, source, intermedia
 
 @ngjit
 def _pick_rows(lo, hi, values, colour, tables, valid, use_max, source, intermediate, K):
-    W = colour.shape[2]
+    W = source.shape[1]
     g = np.empty((K, W))
     f = np.empty(W)
     for i in range(lo, hi):
