@@ -129,14 +129,14 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
         del images
     with timed("pixel fusion"):
         intermediate, source_map, if_gray = fuse_inputs(stack, pixel_rule, seed)
-    with timed("segmentation"):
-        if_gray = if_gray if isinstance(if_gray, np.ndarray) else if_gray.array()
+    with timed("segmentation"):  # the IF gray is read from the stack by the source map, never stored
         seg = segment(if_gray, method=seg_method, smooth_passes=smooth_passes, levels=seg_levels,
                       arrow_threshold=arrow_threshold, dam_width=dam_width, min_region=min_region)
         del if_gray
     with timed("glcm"):
-        contrast, entropy = RegionIndex(seg.labels).features(quantise_gray(stack.gray(), glcm_levels), glcm_levels,
-                                                             offs)
+        levels = quantise_gray(stack, glcm_levels)  # from the colour stack for 8-bit inputs
+        contrast, entropy = RegionIndex(seg.labels).features(levels, glcm_levels, offs)
+        del levels
     with timed("region choice"):
         choice = choose_regions(contrast, entropy, select)
         fused = fused_texture(stack.colour, seg.labels, choice, feather)
