@@ -190,7 +190,7 @@ def test_masked_banded_scan_equals_sequential_and_reference():
     rng = np.random.default_rng(40)
     gray = rng.integers(0, 5, (3, 40, 13)).astype(float)
     valid = rng.random(gray.shape) < 0.5
-    stack = Stack(np.zeros(gray.shape + (3,), np.uint8), values=gray)
+    stack = Stack(np.zeros(gray.shape + (3,), np.uint8), values=gray)  # a (K, H, W, 3) stack: K views
     s1, _ = _scan(stack, "max", valid, chunks=1)
     for chunks in (2, 5, 40):
         sk, _ = _scan(stack, "max", valid, chunks=chunks)
@@ -262,3 +262,20 @@ def test_bad_valid_mask():
         fuse_stack(gray, colour, valid=np.ones((2, 3, 3), bool))
     with pytest.raises(TexfuseError, match="`valid`"):
         fuse_stack(gray, colour, valid=np.ones((2, 3, 4)))
+
+
+def test_prepare_uses_8_bit_rgb_inputs_as_they_are():
+    from texfuse.pixel_fusion import prepare
+
+    rng = np.random.default_rng(70)
+    rgb = rng.integers(0, 256, (12, 9, 3), dtype=np.uint8)
+    gray = rng.integers(0, 256, (12, 9), dtype=np.uint8)
+    stack = prepare([rgb, gray])
+    assert np.shares_memory(stack.colours[0], rgb)  # no copy
+    assert not stack.colours[0].flags.writeable and rgb.flags.writeable  # a read-only view; the input untouched
+    assert np.array_equal(stack.colours[1], np.repeat(gray[:, :, None], 3, axis=2))
+    assert stack.colour().shape == (2, 12, 9, 3)
+    readonly = rgb.copy()
+    readonly.flags.writeable = False  # as images read from files are
+    inter, src = variance_fuse([readonly, rgb])
+    assert np.array_equal(inter, rgb)

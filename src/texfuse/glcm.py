@@ -16,7 +16,7 @@ import numpy as np
 from ._kernels import glcm as _k
 from ._threads import in_parallel, map_tasks, thread_count
 from .errors import TexfuseError
-from .pixel_fusion import Stack
+from .pixel_fusion import Stack, readonly
 
 
 @dataclass
@@ -80,11 +80,13 @@ class RegionIndex:
         bands = _ranges(H)
 
         def count(b):
-            c = np.zeros(self.count, dtype=np.int64)
-            _k.count_row_runs(b[0], b[1], self.labels, c)
+            c = np.zeros((2, self.count), dtype=np.int64)
+            _k.count_row_runs(b[0], b[1], self.labels, c[0], c[1])
             return c
 
-        counts = np.array(map_tasks(count, bands)).reshape(len(bands), self.count)
+        counted = np.array(map_tasks(count, bands)).reshape(len(bands), 2, self.count)
+        counts = counted[:, 0]
+        self.area = counted[:, 1].sum(axis=0)
         per_region = counts.sum(axis=0)
         self.starts = np.zeros(self.count + 1, dtype=np.int64)
         np.cumsum(per_region, out=self.starts[1:])
@@ -96,9 +98,6 @@ class RegionIndex:
         fills = self.starts[:-1] + np.cumsum(counts, axis=0) - counts
         map_tasks(lambda t: _k.fill_row_runs(bands[t][0], bands[t][1], self.labels, fills[t].copy(),
                                              self.run_row, self.run_lo, self.run_hi), range(len(bands)))
-        self.area = np.zeros(self.count, dtype=np.int64)
-        if n_runs:
-            np.add.at(self.area, np.repeat(np.arange(self.count), per_region), self.run_hi - self.run_lo)
 
     def features(self, g: np.ndarray, levels: int, offs) -> tuple[np.ndarray, np.ndarray]:
         """Contrast and entropy, (K, R) float64 each, of the (H, W, K) gray levels ``g``, averaged over ``offs``."""
@@ -140,7 +139,7 @@ def quantise_gray(gray, levels: int) -> np.ndarray:
     """The GLCM levels of K float gray images in one pass, interleaved for ``RegionIndex.features``.
 
     gray : (K, H, W) float, or a ``pixel_fusion.Stack`` (8-bit inputs: the gray
-    values are computed from the colour stack, never stored). Returns
+    values are computed from the inputs' colours, never stored). Returns
     (H, W, K) uint8 with ``out[..., k] = quantise(images.gray_u8(gray[k]), levels)``,
     that is ``floor(clip(rint(gray), 0, 255) * levels / 256)``.
     """
@@ -155,7 +154,7 @@ def quantise_gray(gray, levels: int) -> np.ndarray:
     return out
 
 
-_NO_COLOUR = np.empty((0, 0, 0, 3), dtype=np.uint8)
+_NO_COLOUR = (readonly(np.empty((0, 0, 3), dtype=np.uint8)),)
 
 
 def _check(gray_u8, labels, levels):

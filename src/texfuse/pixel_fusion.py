@@ -20,27 +20,30 @@ SEEDS = ("max", "min")
 
 
 class Stack:
-    """The K checked inputs as the stages read them: the colour stack and the gray images.
+    """The K checked inputs as the stages read them: their colours and their gray images.
 
     Attributes
     ----------
-    colour : (K, H, W, 3) uint8
-        Gray inputs replicated to three channels, 16-bit ones divided by 257
-        and rounded.
+    colours : tuple of K (H, W, 3) uint8 C-contiguous arrays
+        An 8-bit RGB input is used as it is (it is never written to, and not
+        copied into a stack); gray inputs are replicated to three channels,
+        16-bit ones divided by 257 and rounded.
     values : (K, H, W) float64 or None
         The BT.601 gray images (SPEC 0), stored only when an input is 16-bit.
         For 8-bit inputs they are not stored: the kernels compute each value
-        where they need it from ``colour`` and ``tables``, equal bit for bit
+        where they need it from ``colours`` and ``tables``, equal bit for bit
         to ``images.to_gray`` (the same products and sums, in the same order).
     tables : (K, 3, 256) float64
         ``tables[k, c, v] = w_c * v`` with the BT.601 weights (1, 0, 0 for a
         gray input): gray = (tables[k, 0, R] + tables[k, 1, G]) + tables[k, 2, B].
     """
 
-    def __init__(self, colour, values=None, tables=None):
-        self.colour = colour
+    def __init__(self, colours, values=None, tables=None):
+        # read-only views (a (K, H, W, 3) stack gives K): the kernels only read them, and one
+        # array type for all K (an image from a file is read-only already) keeps K in the type
+        self.colours = tuple(readonly(c) for c in colours)
         self.values = values
-        K = colour.shape[0]
+        K = len(self.colours)
         self.tables = np.zeros((K, 3, 256)) if tables is None else tables
         # what the kernels read: a (K, 0, 0) stand-in when the gray stack is not stored
         self._values = values if values is not None else np.empty((K, 0, 0))
@@ -48,11 +51,15 @@ class Stack:
     @property
     def shape(self):
         """(K, H, W)."""
-        return self.colour.shape[:3]
+        return (len(self.colours),) + self.colours[0].shape[:2]
 
     def kernel_args(self):
-        """(values, colour, tables), as the gray-reading kernels take them."""
-        return self._values, self.colour, self.tables
+        """(values, colours, tables), as the gray-reading kernels take them."""
+        return self._values, self.colours, self.tables
+
+    def colour(self) -> np.ndarray:
+        """The (K, H, W, 3) uint8 colour stack (made now)."""
+        return np.stack(self.colours)
 
     def gray(self) -> np.ndarray:
         """The (K, H, W) float64 gray stack (made now for 8-bit inputs)."""
@@ -67,12 +74,19 @@ class Stack:
         return PickedGray(self, index)
 
 
+def readonly(array: np.ndarray) -> np.ndarray:
+    """A read-only C-contiguous view of ``array`` (a copy only when it is not C-contiguous)."""
+    view = np.ascontiguousarray(array).view()
+    view.flags.writeable = False
+    return view
+
+
 class PickedGray:
     """An (H, W) gray image picked pixel by pixel from a ``Stack``: the IF image's gray.
 
     ``stack.picked(source_map)`` equals ``np.take_along_axis(stack.gray(),
     source_map[None], 0)[0]`` without making the stack or the image:
-    ``segmentation`` reads its rows straight from the colour stack.
+    ``segmentation`` reads its rows straight from the inputs.
     """
 
     def __init__(self, stack: Stack, index: np.ndarray):
@@ -81,7 +95,7 @@ class PickedGray:
         self.shape = self.index.shape
 
     def kernel_args(self):
-        """(values, colour, tables, index), as ``_kernels.pixel_fusion.picked_gray_row`` takes them."""
+        """(values, colours, tables, index), as ``_kernels.pixel_fusion.picked_gray_row`` takes them."""
         return (*self.stack.kernel_args(), self.index)
 
     def array(self) -> np.ndarray:
@@ -109,37 +123,34 @@ def prepare(images, allow_single=False) -> Stack:
         listing = ", ".join(f"images[{k}] {im.shape[1]}x{im.shape[0]}" for k, im in enumerate(images))
         raise TexfuseError(f"images differ in size: {listing}")
     K, (H, W) = len(images), images[0].shape[:2]
-    colour = np.empty((K, H, W, 3), dtype=np.uint8)
-
-    def fill(k):  # straight into the stack: no per-image copies (NumPy copies release the GIL)
-        colour[k] = to_rgb8(images[k])
-
-    map_tasks(fill, range(K))
+    colours = map_tasks(to_rgb8, images)  # 8-bit RGB inputs as they are: no copy
     if all(im.dtype == np.uint8 for im in images):
-        return Stack(colour, tables=_luma_tables(images))
+        return Stack(colours, tables=_luma_tables(images))
     values = np.empty((K, H, W), dtype=np.float64)
     for k, im in enumerate(images):
         to_gray(im, out=values[k])
-    return Stack(colour, values=values)
+    return Stack(colours, values=values)
 
 
 def _prepare(images, allow_single=False):
     """Check the inputs; return the (K, H, W) float64 gray stack and (K, H, W, 3) uint8 colour stack."""
     stack = prepare(images, allow_single)
-    return stack.gray(), stack.colour
+    return stack.gray(), stack.colour()
 
 
-def gather(colour: np.ndarray, index: np.ndarray, lut: np.ndarray | None = None) -> np.ndarray:
+def gather(colour, index: np.ndarray, lut: np.ndarray | None = None) -> np.ndarray:
     """Colour image taking pixel (i, j) from input ``index[i, j]``, or ``lut[index[i, j]]``.
 
-    colour : (K, H, W, 3) uint8; index : (H, W) int; lut : (N,) int mapping
-    index values to inputs (for example a region -> input choice). Returns
+    colour : (K, H, W, 3) uint8, or a sequence of K (H, W, 3) uint8 images
+    (``Stack.colours``); index : (H, W) int; lut : (N,) int mapping index
+    values to inputs (for example a region -> input choice). Returns
     (H, W, 3) uint8.
     """
-    out = np.empty(colour.shape[1:], dtype=colour.dtype)
-    lut = np.arange(colour.shape[0], dtype=np.int32) if lut is None else np.ascontiguousarray(lut, dtype=np.int32)
-    in_parallel(_k.gather_rows, colour.shape[1], colour, np.ascontiguousarray(index, dtype=np.int32), lut, out,
-                min_chunk=8)
+    colours = tuple(readonly(np.asarray(c, dtype=np.uint8)) for c in colour)
+    H, W = colours[0].shape[:2]
+    out = np.empty((H, W, 3), dtype=np.uint8)
+    lut = np.arange(len(colours), dtype=np.int32) if lut is None else np.ascontiguousarray(lut, dtype=np.int32)
+    in_parallel(_k.gather_rows, H, colours, np.ascontiguousarray(index, dtype=np.int32), lut, out, min_chunk=8)
     return out
 
 
@@ -176,7 +187,7 @@ def _scan(stack: Stack, seed: str, valid, chunks: int | None = None, gather: boo
     args = (*stack.kernel_args(), valid, use_max)
 
     def band(t, mend=False):
-        return _k.scan_band(*args, bounds[t], bounds[t + 1], mend, source, intermediate, K)
+        return _k.scan_band(*args, bounds[t], bounds[t + 1], mend, source, intermediate)
 
     map_tasks(band, range(chunks))
     for t in range(1, chunks):  # mend each band's first rows from the true row above
@@ -206,13 +217,14 @@ def fuse_inputs(stack: Stack, rule: str = "scan", seed: str = "max", valid=None)
     valid = _check_valid(valid, (K, H, W))
     if rule == "mean":
         gray = stack.gray()
+        colour = stack.colour()
         if valid.shape[1] == 0:
-            mean = np.rint(stack.colour.mean(axis=0, dtype=np.float64)).astype(np.uint8)
+            mean = np.rint(colour.mean(axis=0, dtype=np.float64)).astype(np.uint8)
             return mean, np.full((H, W), -1, dtype=np.int32), gray.mean(axis=0)
         used = valid.copy()
         used[0] = True
         n = used.sum(axis=0, dtype=np.float64)
-        colour = np.where(used[..., None], stack.colour, 0).sum(axis=0, dtype=np.float64) / n[..., None]
+        colour = np.where(used[..., None], colour, 0).sum(axis=0, dtype=np.float64) / n[..., None]
         return (np.rint(colour).astype(np.uint8), np.full((H, W), -1, dtype=np.int32),
                 np.where(used, gray, 0.0).sum(axis=0) / n)
     if rule == "scan":
@@ -221,8 +233,7 @@ def fuse_inputs(stack: Stack, rule: str = "scan", seed: str = "max", valid=None)
         # the seed of the scan is the max (min) rule: the first (lowest) k on ties, as argmax
         source = np.empty((H, W), dtype=np.int32)
         intermediate = np.empty((H, W, 3), dtype=np.uint8)
-        in_parallel(_k.pick_rows, H, *stack.kernel_args(), valid, rule == "max", source, intermediate, K,
-                    min_chunk=8)
+        in_parallel(_k.pick_rows, H, *stack.kernel_args(), valid, rule == "max", source, intermediate, min_chunk=8)
     return intermediate, source, stack.picked(source)
 
 
@@ -236,7 +247,7 @@ def scan_gray(gray: np.ndarray, seed: str = "max", chunks: int | None = None):
     """
     gray = np.ascontiguousarray(gray, dtype=np.float64)
     K, H, W = gray.shape
-    stack = Stack(np.empty((K, H, W, 0), dtype=np.uint8), values=gray)  # no colour: nothing gathered
+    stack = Stack([np.empty((H, W, 0), dtype=np.uint8)] * K, values=gray)  # no colour: nothing gathered
     source, _ = _scan(stack, seed, _check_valid(None, gray.shape), chunks, gather=False)
     return stack.picked(source).array(), source
 
@@ -290,6 +301,7 @@ def fuse_stack(gray, colour, rule="scan", seed="max", valid=None):
     (K, H, W) bool, see ``fuse_inputs``.
     Returns (intermediate (H, W, 3) uint8, source_map (H, W) int32, if_gray (H, W) float64).
     """
-    stack = Stack(np.ascontiguousarray(colour, dtype=np.uint8), values=np.ascontiguousarray(gray, dtype=np.float64))
+    stack = Stack([np.ascontiguousarray(c, dtype=np.uint8) for c in colour],
+                  values=np.ascontiguousarray(gray, dtype=np.float64))
     intermediate, source, if_gray = fuse_inputs(stack, rule, seed, valid)
     return intermediate, source, (if_gray.array() if isinstance(if_gray, PickedGray) else if_gray)

@@ -47,7 +47,7 @@ def fused_texture(colour: np.ndarray, labels: np.ndarray, choice: np.ndarray, fe
 
     Parameters
     ----------
-    colour : (K, H, W, 3) uint8
+    colour : (K, H, W, 3) uint8, or a sequence of K (H, W, 3) uint8 images
     labels : (H, W) int32
     choice : (R,) int
     feather : float
@@ -64,9 +64,9 @@ def fused_texture(colour: np.ndarray, labels: np.ndarray, choice: np.ndarray, fe
     decision = np.asarray(choice, dtype=np.int32)[labels]
     from scipy.ndimage import gaussian_filter
 
-    acc = np.zeros(colour.shape[1:], dtype=np.float32)
-    total = np.zeros(colour.shape[1:3], dtype=np.float32)
-    for k in range(colour.shape[0]):
+    acc = np.zeros(colour[0].shape, dtype=np.float32)
+    total = np.zeros(colour[0].shape[:2], dtype=np.float32)
+    for k in range(len(colour)):
         w = gaussian_filter((decision == k).astype(np.float32), feather, mode="nearest")
         acc += w[:, :, None] * colour[k]
         total += w

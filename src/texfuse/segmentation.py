@@ -17,7 +17,7 @@ from scipy import ndimage as ndi
 from ._kernels import segmentation as _k
 from ._threads import in_parallel, map_tasks, thread_count
 from .errors import TexfuseError
-from .pixel_fusion import PickedGray
+from .pixel_fusion import PickedGray, readonly
 
 METHODS = ("arrows", "marker")
 
@@ -72,7 +72,7 @@ def _ranges(n: int, min_chunk: int = 16) -> list[tuple[int, int]]:
 
 _NO_PLAIN = np.empty((0, 0))
 _NO_Q = np.empty((0, 0), dtype=np.uint8)
-_NO_PICK = (np.empty((0, 0, 0)), np.empty((0, 0, 0, 3), dtype=np.uint8), np.empty((0, 3, 256)),
+_NO_PICK = (np.empty((0, 0, 0)), (readonly(np.empty((0, 0, 3), dtype=np.uint8)),), np.empty((0, 3, 256)),
             np.empty((0, 0), dtype=np.int32))
 
 

@@ -9,25 +9,28 @@ and releases the GIL; ``texfuse.glcm`` runs them on the shared pool.
 import numpy as np
 
 from . import ngjit
-from .pixel_fusion import gray_row
 
 #: counts below this have their entropy term p ln p computed once per region
 TERM_CACHE = 256
 
 
 @ngjit
-def count_row_runs(lo, hi, labels, counts):
-    """counts[l] += the number of row runs of label l in rows lo..hi-1."""
+def count_row_runs(lo, hi, labels, counts, area):
+    """counts[l] += the number of row runs of label l in rows lo..hi-1, area[l] += its pixels there."""
     W = labels.shape[1]
     for i in range(lo, hi):
         row = labels[i]
         prev = row[0]
+        start = 0
         counts[prev] += 1
         for j in range(1, W):
             lab = row[j]
             if lab != prev:
+                area[prev] += j - start
                 counts[lab] += 1
                 prev = lab
+                start = j
+        area[prev] += W - start
 
 
 @ngjit
@@ -62,12 +65,14 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
     contrast = sum (i - j)^2 P(i, j) (the sum of squares in int64, exact)
     and entropy = -sum P ln P over P > 0; a region with no pair gets 0 and 0.
     The pairs come from the region's row runs (for the right neighbour a
-    run's pairs are its own pixels: no label test). One L x L count matrix
-    per image is reused from region to region, and only touched cells are
-    read back and cleared: a small region lists them as they are first
-    touched and sums in that order; a region with at least L x L / 8 pixels
-    marks them in a bitmap (no branch per pair) and sums in cell order.
-    Counts under ``TERM_CACHE`` have their term computed once per region.
+    run's pairs are its own pixels: no label test), the K images at once. One L x L count matrix per image is reused
+    from region to region. A small region lists the cells it touches as they
+    are first touched, and reads back, sums (in that order) and clears only
+    those; a region with at least L x L / 8 pixels keeps no list (a branch
+    per pair costs more there than it saves) and sweeps the matrix in cell
+    order. Counts under ``TERM_CACHE`` have their term p ln p computed once
+    per region (written out twice: a helper call per cell, even inlined,
+    halves the speed).
     """
     K = g.shape[2]
     H, W = labels.shape
@@ -83,12 +88,10 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
     hist = np.zeros((K, n_cells), dtype=np.int32)
     touched = np.empty((K, max_area), dtype=np.int32)
     n_touched = np.zeros(K, dtype=np.int64)
-    n_words = (n_cells + 63) // 64
-    bitmap = np.zeros((K, n_words), dtype=np.uint64)
     csum = np.zeros(K, dtype=np.int64)
     term = np.empty(TERM_CACHE)
     term_of = np.full(TERM_CACHE, -1, dtype=np.int64)
-    one = np.uint64(1)
+    right = dr == 0 and dc == 1
     for t in range(regions.shape[0]):
         r = regions[t]
         area = 0
@@ -104,24 +107,20 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
             if ii < 0 or ii >= H:
                 continue
             j0 = run_lo[u]
-            j1 = run_hi[u]
-            if dr == 0 and dc == 1:
-                j1 -= 1  # the right neighbour of the run's last pixel is another region or outside
+            j1 = run_hi[u] - 1 if right else run_hi[u]  # right: the last pixel's neighbour is not in r
             a_row = g[i]
             b_row = g[ii]
             lab = labels[ii]
             for j in range(j0, j1):
                 jj = j + dc
-                if not (dr == 0 and dc == 1) and (jj < 0 or jj >= W or lab[jj] != r):
+                if not right and (jj < 0 or jj >= W or lab[jj] != r):
                     continue
                 n_pairs += 1
                 for k in range(K):
                     a = np.int64(a_row[j, k])
                     b = np.int64(b_row[jj, k])
                     cell = a * levels + b
-                    if dense:
-                        bitmap[k, cell >> 6] |= one << np.uint64(cell & 63)
-                    elif hist[k, cell] == 0:
+                    if not dense and hist[k, cell] == 0:
                         touched[k, n_touched[k]] = cell
                         n_touched[k] += 1
                     hist[k, cell] += 1
@@ -129,31 +128,25 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
         for k in range(K):
             e = 0.0
             if dense:
-                for w in range(n_words):
-                    bits = bitmap[k, w]
-                    if bits == 0:
-                        continue
-                    bitmap[k, w] = 0
-                    for bit in range(64):
-                        if (bits >> np.uint64(bit)) & one:
-                            cell = w * 64 + bit
-                            count = hist[k, cell]
-                            hist[k, cell] = 0
-                            if count < TERM_CACHE:
-                                if term_of[count] != r:
-                                    pr = count / n_pairs
-                                    term[count] = pr * np.log(pr)
-                                    term_of[count] = r
-                                e -= term[count]
-                            else:
+                for cell in range(n_cells):
+                    count = hist[k, cell]
+                    if count > 0:
+                        hist[k, cell] = 0
+                        if count < TERM_CACHE:  # p ln p, once per count and region
+                            if term_of[count] != r:
                                 pr = count / n_pairs
-                                e -= pr * np.log(pr)
+                                term[count] = pr * np.log(pr)
+                                term_of[count] = r
+                            e -= term[count]
+                        else:
+                            pr = count / n_pairs
+                            e -= pr * np.log(pr)
             else:
                 for s in range(n_touched[k]):
                     cell = touched[k, s]
                     count = hist[k, cell]
                     hist[k, cell] = 0
-                    if count < TERM_CACHE:
+                    if count < TERM_CACHE:  # p ln p, once per count and region
                         if term_of[count] != r:
                             pr = count / n_pairs
                             term[count] = pr * np.log(pr)
@@ -167,21 +160,34 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
 
 
 @ngjit
-def level_rows(lo, hi, values, colour, tables, levels, out):
+def level_rows(lo, hi, values, colours, tables, levels, out):
     """out[i, j, k] = floor(clip(rint(gray_k(i, j)), 0, 255) * levels / 256), rows lo..hi-1.
 
-    The K gray images (stored, or computed from the colour stack: see
-    ``pixel_fusion.gray_row``) quantised for the GLCM and interleaved (H, W, K).
+    The K gray images (stored in ``values``, or computed from ``colours``
+    as ``pixel_fusion.gray_row`` does) quantised for the GLCM and
+    interleaved (H, W, K).
     """
     K = out.shape[2]
     W = out.shape[1]
-    row = np.empty((K, W))
-    none = np.empty((K, 0, 0), np.bool_)
+    q = np.empty((K, W), np.uint8)
     for i in range(lo, hi):
-        gray_row(values, colour, tables, False, none, i, row)
-        dst = out[i]
         for k in range(K):
-            src = row[k]
-            for j in range(W):
-                v = min(max(np.rint(src[j]), 0.0), 255.0)
-                dst[j, k] = (np.int64(v) * levels) // 256
+            dst = q[k]
+            if values.shape[1] > 0:
+                src = values[k, i]
+                for j in range(W):
+                    v = min(max(np.rint(src[j]), 0.0), 255.0)
+                    dst[j] = (np.int32(v) * levels) >> 8
+            else:
+                t0 = tables[k, 0]
+                t1 = tables[k, 1]
+                t2 = tables[k, 2]
+                rgb = colours[k][i].reshape(3 * W)
+                for j in range(W):
+                    v = (t0[rgb[3 * j]] + t1[rgb[3 * j + 1]]) + t2[rgb[3 * j + 2]]
+                    v = min(max(np.rint(v), 0.0), 255.0)
+                    dst[j] = (np.int32(v) * levels) >> 8
+        out_row = out[i]
+        for j in range(W):
+            for k in range(K):
+                out_row[j, k] = q[k, j]

@@ -1,8 +1,11 @@
 """Kernels of stage 1: the variance scan, the classic rules, the colour gather and the luma.
 
-Gray values are never stored for 8-bit inputs: a row of the K gray images is
-made when it is needed (``gray_row``) from the uint8 colour stack and per-input
-tables ``tables[k, c, v] = weight_c * v`` (BT.601 weights, or 1, 0, 0 for a
+The K inputs in colour come as a tuple ``colours`` of K (H, W, 3) uint8
+arrays (the inputs themselves when they are 8-bit RGB: no stack is copied);
+its length K is part of the kernels' type, so K is a constant when a kernel
+compiles (one version per K, each cached). Gray values are never stored for
+8-bit inputs: a row of the K gray images is made when it is needed
+(``gray_row``) from the colours and per-input tables ``tables[k, c, v] = weight_c * v`` (BT.601 weights, or 1, 0, 0 for a
 gray input), as ``(tables[k, 0, R] + tables[k, 1, G]) + tables[k, 2, B]``:
 the same products and sums, in the same order, as ``luma``, so the same
 float64 values bit for bit. For 16-bit inputs the float64 gray stack is kept
@@ -14,13 +17,11 @@ runs them over row ranges or bands on the shared pool (``texfuse._threads``).
 """
 
 import numpy as np
-from numba import literally
-
 from . import ngjit
 
 
 @ngjit
-def gray_row(values, colour, tables, negate, valid, i, out):
+def gray_row(values, colours, tables, negate, valid, i, out):
     """out[k, j] = the gray value of input k at (i, j), negated when ``negate`` (out: (K, W)).
 
     Where ``valid[k, i, j]`` is False (``valid`` has shape (K, 0, 0) when
@@ -41,7 +42,7 @@ def gray_row(values, colour, tables, negate, valid, i, out):
             t0 = tables[k, 0]
             t1 = tables[k, 1]
             t2 = tables[k, 2]
-            rgb = colour[k, i].reshape(3 * W)
+            rgb = colours[k][i].reshape(3 * W)
             if negate:  # (-a - b) - c == -((a + b) + c): rounding is symmetric
                 for j in range(W):
                     dst[j] = (-t0[rgb[3 * j]] - t1[rgb[3 * j + 1]]) - t2[rgb[3 * j + 2]]
@@ -55,8 +56,9 @@ def gray_row(values, colour, tables, negate, valid, i, out):
 
 
 @ngjit
-def seed_row(g, out_f, out_s, K):
-    """The seed of a row: out_f[j] = max over k of g[k, j], out_s[j] its lowest k (K a literal)."""
+def seed_row(g, out_f, out_s, ks):
+    """The seed of a row: out_f[j] = max over k of g[k, j], out_s[j] its lowest k (ks: see ``scan_band``)."""
+    K = len(ks)
     W = out_f.shape[0]
     for j in range(W):
         best = g[0, j]
@@ -122,16 +124,18 @@ def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
 
 
 @ngjit
-def choices_after(base, ng, g, left, word, shift, K):
+def choices_after(base, ng, g, left, word, shift, ks):
     """The input chosen at pixel j when its left neighbour took value ``left[j - 1]``, into ``word[j]``.
 
     Pixel j takes the k with the least |n g_k - (base_j + left)| (``ng``
     holds n g_k), ties to the larger g_k, then to the lowest k: the test of
     the sequential scan, for one of the K values the left neighbour can take.
     The choice is or-ed into bits ``shift`` and up of ``word[j]`` (columns
-    1..W-1). K is a literal, so the k loop unrolls and the j loop is vector code
-    (with 2-D indexing: offsets computed as k * W + j defeat it).
+    1..W-1). K = len(ks) is known when compiling, so the k loop unrolls and
+    the j loop is vector code (with 2-D indexing: offsets computed as k * W + j
+    defeat it).
     """
+    K = len(ks)
     W = base.shape[0]
     for j in range(1, W):
         s = base[j] + left[j - 1]
@@ -149,7 +153,7 @@ def choices_after(base, ng, g, left, word, shift, K):
 
 
 @ngjit
-def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word, out_s, out_f, K):
+def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word, out_s, out_f, ks):
     """One row of the scan: out_s (W,) the inputs chosen, out_f (W,) their gray values.
 
     g : (K, W) the row's gray values; prev : the final
@@ -166,6 +170,7 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word
     one serial pass follows the choices from left to right, a shift and a
     mask per pixel. A pixel with no neighbour (a 1 x 1 image) keeps its seed.
     """
+    K = len(ks)
     W = cur.shape[0]
     neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count)
     for k in range(K):
@@ -197,7 +202,7 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word
     for left in range(K):
         wi = left // per
         choices_after(base, ng, g, g[left], word[wi * W:(wi + 1) * W],
-                      np.uint64(bits * (left - wi * per)), K)
+                      np.uint64(bits * (left - wi * per)), ks)
     out_s[0] = c
     out_f[0] = g[c, 0]
     mask = np.uint64((1 << bits) - 1)
@@ -218,11 +223,10 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word
 
 
 @ngjit
-def scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, intermediate, K):
+def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, intermediate):
     """The scan over rows r0..r1-1, writing ``source`` (H, W) int32 and ``intermediate`` (H, W, 3).
 
-    ``intermediate`` of shape (0, 0, 3) is not written (nor ``colour`` read, for stored gray values).
-
+    ``intermediate`` of shape (0, 0, 3) is not written (nor ``colours`` read, for stored gray values).
     Row r0 - 1 is taken as its seed (a guess, ``mend=False``) or as its final
     value from ``source`` (``mend=True``). With ``mend`` the rows already hold
     a result computed from the guess, and the scan stops at the first row
@@ -233,11 +237,8 @@ def scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, inte
     distances negate exactly). ``valid`` (K, H, W) bool, or (K, 0, 0):
     where valid[k, i, j] is False input k is not a candidate at (i, j).
     """
-    return _scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, intermediate, literally(K))
-
-
-@ngjit
-def _scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, intermediate, K):
+    K = len(colours)
+    ks = colours  # K, known when compiling, for the helpers
     H, W = source.shape
     gather = intermediate.shape[0] > 0
     negate = not use_max
@@ -258,20 +259,20 @@ def _scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, int
         bits += 1
     word = np.empty((K + 64 // bits - 1) // (64 // bits) * W, np.uint64)
     if r0 > 0:
-        gray_row(values, colour, tables, negate, valid, r0 - 1, g_nxt)
+        gray_row(values, colours, tables, negate, valid, r0 - 1, g_nxt)
         if mend:
             for j in range(W):
                 prev[j] = g_nxt[source[r0 - 1, j], j]
         else:
-            seed_row(g_nxt, prev, nxt_s, K)
-    gray_row(values, colour, tables, negate, valid, r0, g_cur)
-    seed_row(g_cur, cur, cur_s, K)
+            seed_row(g_nxt, prev, nxt_s, ks)
+    gray_row(values, colours, tables, negate, valid, r0, g_cur)
+    seed_row(g_cur, cur, cur_s, ks)
     for i in range(r0, r1):
         has_next = i + 1 < H
         if has_next:
-            gray_row(values, colour, tables, negate, valid, i + 1, g_nxt)
-            seed_row(g_nxt, nxt, nxt_s, K)
-        scan_row(g_cur, prev, i > 0, cur, cur_s, nxt, has_next, base, count, ng, word, new_s, new_f, K)
+            gray_row(values, colours, tables, negate, valid, i + 1, g_nxt)
+            seed_row(g_nxt, nxt, nxt_s, ks)
+        scan_row(g_cur, prev, i > 0, cur, cur_s, nxt, has_next, base, count, ng, word, new_s, new_f, ks)
         if mend:
             same = True
             for j in range(W):
@@ -284,10 +285,7 @@ def _scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, int
         for j in range(W):
             src[j] = new_s[j]
         if gather:
-            for j in range(W):
-                k = new_s[j]
-                for ch in range(3):
-                    intermediate[i, j, ch] = colour[k, i, j, ch]
+            gather_row(colours, i, new_s, intermediate[i])
         prev, new_f = new_f, prev
         g_cur, g_nxt = g_nxt, g_cur
         cur, nxt = nxt, cur
@@ -296,54 +294,68 @@ def _scan_band(values, colour, tables, valid, use_max, r0, r1, mend, source, int
 
 
 @ngjit
-def pick_rows(lo, hi, values, colour, tables, valid, use_max, source, intermediate, K):
+def pick_rows(lo, hi, values, colours, tables, valid, use_max, source, intermediate):
     """Rule ``max`` (``min``: use_max False) over rows lo..hi-1: the seed's input and its colour."""
-    return _pick_rows(lo, hi, values, colour, tables, valid, use_max, source, intermediate, literally(K))
-
-
-@ngjit
-def _pick_rows(lo, hi, values, colour, tables, valid, use_max, source, intermediate, K):
+    K = len(colours)
+    ks = colours
     W = source.shape[1]
     g = np.empty((K, W))
     f = np.empty(W)
     for i in range(lo, hi):
-        gray_row(values, colour, tables, not use_max, valid, i, g)
-        seed_row(g, f, source[i], K)
-        for j in range(W):
-            k = source[i, j]
-            for ch in range(3):
-                intermediate[i, j, ch] = colour[k, i, j, ch]
+        gray_row(values, colours, tables, not use_max, valid, i, g)
+        seed_row(g, f, source[i], ks)
+        gather_row(colours, i, source[i], intermediate[i])
 
 
 @ngjit
-def picked_gray_row(values, colour, tables, index, i, out):
-    """out[j] = the gray value of input index[i, j] at (i, j) (the IF image's gray, row i)."""
+def gather_row(colours, i, which, out):
+    """out[j] = colours[which[j]][i, j] (W, 3): one masked pass per input, no per-pixel tuple lookup."""
+    W = which.shape[0]
+    for k in range(len(colours)):
+        src = colours[k][i].reshape(3 * W)
+        dst = out.reshape(3 * W)
+        for j in range(W):
+            if which[j] == k:
+                dst[3 * j] = src[3 * j]
+                dst[3 * j + 1] = src[3 * j + 1]
+                dst[3 * j + 2] = src[3 * j + 2]
+
+
+@ngjit
+def picked_gray_row(values, colours, tables, index, i, rgb, out):
+    """out[j] = the gray value of input index[i, j] at (i, j) (the IF image's gray, row i).
+
+    rgb : a (W, 3) uint8 scratch row (the picked colours, for 8-bit inputs).
+    """
     W = out.shape[0]
+    which = index[i]
     if values.shape[1] > 0:
         for j in range(W):
-            out[j] = values[index[i, j], i, j]
+            out[j] = values[which[j], i, j]
     else:
+        gather_row(colours, i, which, rgb)
         for j in range(W):
-            k = index[i, j]
-            out[j] = (tables[k, 0, colour[k, i, j, 0]] + tables[k, 1, colour[k, i, j, 1]]) + tables[k, 2, colour[k, i, j, 2]]
+            k = which[j]
+            out[j] = (tables[k, 0, rgb[j, 0]] + tables[k, 1, rgb[j, 1]]) + tables[k, 2, rgb[j, 2]]
 
 
 @ngjit
-def picked_gray_rows(lo, hi, values, colour, tables, index, out):
+def picked_gray_rows(lo, hi, values, colours, tables, index, out):
     """out[i] = picked_gray_row(..., i) for rows lo..hi-1."""
+    rgb = np.empty((out.shape[1], 3), np.uint8)
     for i in range(lo, hi):
-        picked_gray_row(values, colour, tables, index, i, out[i])
+        picked_gray_row(values, colours, tables, index, i, rgb, out[i])
 
 
 @ngjit
-def gray_rows(lo, hi, values, colour, tables, out):
+def gray_rows(lo, hi, values, colours, tables, out):
     """out[:, i] = the K gray rows i, for rows lo..hi-1 (the float64 gray stack)."""
     K = out.shape[0]
     W = out.shape[2]
     row = np.empty((K, W))
     none = np.empty((K, 0, 0), np.bool_)
     for i in range(lo, hi):
-        gray_row(values, colour, tables, False, none, i, row)
+        gray_row(values, colours, tables, False, none, i, row)
         for k in range(K):
             dst = out[k, i]
             for j in range(W):
@@ -351,19 +363,19 @@ def gray_rows(lo, hi, values, colour, tables, out):
 
 
 @ngjit
-def gather_rows(lo, hi, stack, index, lut, out):
-    """out[i, j] = stack[lut[index[i, j]], i, j] for rows lo..hi-1 of a (K, H, W, C) stack.
+def gather_rows(lo, hi, colours, index, lut, out):
+    """out[i, j] = colours[lut[index[i, j]]][i, j] for rows lo..hi-1.
 
     ``lut`` maps index values to inputs: the identity for a source map, the
     region -> input choice for a label map.
     """
-    W = stack.shape[2]
-    C = stack.shape[3]
+    W = out.shape[1]
+    which = np.empty(W, np.int32)
     for i in range(lo, hi):
+        idx = index[i]
         for j in range(W):
-            k = lut[index[i, j]]
-            for c in range(C):
-                out[i, j, c] = stack[k, i, j, c]
+            which[j] = lut[idx[j]]
+        gather_row(colours, i, which, out[i])
 
 
 @ngjit

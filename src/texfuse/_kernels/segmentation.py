@@ -38,7 +38,7 @@ def level(v, levels):
 
 
 @ngjit
-def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, levels, smoothed, q):
+def smooth_reduce_rows(lo, hi, plain, values, colours, tables, index, passes, levels, smoothed, q):
     """Rows lo..hi-1 of the gray image smoothed ``passes`` times (eq. 1) and reduced (eq. 2).
 
     The gray rows are ``plain[i]`` when ``plain`` is not empty, else picked
@@ -52,6 +52,7 @@ def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, lev
     H = q.shape[0] if q.shape[0] > 0 else smoothed.shape[0]
     W = q.shape[1] if q.shape[0] > 0 else smoothed.shape[1]
     ring = np.empty((passes + 1, 3, W))
+    rgb = np.empty((W, 3), np.uint8)
     bad = 0
     first = max(0, lo - passes)
     for r in range(first, hi + passes):
@@ -64,7 +65,7 @@ def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, lev
                 for j in range(W):
                     bad += 0 if np.isfinite(row[j]) else 1
             else:
-                picked_gray_row(values, colour, tables, index, r, row)
+                picked_gray_row(values, colours, tables, index, r, rgb, row)
         for p in range(1, passes + 1):
             m = r - p  # pass p's row m needs pass p - 1's rows m - 1, m, m + 1 (clamped)
             if m < max(0, lo - (passes - p)) or m > min(H - 1, hi - 1 + passes - p):
@@ -214,15 +215,6 @@ def find_runs(lo, hi, dams, first, row_start, run_lo, run_hi):
 
 
 @ngjit
-def find_root(parent, r):
-    """The root of run r, halving the path on the way."""
-    while parent[r] != r:
-        parent[r] = parent[parent[r]]
-        r = parent[r]
-    return r
-
-
-@ngjit
 def join_rows(parent, row_start, run_lo, run_hi, i):
     """Union every run of row i with the runs of row i - 1 it touches (4-connectivity).
 
@@ -235,8 +227,14 @@ def join_rows(parent, row_start, run_lo, run_hi, i):
     b_end = row_start[i + 1]
     while a < a_end and b < b_end:
         if run_lo[a] < run_hi[b] and run_lo[b] < run_hi[a]:  # the columns overlap
-            ra = find_root(parent, a)
-            rb = find_root(parent, b)
+            ra = a  # the roots, halving the paths (written out: a call per union is slow)
+            while parent[ra] != ra:
+                parent[ra] = parent[parent[ra]]
+                ra = parent[ra]
+            rb = b
+            while parent[rb] != rb:
+                parent[rb] = parent[parent[rb]]
+                rb = parent[rb]
             if ra < rb:
                 parent[rb] = ra
             elif rb < ra:
@@ -268,7 +266,10 @@ def resolve_runs(parent, run_lo, run_hi, row_start, final, sizes, first_pixel, W
     for r in range(parent.shape[0]):
         while row_start[i + 1] <= r:
             i += 1
-        root = find_root(parent, r)
+        root = r
+        while parent[root] != root:
+            parent[root] = parent[parent[root]]
+            root = parent[root]
         if root == r:
             n += 1
             final[r] = n
