@@ -125,23 +125,24 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
         images = list(images)
         if images and all(isinstance(im, (str, bytes)) or hasattr(im, "__fspath__") for im in images):
             images = load_images(images, allow_single=allow_single)
-        stack = prepare(images, allow_single=allow_single)  # no float64 gray stack for 8-bit inputs
+        stack = prepare(images, allow_single=allow_single)  # 8-bit RGB inputs not copied, no float64 gray stack
         del images
     with timed("pixel fusion"):
         intermediate, source_map, if_gray = fuse_inputs(stack, pixel_rule, seed)
     with timed("segmentation"):  # the IF gray is read from the stack by the source map, never stored
         seg = segment(if_gray, method=seg_method, smooth_passes=smooth_passes, levels=seg_levels,
                       arrow_threshold=arrow_threshold, dam_width=dam_width, min_region=min_region)
-        del if_gray
+        labels, dams = seg.labels, seg.dams
+        del if_gray, seg  # the reduced image is not kept
     with timed("glcm"):
-        levels = quantise_gray(stack, glcm_levels)  # from the colour stack for 8-bit inputs
-        contrast, entropy = RegionIndex(seg.labels).features(levels, glcm_levels, offs)
+        levels = quantise_gray(stack, glcm_levels)  # from the inputs' colours for 8-bit inputs
+        contrast, entropy = RegionIndex(labels).features(levels, glcm_levels, offs)
         del levels
     with timed("region choice"):
         choice = choose_regions(contrast, entropy, select)
-        fused = fused_texture(stack.colour, seg.labels, choice, feather)
+        fused = fused_texture(stack.colours, labels, choice, feather)
     timings["total"] = sum(timings.values())
-    return FusionResult(intermediate=intermediate, source_map=source_map, labels=seg.labels, dams=seg.dams,
+    return FusionResult(intermediate=intermediate, source_map=source_map, labels=labels, dams=dams,
                         choice=choice, contrast=contrast, entropy=entropy, fused=fused,
                         timings=timings, params=params)
 
