@@ -73,54 +73,48 @@ def seed_row(g, out_f, out_s, ks):
 
 
 @ngjit
-def _border_sum(prev, has_prev, cur, nxt, has_next, j):
-    """Sum and count of the in-image neighbours of pixel j but the left one, in the scan's order.
-
-    The count includes the left neighbour when there is one (j > 0): it is
-    added last, once chosen.
-    """
-    W = cur.shape[0]
-    s = 0.0
-    n = 0
-    if has_prev:
-        for jj in range(max(j - 1, 0), min(j + 2, W)):
-            s += prev[jj]
-            n += 1
-    if j + 1 < W:
-        s += cur[j + 1]
-        n += 1
-    if has_next:
-        for jj in range(max(j - 1, 0), min(j + 2, W)):
-            s += nxt[jj]
-            n += 1
-    if j > 0:
-        n += 1
-    return s, n
-
-
-@ngjit
 def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
     """base[j]: the sum of pixel j's neighbours but the left one; count[j]: the neighbours' number.
 
     Inner pixels add ``prev[j-1] + prev[j] + prev[j+1] + cur[j+1] + nxt[j-1]
     + nxt[j] + nxt[j+1]`` in that order; border pixels start from 0.0 and
-    skip what lies outside. The left neighbour, added last, makes the sum of
-    the sequential scan exactly.
+    skip what lies outside (the count includes the left neighbour when there
+    is one). The left neighbour, added last, makes the sum of the sequential
+    scan exactly.
     """
     W = cur.shape[0]
+    step = 1
     if has_prev and has_next and W > 2:
         for j in range(1, W - 1):
             base[j] = prev[j - 1] + prev[j] + prev[j + 1] + cur[j + 1] + nxt[j - 1] + nxt[j] + nxt[j + 1]
             count[j] = 8.0
-        for j in (0, W - 1):
-            s, n = _border_sum(prev, has_prev, cur, nxt, has_next, j)
-            base[j] = s
-            count[j] = n
-    else:
-        for j in range(W):
-            s, n = _border_sum(prev, has_prev, cur, nxt, has_next, j)
-            base[j] = s
-            count[j] = n
+        step = W - 1  # only the two border columns below
+    for j in range(0, W, step):
+        s = 0.0
+        n = 1 if j > 0 else 0  # the left neighbour
+        if has_prev:
+            if j > 0:
+                s += prev[j - 1]
+                n += 1
+            s += prev[j]
+            n += 1
+            if j + 1 < W:
+                s += prev[j + 1]
+                n += 1
+        if j + 1 < W:
+            s += cur[j + 1]
+            n += 1
+        if has_next:
+            if j > 0:
+                s += nxt[j - 1]
+                n += 1
+            s += nxt[j]
+            n += 1
+            if j + 1 < W:
+                s += nxt[j + 1]
+                n += 1
+        base[j] = s
+        count[j] = n
 
 
 @ngjit
@@ -309,16 +303,13 @@ def pick_rows(lo, hi, values, colours, tables, valid, use_max, source, intermedi
 
 @ngjit
 def gather_row(colours, i, which, out):
-    """out[j] = colours[which[j]][i, j] (W, 3): one masked pass per input, no per-pixel tuple lookup."""
+    """out[j] = colours[which[j]][i, j] (W, 3)."""
     W = which.shape[0]
-    for k in range(len(colours)):
-        src = colours[k][i].reshape(3 * W)
-        dst = out.reshape(3 * W)
-        for j in range(W):
-            if which[j] == k:
-                dst[3 * j] = src[3 * j]
-                dst[3 * j + 1] = src[3 * j + 1]
-                dst[3 * j + 2] = src[3 * j + 2]
+    for j in range(W):
+        src = colours[which[j]]
+        out[j, 0] = src[i, j, 0]
+        out[j, 1] = src[i, j, 1]
+        out[j, 2] = src[i, j, 2]
 
 
 @ngjit
