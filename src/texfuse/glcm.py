@@ -147,7 +147,7 @@ def quantise_gray(gray, levels: int) -> np.ndarray:
         args = gray.kernel_args()
     else:
         gray = np.ascontiguousarray(gray, dtype=np.float64)
-        args = (gray, _NO_COLOUR, np.zeros((gray.shape[0], 3, 256)))
+        args = (gray, _NO_COLOUR * gray.shape[0], np.zeros((gray.shape[0], 3, 256)))
     K, H, W = gray.shape
     out = np.empty((H, W, K), dtype=np.uint8)
     in_parallel(_k.level_rows, H, *args, int(levels), out, min_chunk=8)

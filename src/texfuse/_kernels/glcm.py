@@ -167,7 +167,7 @@ def level_rows(lo, hi, values, colours, tables, levels, out):
     as ``pixel_fusion.gray_row`` does) quantised for the GLCM and
     interleaved (H, W, K).
     """
-    K = out.shape[2]
+    K = len(colours)  # known when compiling: the interleaving below unrolls
     W = out.shape[1]
     q = np.empty((K, W), np.uint8)
     for i in range(lo, hi):
