@@ -20,9 +20,9 @@ import numpy as np
 
 from .errors import TexfuseError
 from .mesh import Mesh
+from .params import CHART_METHODS
 
 #: chart methods
-CHART_METHODS = ("planar", "triangles")
 #: elongations are capped here (a footprint with no width)
 MAX_ELONGATION = 1e6
 
@@ -202,15 +202,10 @@ def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
 
 def check_chart_parameters(method="planar", chart_angle=30.0) -> float:
     """Check the chart method and angle; return the angle as a float (degrees)."""
-    if method not in CHART_METHODS:
-        raise TexfuseError(f"`charts` must be one of {', '.join(CHART_METHODS)}, got {method!r}")
-    try:
-        angle = float(chart_angle)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`chart_angle` must be a number of degrees, got {chart_angle!r}") from None
-    if not 0.0 <= angle <= 180.0:
-        raise TexfuseError(f"`chart_angle` must be in [0, 180] degrees, got {chart_angle}")
-    return angle
+    from .params import MappingParams, check_value
+
+    check_value(MappingParams, "charts", method)
+    return check_value(MappingParams, "chart_angle", chart_angle)
 
 
 def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0, progress=None) -> Charts:

@@ -8,16 +8,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import TexfuseError
-from .glcm import RegionIndex, check_levels, offsets, quantise_gray
+from .glcm import RegionIndex, offsets, quantise_gray
 from .images import load_images
-from .pixel_fusion import RULES, SEEDS, _prepare, fuse_stack
+from .params import MAX_PIXELS, FusionParams
+from .pixel_fusion import _prepare, fuse_stack
 from .progress import ensure
 from .progress import timed as timed_stage
-from .region_fusion import SELECTS, choose_regions, fused_texture
-from .segmentation import check_params, segment
+from .region_fusion import choose_regions, fused_texture
+from .segmentation import segment
 
 
-@dataclass
+@dataclass(eq=False)
 class FusionResult:
     """Everything the image side of the pipeline made.
 
@@ -38,10 +39,14 @@ class FusionResult:
         GLCM features of every region in every input (stage 3).
     fused : (H, W, 3) uint8
         The final fused texture.
+    transforms : (K, 3, 3) float64
+        ``transforms[k]`` maps a pixel (x, y, 1) of the reference frame
+        (input 0) to the point of input k that was sampled for it (SPEC
+        section 12); all the identity without ``align``.
     timings : dict[str, float]
         Seconds per stage.
     params : dict
-        The parameters ``fuse`` was called with.
+        The parameters ``fuse`` was called with (``FusionParams.asdict()``).
     """
 
     intermediate: np.ndarray
@@ -52,6 +57,7 @@ class FusionResult:
     contrast: np.ndarray
     entropy: np.ndarray
     fused: np.ndarray
+    transforms: np.ndarray | None = None
     timings: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
 
@@ -61,14 +67,12 @@ class FusionResult:
         return int(self.choice.shape[0])
 
 
-MODES = ("paper", "quality")
-
-
-def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "max",
+def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: str = "scan", seed: str = "max",
          seg_method: str = "arrows", smooth_passes: int = 2, seg_levels: int = 20,
          arrow_threshold: int = 2, dam_width: int = 1, min_region: int | None = None,
          glcm_levels: int = 256, distances=(1,), angles=(0.0,), select: str = "both",
-         feather: float = 0.0, allow_single: bool = False, progress=None) -> FusionResult:
+         feather: float = 0.0, resize: bool = False, allow_single: bool = False, max_pixels: int = MAX_PIXELS,
+         progress=None) -> FusionResult:
     """Fuse K texture images of one surface into one texture (SPEC stages 1-4).
 
     1. pixel fusion (``variance_fuse``) -> the intermediate fused (IF) image;
@@ -83,9 +87,11 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
     images : sequence of K >= 2 images or image paths
         (H, W) / (H, W, 3) / (H, W, 4) uint8 or uint16 arrays, all the same
         size, or paths for ``load_images``.
-    mode : {"paper"}
-        ``"paper"`` is the method above. ``"quality"`` is reserved for an
-        improved mode beyond the paper and is not available yet.
+    mode : {"paper", "quality"}
+        ``"paper"`` is the method above. ``"quality"`` is an improved mode
+        beyond the paper (SPEC section 12).
+    align : None or {"translation", "similarity", "affine", "homography"}
+        Register inputs 1.. to input 0 before fusing (SPEC section 12).
     pixel_rule, seed : see ``variance_fuse`` (``rule``, ``seed``).
     seg_method, smooth_passes, seg_levels, arrow_threshold, dam_width, min_region :
         see ``segment`` (``method``, ..., ``levels``, ...).
@@ -94,11 +100,19 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
         Score of stage 4, see ``region_fusion.choose_regions``.
     feather : float
         0 (default) pastes regions as they are; > 0 blends across region
-        borders with a Gaussian of that sigma (pixels).
+        borders with a Gaussian of that sigma (pixels), at most 256.
+    resize : bool
+        Resize every image to the size of the first instead of refusing
+        images of different sizes.
     allow_single : bool
         Accept one image (it then passes through unchanged).
+    max_pixels : int
+        Refuse images with more pixels than this (checked from a file's
+        header before it is decoded).
     progress : optional
         A progress object (``texfuse.progress``); one stage per step.
+
+    The ranges of every parameter are declared in ``texfuse.params.FusionParams``.
 
     Returns
     -------
@@ -112,60 +126,56 @@ def fuse(images, mode: str = "paper", *, pixel_rule: str = "scan", seed: str = "
     >>> fuse([a, b]).fused.shape  # doctest: +SKIP
     (512, 512, 3)
     """
-    params = dict(mode=mode, pixel_rule=pixel_rule, seed=seed, seg_method=seg_method,
-                  smooth_passes=smooth_passes, seg_levels=seg_levels, arrow_threshold=arrow_threshold,
-                  dam_width=dam_width, min_region=min_region, glcm_levels=glcm_levels,
-                  distances=[float(d) for d in np.atleast_1d(distances)],
-                  angles=[float(a) for a in np.atleast_1d(angles)], select=select, feather=float(feather))
-    offs = check_fuse_params(**params)
+    p = FusionParams(mode=mode, align=align, pixel_rule=pixel_rule, seed=seed, seg_method=seg_method,
+                     smooth_passes=smooth_passes, seg_levels=seg_levels, arrow_threshold=arrow_threshold,
+                     dam_width=dam_width, min_region=min_region, glcm_levels=glcm_levels, distances=distances,
+                     angles=angles, select=select, feather=feather, resize=resize, allow_single=allow_single,
+                     max_pixels=max_pixels)
+    offs = check_fuse_params(p)
     progress = ensure(progress)
     timings = {}
     timed = functools.partial(timed_stage, progress, timings)
     with timed("prepare"):
-        images = list(images)
-        if images and all(isinstance(im, (str, bytes)) or hasattr(im, "__fspath__") for im in images):
-            images = load_images(images, allow_single=allow_single)
-        gray, colour = _prepare(images, allow_single=allow_single)
-        del images
+        gray, colour = _prepare(read_inputs(images, p), allow_single=p.allow_single)
     with timed("pixel fusion"):
-        intermediate, source_map, if_gray = fuse_stack(gray, colour, pixel_rule, seed)
+        intermediate, source_map, if_gray = fuse_stack(gray, colour, p.pixel_rule, p.seed)
     with timed("segmentation"):
-        seg = segment(if_gray, method=seg_method, smooth_passes=smooth_passes, levels=seg_levels,
-                      arrow_threshold=arrow_threshold, dam_width=dam_width, min_region=min_region)
+        seg = segment(if_gray, method=p.seg_method, smooth_passes=p.smooth_passes, levels=p.seg_levels,
+                      arrow_threshold=p.arrow_threshold, dam_width=p.dam_width, min_region=p.min_region)
         del if_gray
     with timed("glcm"):
-        contrast, entropy = RegionIndex(seg.labels).features(quantise_gray(gray, glcm_levels), glcm_levels, offs)
+        contrast, entropy = RegionIndex(seg.labels).features(quantise_gray(gray, p.glcm_levels), p.glcm_levels, offs)
         del gray
     with timed("region choice"):
-        choice = choose_regions(contrast, entropy, select)
-        fused = fused_texture(colour, seg.labels, choice, feather)
+        choice = choose_regions(contrast, entropy, p.select)
+        fused = fused_texture(colour, seg.labels, choice, p.feather)
     timings["total"] = sum(timings.values())
     return FusionResult(intermediate=intermediate, source_map=source_map, labels=seg.labels, dams=seg.dams,
                         choice=choice, contrast=contrast, entropy=entropy, fused=fused,
-                        timings=timings, params=params)
+                        transforms=np.repeat(np.eye(3)[None], colour.shape[0], axis=0),
+                        timings=timings, params=p.asdict())
 
 
-def check_fuse_params(mode="paper", pixel_rule="scan", seed="max", seg_method="arrows", smooth_passes=2,
-                      seg_levels=20, arrow_threshold=2, dam_width=1, min_region=None, glcm_levels=256,
-                      distances=(1,), angles=(0.0,), select="both", feather=0.0, allow_single=False):
-    """Check every parameter of ``fuse`` before any work; return the GLCM (row, col) offsets.
+def read_inputs(images, params: FusionParams) -> list:
+    """The images of ``fuse``: read (``load_images``) when they are paths, resized when asked."""
+    from .images import resize_all
 
-    Raises TexfuseError naming the first bad parameter.
+    images = list(images)
+    if images and all(isinstance(im, (str, bytes)) or hasattr(im, "__fspath__") for im in images):
+        return load_images(images, resize=params.resize, allow_single=params.allow_single,
+                           max_pixels=params.max_pixels)
+    return resize_all(images) if params.resize else images
+
+
+def check_fuse_params(params) -> list[tuple[int, int]]:
+    """Check ``FusionParams`` (or a dict of ``fuse``'s keyword arguments) before any work.
+
+    Returns the GLCM (row, col) offsets. Raises TexfuseError naming the first
+    bad parameter, or a mode or alignment this version cannot run.
     """
-    if mode not in MODES:
-        raise TexfuseError(f"`mode` must be 'paper' or 'quality', got {mode!r}")
-    if mode == "quality":
+    params = FusionParams.coerce(params, "fusion")
+    if params.mode == "quality":
         raise TexfuseError("`mode='quality'` is not available yet; use mode='paper'")
-    for name, value, allowed in (("pixel_rule", pixel_rule, RULES), ("seed", seed, SEEDS),
-                                 ("select", select, SELECTS)):
-        if value not in allowed:
-            raise TexfuseError(f"`{name}` must be one of {', '.join(allowed)}, got {value!r}")
-    try:
-        check_params(seg_method, smooth_passes, seg_levels, arrow_threshold, dam_width, min_region)
-    except TexfuseError as exc:  # name the parameter as fuse() calls it
-        raise TexfuseError(str(exc).replace("`method`", "`seg_method`").replace("`levels`", "`seg_levels`")) from None
-    check_levels(glcm_levels, "glcm_levels")
-    offs = offsets(distances, angles)
-    if not np.isfinite(feather) or feather < 0:
-        raise TexfuseError(f"`feather` must be >= 0, got {feather!r}")
-    return offs
+    if params.align is not None:
+        raise TexfuseError("`align` is not available yet; use align=None")
+    return offsets(params.distances, params.angles)

@@ -117,10 +117,11 @@ def _check(gray_u8, labels, levels):
     return gray_u8, labels
 
 
-def check_levels(levels, name="levels") -> None:
-    """Raise TexfuseError unless ``levels`` is an integer in 2..256."""
-    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 2 <= levels <= 256:
-        raise TexfuseError(f"`{name}` must be an integer in 2..256, got {levels!r}")
+def check_levels(levels, name="levels") -> int:
+    """``levels`` as an int, or a TexfuseError unless it is an integer in 2..256 (``FusionParams.glcm_levels``)."""
+    from .params import FusionParams, check_value
+
+    return check_value(FusionParams, "glcm_levels", levels, name)
 
 
 def glcm_features(gray_u8, labels, levels: int = 256, distances=(1,), angles=(0.0,)) -> GLCMFeatures:

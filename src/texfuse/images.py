@@ -9,6 +9,8 @@ scale (16-bit images are divided by 257 first).
 from __future__ import annotations
 
 import logging
+import threading
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,26 +23,108 @@ log = logging.getLogger("texfuse")
 LUMA = (0.299, 0.587, 0.114)
 
 
-def _read_one(path) -> np.ndarray:
+_PILLOW_LOCK = threading.Lock()
+
+
+def _too_many_pixels(path, width, height, max_pixels) -> TexfuseError:
+    return TexfuseError(f"image '{path}' is {width}x{height} = {width * height} pixels, more than the limit of "
+                        f"{max_pixels} (raise it with max_pixels= / --max-pixels)")
+
+
+def _png_is_16_bit_colour(path) -> bool:
+    """True for a PNG whose header says 16 bits per sample and colour (RGB or RGBA)."""
+    with open(path, "rb") as f:
+        head = f.read(26)
+    return head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR" and head[24] == 16 and head[25] in (2, 6)
+
+
+def _read_16_bit_colour_png(path):
+    """(H, W, 3) uint16 of a 16-bit RGB(A) PNG through OpenCV, or None (with a warning) without it."""
+    try:
+        import cv2
+    except ImportError:
+        log.warning("image '%s': a 16-bit colour PNG, read with 8 bits per channel "
+                    "(pip install opencv-python-headless to keep 16 bits)", path)
+        return None
+    arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if arr is None or arr.dtype != np.uint16 or arr.ndim != 3:
+        return None
+    if arr.shape[2] == 4:
+        log.info("image '%s': alpha channel dropped", path)
+    return np.ascontiguousarray(arr[:, :, 2::-1])
+
+
+def _float_image(arr, name) -> np.ndarray:
+    """A float image in scikit-image's convention, values in [0, 1], as uint16 (``rint(v * 65535)``)."""
+    if not np.all(np.isfinite(arr)):
+        raise TexfuseError(f"{name} has NaN or infinite values")
+    lo, hi = float(arr.min()), float(arr.max())
+    if lo < 0.0 or hi > 1.0:
+        raise TexfuseError(f"{name} is a float image with values {lo:g}..{hi:g}; float images must be in [0, 1] "
+                           "as in scikit-image (scale it, or give uint8 / uint16 values)")
+    return np.rint(arr * 65535.0).astype(np.uint16)
+
+
+def _read_tiff(path) -> np.ndarray:
+    """A TIFF that Pillow cannot read (float or many-channel), through tifffile (a scikit-image dependency)."""
+    import tifffile
+
+    with tifffile.TiffFile(path) as tif:
+        if len(tif.pages) > 1:
+            log.warning("image '%s' has %d pages; only the first is used", path, len(tif.pages))
+        arr = tif.pages[0].asarray()
+    if arr.ndim == 3 and arr.shape[2] > 4 and arr.shape[0] <= 4:
+        arr = np.moveaxis(arr, 0, -1)  # planar (C, H, W)
+    return arr
+
+
+def _read_one(path, max_pixels=None) -> np.ndarray:
+    """One image file as an array (as ``as_image`` returns it), its size checked from the header first."""
     from PIL import Image, UnidentifiedImageError
 
+    from .params import MAX_PIXELS
+
     path = Path(path)
+    max_pixels = MAX_PIXELS if max_pixels is None else int(max_pixels)
     if not path.exists():
         raise TexfuseError(f"image '{path}' does not exist")
     if path.is_dir():
         raise TexfuseError(f"image '{path}' is a folder, not an image file")
+    if not path.is_file():
+        raise TexfuseError(f"image '{path}' is not a regular file")
     try:
-        with Image.open(path) as im:
+        with _PILLOW_LOCK:  # Pillow's own bomb limit is global: ours replaces it while the header is read
+            saved = Image.MAX_IMAGE_PIXELS
+            Image.MAX_IMAGE_PIXELS = max_pixels
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                    im = Image.open(path)
+            finally:
+                Image.MAX_IMAGE_PIXELS = saved
+        with im:
+            width, height = im.size
+            if width * height > max_pixels:
+                raise _too_many_pixels(path, width, height, max_pixels)
+            frames = getattr(im, "n_frames", 1)
+            if frames > 1:
+                log.warning("image '%s' has %d frames; only the first is used", path, frames)
             im.load()
+            orientation = im.getexif().get(0x0112, 1)
             mode = im.mode
-            if mode in ("I;16", "I;16B", "I;16L", "I;16N", "I"):
+            arr = None
+            if im.format == "PNG" and mode in ("RGB", "RGBA") and _png_is_16_bit_colour(path):
+                arr = _read_16_bit_colour_png(path)
+            if arr is not None:
+                pass
+            elif mode in ("I;16", "I;16B", "I;16L", "I;16N", "I"):
                 arr = np.asarray(im)
                 if arr.dtype != np.uint16:
                     if arr.min() < 0 or arr.max() > 65535:
-                        raise TexfuseError(f"image '{path}': 32-bit integer images are not supported")
+                        raise TexfuseError(f"image '{path}': 32-bit integer values outside 0..65535 are not supported")
                     arr = arr.astype(np.uint16)
             elif mode == "F":
-                raise TexfuseError(f"image '{path}': floating-point images are not supported")
+                arr = _float_image(np.asarray(im), f"image '{path}'")
             else:
                 if mode in ("RGBA", "LA", "PA") or "transparency" in im.info:
                     log.info("image '%s': alpha channel dropped", path)
@@ -49,11 +133,36 @@ def _read_one(path) -> np.ndarray:
                 arr = np.asarray(im)
     except TexfuseError:
         raise
+    except Image.DecompressionBombError:
+        raise TexfuseError(f"image '{path}' has more pixels than the limit of {max_pixels} "
+                           "(raise it with max_pixels= / --max-pixels)") from None
     except UnidentifiedImageError:
+        if path.suffix.lower() in (".tif", ".tiff"):
+            try:
+                arr = _read_tiff(path)
+            except Exception as exc:  # tifffile raises many types for files it cannot read
+                raise TexfuseError(f"image '{path}' could not be read as TIFF: {exc}".splitlines()[0]) from None
+            if arr.ndim >= 2 and arr.shape[0] * arr.shape[1] > max_pixels:
+                raise _too_many_pixels(path, arr.shape[1], arr.shape[0], max_pixels) from None
+            return np.ascontiguousarray(as_image(arr, f"image '{path}'"))
         raise TexfuseError(f"image '{path}' is not a readable image (PNG, JPEG, TIFF or BMP)") from None
     except (OSError, SyntaxError, ValueError) as exc:
-        raise TexfuseError(f"image '{path}' could not be read: {exc}") from None
-    return np.ascontiguousarray(as_image(arr, str(path)))  # the same shape checks as in-memory images
+        raise TexfuseError(f"image '{path}' could not be read: {exc}".splitlines()[0]) from None
+    arr = orient(np.asarray(arr), orientation)  # EXIF orientation, before anything else, for every input
+    return np.ascontiguousarray(as_image(arr, f"image '{path}'"))  # the same shape checks as in-memory images
+
+
+def orient(arr: np.ndarray, orientation) -> np.ndarray:
+    """An image as its EXIF orientation tag (1..8) says it is to be shown (as ``PIL.ImageOps.exif_transpose``)."""
+    if orientation == 2:
+        arr = arr[:, ::-1]
+    elif orientation == 4:
+        arr = arr[::-1]
+    elif orientation in (5, 7):  # transpose, transverse: mirrored about a diagonal
+        arr = (arr if orientation == 5 else arr[::-1, ::-1]).swapaxes(0, 1)
+    elif orientation in (3, 6, 8):
+        arr = np.rot90(arr, {3: 2, 6: -1, 8: 1}[orientation])
+    return arr
 
 
 def _resize_to(image: np.ndarray, height: int, width: int) -> np.ndarray:
@@ -64,7 +173,8 @@ def _resize_to(image: np.ndarray, height: int, width: int) -> np.ndarray:
     return np.clip(np.rint(out), 0, np.iinfo(image.dtype).max).astype(image.dtype)
 
 
-def load_images(paths, *, resize: bool = False, allow_single: bool = False) -> list[np.ndarray]:
+def load_images(paths, *, resize: bool = False, allow_single: bool = False,
+                max_pixels: int | None = None) -> list[np.ndarray]:
     """Read texture images from disk and check they can be fused.
 
     Parameters
@@ -76,6 +186,9 @@ def load_images(paths, *, resize: bool = False, allow_single: bool = False) -> l
         instead of refusing images of different sizes.
     allow_single : bool, optional
         Accept a single image (fusion then returns it unchanged).
+    max_pixels : int, optional
+        Refuse an image with more pixels than this, from its header, before
+        decoding it (default ``texfuse.params.MAX_PIXELS``, about 16k x 16k).
 
     Returns
     -------
@@ -94,13 +207,21 @@ def load_images(paths, *, resize: bool = False, allow_single: bool = False) -> l
     """
     paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
     check_count(len(paths), allow_single)
-    images = [_read_one(p) for p in paths]
+    images = [_read_one(p, max_pixels) for p in paths]
     sizes = [im.shape[:2] for im in images]
-    if len(set(sizes)) > 1:
-        if not resize:
-            listing = ", ".join(f"'{p}' {w}x{h}" for p, (h, w) in zip(paths, sizes))
-            raise TexfuseError(f"images differ in size: {listing} (use resize=True / --resize to resize to the first)")
-        h, w = sizes[0]
+    if len(set(sizes)) > 1 and not resize:
+        listing = ", ".join(f"'{p}' {w}x{h}" for p, (h, w) in zip(paths, sizes))
+        raise TexfuseError(f"images differ in size: {listing} (use resize=True / --resize to resize to the first)")
+    return resize_all(images)
+
+
+def resize_all(images: list) -> list:
+    """Every image resized (bilinear, anti-aliased) to the height and width of the first."""
+    images = [as_image(im, f"images[{k}]") for k, im in enumerate(images)]
+    if not images:
+        return images
+    h, w = images[0].shape[:2]
+    if any(im.shape[:2] != (h, w) for im in images):
         images = [im if im.shape[:2] == (h, w) else _resize_to(im, h, w) for im in images]
         log.info("images resized to %dx%d", w, h)
     return images
@@ -115,27 +236,32 @@ def check_count(count: int, allow_single: bool = False) -> None:
 
 
 def as_image(image, name="image") -> np.ndarray:
-    """Check one in-memory image: (H, W), (H, W, 3) or (H, W, 4), uint8 or uint16, not empty.
+    """Check one in-memory image: (H, W), (H, W, 3) or (H, W, 4), not empty; return uint8 or uint16.
 
-    Alpha is dropped; float images on 0..255 are rounded to uint8.
+    Alpha is dropped. bool becomes 0 / 255. Float images follow scikit-image's
+    convention: values in [0, 1] (anything outside, NaN or inf is refused),
+    kept at 16 bits as ``rint(v * 65535)``. Other integer types must hold
+    values in 0..65535.
     """
+    label = name if name.startswith("image '") else f"`{name}`"
     arr = np.asarray(image)
     if arr.ndim == 3 and arr.shape[2] == 4:
         arr = arr[:, :, :3]
     if arr.ndim not in (2, 3) or (arr.ndim == 3 and arr.shape[2] != 3):
-        raise TexfuseError(f"`{name}` must have shape (H, W), (H, W, 3) or (H, W, 4), got {arr.shape}")
+        raise TexfuseError(f"{label} must have shape (H, W), (H, W, 3) or (H, W, 4), got {arr.shape}")
     if arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise TexfuseError(f"`{name}` is empty (shape {arr.shape})")
+        raise TexfuseError(f"{label} is empty (shape {arr.shape})")
     if arr.dtype == np.bool_:
         arr = arr.astype(np.uint8) * 255
     elif np.issubdtype(arr.dtype, np.floating):
-        if not np.all(np.isfinite(arr)):
-            raise TexfuseError(f"`{name}` has NaN or infinite values")
-        arr = np.clip(np.rint(arr), 0, 255).astype(np.uint8)
+        arr = _float_image(arr, label)
+    elif not np.issubdtype(arr.dtype, np.integer):
+        raise TexfuseError(f"{label} must hold numbers, got dtype {arr.dtype}")
     elif arr.dtype not in (np.uint8, np.uint16):
-        if arr.min() < 0 or arr.max() > 65535:
-            raise TexfuseError(f"`{name}` values must be in 0..65535, got {arr.min()}..{arr.max()}")
-        arr = arr.astype(np.uint16 if arr.max() > 255 else np.uint8)
+        lo, hi = int(arr.min()), int(arr.max())
+        if lo < 0 or hi > 65535:
+            raise TexfuseError(f"{label} values must be in 0..65535, got {lo}..{hi}")
+        arr = arr.astype(np.uint16 if hi > 255 else np.uint8)
     return arr
 
 

@@ -27,11 +27,10 @@ import numpy as np
 from .charts import compute_charts, principal_axis
 from .errors import TexfuseError
 from .mesh import Mesh, TexturedMesh
+from .params import MAPPINGS, PROJECTIONS, MappingParams  # noqa: F401 (MAPPINGS, PROJECTIONS: names of v0.1)
 
 log = logging.getLogger("texfuse")
 
-MAPPINGS = ("segments", "uv")
-PROJECTIONS = ("auto", "mesh", "spherical", "cylindrical", "box")
 #: the orientation term's weight in the matching cost
 ORIENTATION_WEIGHT = 0.25
 #: exact assignment while segments x charts is at most this
@@ -155,8 +154,7 @@ class MappingReport:
             "projection": self.projection,
             "tiles": [dict(zip(TILE_FIELDS, map(int, row))) for row in np.asarray(self.tiles)],
             "timings": {k: float(v) for k, v in self.timings.items()},
-            "params": {k: (v if isinstance(v, (str, int, float, bool, type(None))) else repr(v))
-                       for k, v in self.params.items()},
+            "params": dict(self.params),
         }
 
 
@@ -375,44 +373,15 @@ def spherical_uvs(corners, centre, cylindrical=False, z_range=None):
 # ---------------------------------------------------------------------------
 # the public function
 
-def check_parameters(mapping="segments", charts="planar", chart_angle=30.0, texel_scale="auto", tol=2.0,
-                     projection="auto", padding=4, outside_color=None):
-    """Check the parameters of :func:`map_texture` (the CLI calls this before fusing).
-
-    Returns
-    -------
-    tol : float
-    outside_color : (3,) uint8 or None
+def check_parameters(**kwargs) -> MappingParams:
+    """The :class:`~texfuse.params.MappingParams` of ``map_texture``'s keyword arguments (checked).
 
     Raises
     ------
     TexfuseError
-        Naming the first bad parameter.
+        Naming the first bad or unknown parameter.
     """
-    from .charts import check_chart_parameters
-
-    if mapping not in MAPPINGS:
-        raise TexfuseError(f"`mapping` must be one of {', '.join(MAPPINGS)}, got {mapping!r}")
-    check_chart_parameters(charts, chart_angle)
-    if projection not in PROJECTIONS:
-        raise TexfuseError(f"`projection` must be one of {', '.join(PROJECTIONS)}, got {projection!r}")
-    if not (isinstance(texel_scale, str) and texel_scale in ("auto", "cover")):
-        texel_scale_for(texel_scale, None, None, None, None)
-    try:
-        tol = float(tol)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`tol` must be a number > 1, got {tol!r}") from None
-    if not (np.isfinite(tol) and tol > 1.0):
-        raise TexfuseError(f"`tol` must be a number > 1, got {tol!r}")
-    min_pad = 4 if mapping == "segments" else 0
-    if not isinstance(padding, (int, np.integer)) or isinstance(padding, bool) or padding < min_pad:
-        raise TexfuseError(f"`padding` must be an integer >= {min_pad}, got {padding!r}")
-    if outside_color is not None:
-        oc = np.asarray(outside_color)
-        if oc.shape != (3,) or not np.issubdtype(oc.dtype, np.number) or not np.all((oc >= 0) & (oc <= 255)):
-            raise TexfuseError(f"`outside_color` must be three values in 0..255, got {outside_color!r}")
-        outside_color = np.rint(oc).astype(np.uint8)
-    return tol, outside_color
+    return MappingParams.from_kwargs("map_texture", **kwargs)
 
 
 def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", chart_angle=30.0,
@@ -512,9 +481,10 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
     # validate
     if not isinstance(mesh, Mesh):
         raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
-    tol, outside_color = check_parameters(mapping=mapping, charts=charts, chart_angle=chart_angle,
-                                          texel_scale=texel_scale, tol=tol, projection=projection,
-                                          padding=padding, outside_color=outside_color)
+    p = MappingParams(mapping=mapping, charts=charts, chart_angle=chart_angle, texel_scale=texel_scale, tol=tol,
+                      projection=projection, padding=padding, outside_color=outside_color, exact_limit=exact_limit)
+    tol, padding, exact_limit = p.tol, p.padding, p.exact_limit
+    outside_color = None if p.outside_color is None else np.rint(p.outside_color).astype(np.uint8)
     fused = getattr(fusion_result, "fused", None)
     labels = getattr(fusion_result, "labels", None)
     if fused is None or labels is None:
@@ -531,9 +501,7 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
     if not np.issubdtype(labels.dtype, np.integer) or labels.min() < 0:
         raise TexfuseError("`fusion_result.labels` must hold integer region labels 0..R-1")
     progress = ensure(progress)
-    params = {"mapping": mapping, "charts": charts, "chart_angle": chart_angle, "texel_scale": texel_scale,
-              "tol": tol, "projection": projection, "padding": int(padding),
-              "outside_color": None if outside_color is None else outside_color.tolist()}
+    params = p.asdict()
 
     # coerce
     if fused.dtype != np.uint8:

@@ -109,7 +109,7 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
 
     fusion, mapping, render = dict(fusion or {}), dict(mapping or {}), dict(render or {})
     render.setdefault("size", (768, 768))
-    check_fuse_params(**fusion)
+    check_fuse_params(fusion)
     check_parameters(**mapping)
     parse_size(render["size"])
     lights = [parse_light(x) if isinstance(x, str) else x for x in lights]

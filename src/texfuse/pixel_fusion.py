@@ -13,9 +13,7 @@ import numpy as np
 from ._kernels import pixel_fusion as _k
 from .errors import TexfuseError
 from .images import as_image, check_count, to_gray, to_rgb8
-
-RULES = ("scan", "max", "min", "mean")
-SEEDS = ("max", "min")
+from .params import PIXEL_RULES as RULES, SEEDS, FusionParams, check_value
 
 
 def _prepare(images, allow_single=False):
@@ -138,10 +136,8 @@ def variance_fuse(images, rule: str = "scan", seed: str = "max"):
     >>> _, src = variance_fuse([a, b]); src.tolist()
     [[1, 1]]
     """
-    if rule not in RULES:
-        raise TexfuseError(f"`rule` must be one of {', '.join(RULES)}, got {rule!r}")
-    if seed not in SEEDS:
-        raise TexfuseError(f"`seed` must be 'max' or 'min', got {seed!r}")
+    check_value(FusionParams, "pixel_rule", rule, "rule")
+    check_value(FusionParams, "seed", seed)
     gray, colour = _prepare(images)
     intermediate, source, _ = fuse_stack(gray, colour, rule, seed)
     return intermediate, source

@@ -19,49 +19,19 @@ from ._threads import in_parallel as _in_parallel
 from .camera import Camera
 from .errors import TexfuseError
 from .lights import DirectionalLight, PointLight, parse_light
+from .params import RenderParams, check_value
 from .progress import ensure
 
 log = logging.getLogger("texfuse")
 
-#: largest rendered side, supersampling included
-MAX_SIZE = 16384
 #: rows per band of the parallel z-buffer pass
 BAND_ROWS = 16
 #: faces reaching further than this outside the image are clipped (exact edge functions)
 GUARD_PIXELS = 32768
 
-_SHADINGS = ("flat", "smooth")
-_SAMPLINGS = ("nearest", "bilinear")
-_WRAPS = ("clamp", "repeat")
-
-
 def parse_size(size) -> tuple[int, int]:
-    """``(W, H)`` from an int (square), a pair or text ``"WxH"``; each side 1..16384.
-
-    Returns
-    -------
-    (int, int)
-        Width, height.
-    """
-    if isinstance(size, str):
-        parts = size.lower().replace("*", "x").split("x")
-        try:
-            size = tuple(int(p) for p in parts)
-        except ValueError:
-            raise TexfuseError(f"`size` '{size}' must look like 1024x768") from None
-        if len(size) == 1:
-            size = size * 2
-    elif np.isscalar(size):
-        size = (size, size)
-    try:
-        w, h = (int(s) for s in size)
-        if any(int(s) != s for s in size):
-            raise ValueError
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`size` must be (W, H) integers, got {size!r}") from None
-    if not (1 <= w <= MAX_SIZE and 1 <= h <= MAX_SIZE):
-        raise TexfuseError(f"`size` {w}x{h}: each side must be in 1..{MAX_SIZE}")
-    return w, h
+    """``(W, H)`` from an int (square), a pair or text ``"WxH"``; each side 1..16384 (``RenderParams.size``)."""
+    return check_value(RenderParams, "size", size)
 
 
 def _check_mesh(mesh):
@@ -109,34 +79,6 @@ def _check_lights(lights):
     pt_c = np.array([l.color * l.intensity for l in pts], dtype=np.float64).reshape(-1, 3)
     pt_att = np.array([l.attenuation for l in pts], dtype=np.float64).reshape(-1, 3)
     return dir_l, dir_c, pt_pos, pt_c, pt_att
-
-
-def _rgb(value, name, lo, hi) -> np.ndarray:
-    try:
-        v = np.array(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`{name}` must be a number or 3 numbers, got {value!r}") from None
-    if v.shape == (1,):
-        v = np.repeat(v, 3)
-    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.any(v < lo) or np.any(v > hi):
-        raise TexfuseError(f"`{name}` must be 1 or 3 numbers in {lo}..{hi}, got {value!r}")
-    return v
-
-
-def _choice(value, name, options):
-    if value not in options:
-        raise TexfuseError(f"`{name}` must be one of {', '.join(options)}, got {value!r}")
-    return value
-
-
-def _number(value, name, lo, strict=False):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`{name}` must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v < lo or (strict and v == lo):
-        raise TexfuseError(f"`{name}` must be a finite number {'>' if strict else '>='} {lo}, got {value!r}")
-    return v
 
 
 def mesh_normals(vertices, faces, uvs=None):
@@ -313,24 +255,18 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     from ._kernels.raster import shade_rows
 
     # validate
+    p = RenderParams(size=size, shading=shading, sampling=sampling, wrap=wrap, ambient=ambient, specular=specular,
+                     shininess=shininess, background=background, cull_backfaces=cull_backfaces, ssaa=ssaa)
     vertices, faces, uvs, texture = _check_mesh(textured_mesh)
-    width, height = parse_size(size)
-    if isinstance(ssaa, bool) or not isinstance(ssaa, (int, np.integer)) or not 1 <= ssaa <= 16:
-        raise TexfuseError(f"`ssaa` must be an integer in 1..16, got {ssaa!r}")
-    if max(width, height) * ssaa > MAX_SIZE:
-        raise TexfuseError(f"`size` {width}x{height} with `ssaa` {ssaa} exceeds {MAX_SIZE} samples per side")
+    (width, height), ssaa = p.size, p.ssaa
     if camera is None:
         camera = Camera.frame(vertices, aspect=width / height)
     elif not isinstance(camera, Camera):
         raise TexfuseError(f"`camera` must be a texfuse.Camera, got {type(camera).__name__}")
     dir_l, dir_c, pt_pos, pt_c, pt_att = _check_lights(lights)
-    smooth = _choice(shading, "shading", _SHADINGS) == "smooth"
-    bilinear = _choice(sampling, "sampling", _SAMPLINGS) == "bilinear"
-    repeat = _choice(wrap, "wrap", _WRAPS) == "repeat"
-    ambient = _rgb(ambient, "ambient", 0.0, np.inf)
-    specular = _number(specular, "specular", 0.0)
-    shininess = _number(shininess, "shininess", 0.0, strict=True)
-    background = _rgb(background, "background", 0.0, 255.0)
+    smooth, bilinear, repeat = p.shading == "smooth", p.sampling == "bilinear", p.wrap == "repeat"
+    ambient, background = np.array(p.ambient), np.array(p.background)
+    specular, shininess, cull_backfaces = p.specular, p.shininess, p.cull_backfaces
     progress = ensure(progress)
 
     # coerce: normals, faces that can be drawn

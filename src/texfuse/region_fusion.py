@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import TexfuseError
+from .params import SELECTS, FusionParams, check_value
 from .pixel_fusion import gather
-
-SELECTS = ("both", "contrast", "entropy")
 
 
 def _normalised(feature: np.ndarray) -> np.ndarray:
@@ -31,8 +29,7 @@ def choose_regions(contrast: np.ndarray, entropy: np.ndarray, select: str = "bot
     -------
     choice : (R,) int64
     """
-    if select not in SELECTS:
-        raise TexfuseError(f"`select` must be one of {', '.join(SELECTS)}, got {select!r}")
+    check_value(FusionParams, "select", select)
     if select == "contrast":
         score = contrast
     elif select == "entropy":

@@ -17,8 +17,7 @@ from scipy import ndimage as ndi
 
 from ._kernels import segmentation as _k
 from .errors import TexfuseError
-
-METHODS = ("arrows", "marker")
+from .params import SEG_METHODS as METHODS
 
 
 @dataclass
@@ -44,23 +43,14 @@ class Segmentation:
     reduced: np.ndarray
 
 
-def _check_int(name, value, low, high=None):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low or (high is not None and value > high):
-        rng = f">= {low}" if high is None else f"in {low}..{high}"
-        raise TexfuseError(f"`{name}` must be an integer {rng}, got {value!r}")
-    return int(value)
-
-
 def check_params(method="arrows", smooth_passes=2, levels=20, arrow_threshold=2, dam_width=1, min_region=None):
-    """Raise TexfuseError naming the first bad parameter of ``segment``."""
-    if method not in METHODS:
-        raise TexfuseError(f"`method` must be 'arrows' or 'marker', got {method!r}")
-    _check_int("smooth_passes", smooth_passes, 0)
-    _check_int("levels", levels, 1, 255)
-    _check_int("arrow_threshold", arrow_threshold, 0, 8)
-    _check_int("dam_width", dam_width, 0)
-    if min_region is not None:
-        _check_int("min_region", min_region, 0)
+    """Raise TexfuseError naming the first bad parameter of ``segment`` (ranges: ``params.FusionParams``)."""
+    from .params import FusionParams, check_value
+
+    for field, value, name in (("seg_method", method, "method"), ("smooth_passes", smooth_passes, None),
+                               ("seg_levels", levels, "levels"), ("arrow_threshold", arrow_threshold, None),
+                               ("dam_width", dam_width, None), ("min_region", min_region, None)):
+        check_value(FusionParams, field, value, name)
 
 
 def mean_filter(gray: np.ndarray, passes: int = 2) -> np.ndarray:

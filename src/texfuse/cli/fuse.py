@@ -76,7 +76,7 @@ def run(args) -> int:
     from ..fusion import check_fuse_params
     from ._progress import CliProgress
 
-    check_fuse_params(**fusion_kwargs(args))
+    check_fuse_params(fusion_kwargs(args))
     output = check_output_path(args.output, "output")
     image_format(output, "output")
     if args.save_intermediates is not None and args.save_intermediates.exists() and not args.save_intermediates.is_dir():

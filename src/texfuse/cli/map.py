@@ -115,7 +115,7 @@ def run(args) -> int:
         raise TexfuseError(f"output folder '{out}': its parent '{out.parent}' does not exist")
     kwargs = mapping_kwargs(args)
     check_parameters(**kwargs)
-    check_fuse_params(**fusion_kwargs(args))  # both before any loading
+    check_fuse_params(fusion_kwargs(args))  # both before any loading
     progress = CliProgress(quiet=args.quiet or args.json)
     with progress.stage("load"):
         mesh = load_object(args)
