@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import TexfuseError
+from .geometry import face_geometry, group_rows, weld
 from .mesh import Mesh
 from .params import CHART_METHODS
 
@@ -91,72 +92,6 @@ class Charts:
         d = points - self.origin[chart]
         return np.stack([np.einsum("ij,ij->i", d, self.e1[chart]),
                          np.einsum("ij,ij->i", d, self.e2[chart])], axis=1)
-
-
-def face_geometry(vertices: np.ndarray, faces: np.ndarray):
-    """Corners, doubled-area vectors, areas and a skip mask of every face.
-
-    Parameters
-    ----------
-    vertices : (V, 3) float64
-    faces : (F, 3) int64
-
-    Returns
-    -------
-    corners : (F, 3, 3) float64
-        Vertex positions of each face's corners.
-    cross : (F, 3) float64
-        (b - a) x (c - a): normal times twice the area.
-    area : (F,) float64
-    non_finite, zero_area : (F,) bool
-        A corner is NaN or infinite; the face has no area (its cross product
-        is below 1e-12 of its longest edge squared, or exactly zero).
-    """
-    corners = vertices[faces]
-    with np.errstate(invalid="ignore", over="ignore"):
-        non_finite = ~np.all(np.isfinite(corners), axis=(1, 2))
-        cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        cross[non_finite] = 0.0
-        twice = np.linalg.norm(cross, axis=1)
-        edges = corners - np.roll(corners, 1, axis=1)
-        longest2 = np.max(np.einsum("fij,fij->fi", edges, edges), axis=1)
-        longest2[non_finite] = 0.0
-    zero_area = ~non_finite & ((twice == 0.0) | (twice <= 1e-12 * longest2))
-    return corners, cross, 0.5 * twice, non_finite, zero_area
-
-
-def weld(vertices: np.ndarray) -> np.ndarray:
-    """(V,) int64 id of every vertex, equal for vertices at exactly the same position.
-
-    Non-finite vertices are all given one id of their own.
-    """
-    return _row_groups(np.where(np.isfinite(vertices), vertices, np.inf))
-
-
-def _row_groups(rows: np.ndarray) -> np.ndarray:
-    """(N,) int64 group id of every row of ``rows (N, k)``, equal rows sharing one (by a lexsort)."""
-    n = rows.shape[0]
-    if n == 0:
-        return np.zeros(0, dtype=np.int64)
-    order = np.lexsort(rows.T[::-1])
-    s = rows[order]
-    new = np.ones(n, dtype=bool)
-    new[1:] = np.any(s[1:] != s[:-1], axis=1)
-    ids = np.empty(n, dtype=np.int64)
-    ids[order] = np.cumsum(new) - 1
-    return ids
-
-
-def first_of_equal_rows(rows: np.ndarray) -> np.ndarray:
-    """(N,) bool: True for the first row (in order) of every group of equal rows."""
-    n = rows.shape[0]
-    order = np.lexsort(rows.T[::-1])  # stable: equal rows keep their order
-    s = rows[order]
-    new = np.ones(n, dtype=bool)
-    new[1:] = np.any(s[1:] != s[:-1], axis=1)
-    first = np.zeros(n, dtype=bool)
-    first[order[new]] = True
-    return first
 
 
 def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
@@ -263,12 +198,15 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
         faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
         n_faces = faces.shape[0]
         corners, cross, area, non_finite, zero_area = face_geometry(vertices, faces)
-        welded = weld(vertices)[faces] if n_faces else faces.copy()
+        # non-finite vertices all weld into one id of their own (their faces are skipped anyway)
+        welded = weld(np.where(np.isfinite(vertices), vertices, np.inf))[0][faces] if n_faces else faces.copy()
         duplicate = np.zeros(n_faces, dtype=bool)
         ok = ~(non_finite | zero_area)
         if ok.any():
             ids = np.flatnonzero(ok)
-            duplicate[ids] = ~first_of_equal_rows(np.sort(welded[ids], axis=1))
+            first = np.zeros(len(ids), dtype=bool)
+            first[group_rows(np.sort(welded[ids], axis=1))[1]] = True
+            duplicate[ids] = ~first
         valid = ok & ~duplicate
         skipped = {"non_finite": int(non_finite.sum()), "zero_area": int(zero_area.sum()),
                    "duplicate": int(duplicate.sum())}

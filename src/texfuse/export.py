@@ -17,6 +17,7 @@ import numpy as np
 
 from ._io import atomic_path, check_output_path, save_text
 from .errors import TexfuseError
+from .geometry import group_rows
 from .mesh import TexturedMesh
 
 MATERIAL = "texfuse_atlas"
@@ -36,13 +37,8 @@ def _check(textured) -> TexturedMesh:
 
 def _unique_rows(rows):
     """Unique rows of ``rows (N, k)`` in lexicographic order and, for each row, its index among them."""
-    order = np.lexsort(rows.T[::-1])
-    s = rows[order]
-    new = np.ones(len(rows), dtype=bool)
-    new[1:] = np.any(s[1:] != s[:-1], axis=1)
-    inverse = np.empty(len(rows), dtype=np.int64)
-    inverse[order] = np.cumsum(new) - 1
-    return s[new], inverse
+    inverse, first = group_rows(rows)
+    return rows[first], inverse
 
 
 def _corner_table(textured):

@@ -18,6 +18,7 @@ import numpy as np
 from ._threads import in_parallel as _in_parallel
 from .camera import Camera
 from .errors import TexfuseError
+from .geometry import weld
 from .lights import DirectionalLight, PointLight, parse_light
 from .params import RenderParams, check_value
 from .progress import ensure
@@ -104,14 +105,12 @@ def mesh_normals(vertices, faces, uvs=None):
     n_bad : int
         The number of faces with non-finite vertices or UVs.
     """
-    from ._kernels.raster import normals_kernel, weld_kernel
+    from ._kernels.raster import normals_kernel
 
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     uvs = np.zeros((len(faces), 3, 2)) if uvs is None else np.ascontiguousarray(uvs, dtype=np.float64)
-    bits = (vertices + 0.0).view(np.int64)  # + 0.0 turns -0.0 into 0.0
-    group = np.empty(len(vertices), np.int64)
-    n_groups = weld_kernel(bits, group)
+    group, n_groups = weld(vertices)
     face_n = np.empty((len(faces), 3))
     vert_n = np.empty((len(vertices), 3))
     face_ok = np.empty(len(faces), np.bool_)
