@@ -49,8 +49,8 @@ def test_quiet_prints_nothing(tmp_path, pair, capsys):
     (["{tmp}/nope.png", "-o", "{tmp}/f.png"], "nope.png' does not exist"),
     (["{small}", "-o", "{tmp}/f.png"], "differ in size"),
     (["{b}", "-o", "{tmp}/f.xyz"], "unknown image format"),
-    (["{b}", "-o", "{tmp}/f.png", "--seg-levels", "0"], "`seg_levels`"),
-    (["{b}", "-o", "{tmp}/f.png", "--glcm-levels", "1"], "`glcm_levels`"),
+    (["{b}", "-o", "{tmp}/f.png", "--seg-levels", "0"], "`--seg-levels` must be an integer in 1..255, got '0'"),
+    (["{b}", "-o", "{tmp}/f.png", "--glcm-levels", "1"], "`--glcm-levels`"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, pair, capsys, argv_tail, message):
     small = tmp_path / "small.png"

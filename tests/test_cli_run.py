@@ -38,7 +38,7 @@ def test_run_writes_every_output(tmp_path, inputs):
         assert _size(out / f"{name}.png") == (160, 160)
     for name in ("unlit", "render_light1", "render_light2", "render_light3", "render_all"):
         assert _size(out / f"{name}.png") == (96, 80)
-    h, w = report["mapping"]["atlas_size"]
+    w, h = report["mapping"]["atlas_size"]
     assert _size(out / "atlas.png") == (w, h) == _size(out / "model.png")
     assert _size(out / "panel.png")[0] > 500
     for model in ("model.obj", "model.glb"):
@@ -46,10 +46,11 @@ def test_run_writes_every_output(tmp_path, inputs):
         assert mesh.faces.shape == (12, 3) and mesh.uvs.shape == (12, 3, 2) and mesh.texture.shape == (h, w, 3)
     assert set(report) >= {"parameters", "versions", "timings", "fusion", "mapping", "metrics", "files", "inputs"}
     assert report["fusion"]["regions"] == sum(report["fusion"]["regions_per_input"])
-    assert report["mapping"]["charts"] == 6 and report["parameters"]["render"]["size"] == "96x80"
+    assert report["mapping"]["charts"] == 6 and report["parameters"]["render"]["size"] == [96, 80]
     assert len(report["parameters"]["lights"]) == 3
     assert all(isinstance(v, float) for v in report["timings"].values())
-    assert sorted(report["files"].values()) == sorted(p.name for p in out.iterdir())
+    assert sorted(report["files"].values()) == sorted(p.name for p in out.iterdir() if p.name != ".texfuse-output")
+    assert json.loads((out / ".texfuse-output").read_text())["files"] == sorted(report["files"].values())
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 4 and "http" not in html and "src=\"/" not in html
     assert len((out / "regions.csv").read_text().splitlines()) == report["fusion"]["regions"] + 1
@@ -58,12 +59,13 @@ def test_run_writes_every_output(tmp_path, inputs):
 
 def test_existing_output_needs_overwrite(tmp_path, inputs, capsys):
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "keep.txt").write_text("mine")
+    assert _run(inputs, out) == 0
+    first = (out / "report.json").stat().st_mtime_ns
     assert _run(inputs, out) == 2
-    assert "exists" in capsys.readouterr().err and (out / "keep.txt").exists()
+    assert "exists" in capsys.readouterr().err
     assert _run(inputs, out, "--overwrite") == 0
-    assert not (out / "keep.txt").exists() and (out / "report.json").exists()
+    assert (out / "report.json").stat().st_mtime_ns != first
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # nothing staged or old is left beside it
 
 
 def test_config_file_and_command_line_override(tmp_path, inputs):
@@ -93,7 +95,7 @@ light = ["dir:0,0,-1"]
 
 @pytest.mark.parametrize("text, message", [
     ("[fusion]\nmin_regoin = 3\n", "unknown key [fusion] 'min_regoin'"),
-    ("[fusion]\nmin_region = 'big'\n", "key 'min_region' must be an integer"),
+    ("[fusion]\nmin_region = 'big'\n", "`min_region` must be an integer >= 0, got 'big'"),
     ("[render]\nmin_region = 3\n", "key 'min_region' belongs in [fusion]"),
     ("[paint]\ncolour = 1\n", "unknown section [paint]"),
     ("[render]\nshading = 'toon'\n", "must be one of smooth, flat"),
@@ -110,8 +112,8 @@ def test_bad_config_is_refused_naming_the_key(tmp_path, inputs, capsys, text, me
 
 @pytest.mark.parametrize("args, message", [
     (["--light", "sun:1,2,3"], "unknown kind"),
-    (["--tol", "0.5"], "`tol`"),
-    (["--min-region", "-3"], "`min_region`"),
+    (["--tol", "0.5"], "`--tol` must be a finite number > 1"),
+    (["--min-region", "-3"], "`--min-region` must be an integer >= 0, got '-3'"),
     (["--size", "0x10"], "size"),
 ])
 def test_bad_options_exit_2_before_any_work(tmp_path, inputs, capsys, args, message):

@@ -273,7 +273,7 @@ def test_report_is_json_and_counts(astronaut):
     assert d["matched_count"] == len(d["matched"]) > 0
     assert d["segments"] == astronaut.count and d["charts"] > 0
     assert d["assignment"] == "exact"
-    assert d["atlas_size"] == list(textured.texture.shape[:2])
+    assert d["atlas_size"] == list(textured.texture.shape[1::-1])  # [width, height]
     assert set(d["timings"]) >= {"charts", "matching", "atlas"}
     for reason, ids in d["unmatched_charts"].items():
         assert reason and all(isinstance(i, int) for i in ids)

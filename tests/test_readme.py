@@ -30,3 +30,14 @@ def test_quick_start_has_the_two_commands_and_ci_runs_the_test_one():
     commands = re.findall(r"```\n(.*?)\n```", quick, flags=re.S)
     assert commands == ['pip install . && texfuse demo -o demo-out', 'pip install ".[test]" && python -m pytest']
     assert commands[1] in (ROOT / ".ci" / "run").read_text()
+
+
+def test_option_tables_come_from_the_parameter_dataclasses():
+    from texfuse.cli._docs import blocks, option_table
+    from texfuse.params import STAGES
+
+    found = blocks(README)
+    assert sorted(found) == sorted(STAGES), "the README needs one generated table per stage"
+    for section, table in found.items():
+        assert table == option_table(section), (f"README's {section} table is out of date: "
+                                                "run python -m texfuse.cli._docs README.md")

@@ -108,7 +108,7 @@ class MappingReport:
     assignment : str
         ``"exact"`` (scipy's linear_sum_assignment), ``"greedy"`` or ``"none"``.
     atlas_size : (int, int)
-        Height and width of the atlas texture.
+        Height and width of the atlas texture (``to_dict`` gives [width, height], as every size in JSON).
     projection : str or None
         The UV projection of ``mapping="uv"``, or the one of unmatched charts.
     tiles : (T, 8) int64
@@ -150,7 +150,7 @@ class MappingReport:
             "skipped_faces": {k: int(v) for k, v in self.skipped_faces.items()},
             "skipped_faces_total": int(sum(self.skipped_faces.values())),
             "assignment": self.assignment,
-            "atlas_size": [int(x) for x in self.atlas_size],
+            "atlas_size": [int(self.atlas_size[1]), int(self.atlas_size[0])],  # [width, height], as every size
             "projection": self.projection,
             "tiles": [dict(zip(TILE_FIELDS, map(int, row))) for row in np.asarray(self.tiles)],
             "timings": {k: float(v) for k, v in self.timings.items()},

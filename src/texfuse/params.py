@@ -142,16 +142,17 @@ class Spec:
         return True
 
     def _number(self, name: str, value, whole: bool):
+        given = value
         if isinstance(value, str):
             try:
                 value = float(value.strip())
             except ValueError:
-                raise self._bad(name, value) from None
+                raise self._bad(name, given) from None
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise self._bad(name, value)
+            raise self._bad(name, given)
         v = float(value)
         if not math.isfinite(v) or not self._in_range(v) or (whole and not v.is_integer()):
-            raise self._bad(name, value)
+            raise self._bad(name, given)
         return int(v) if whole else v
 
     def convert(self, value, name: str):
@@ -212,11 +213,14 @@ class Spec:
         return self.flag or "--" + name.replace("_", "-")
 
     def default_text(self, default) -> str:
+        """The default as the help and the README show it ("" when there is none)."""
         if default is None:
-            return self.none_means or "none"
+            return self.none_means
         if self.kind == "size":
             return f"{default[0]}x{default[1]}"
-        if self.kind in ("rgb", "floats"):
+        if self.kind == "rgb" and self.allow_scalar and len(set(default)) == 1:
+            return _num(default[0])
+        if self.kind in ("rgb", "floats", "texts"):
             return ",".join(_num(v) for v in default)
         if self.kind == "bool":
             return "on" if default else "off"
@@ -320,6 +324,10 @@ class _Params:
             return cls.from_kwargs(where, **value)
         raise TexfuseError(f"{where or cls.__name__} must be a {cls.__name__} or a dict, got {type(value).__name__}")
 
+    def kwargs(self) -> dict:
+        """The fields as keyword arguments of the stage function (``fuse(images, **p.kwargs())``)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
     def asdict(self) -> dict:
         """The fields as a JSON-ready dict (tuples as lists)."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
@@ -338,44 +346,44 @@ PIXEL_RULES = ("scan", "max", "min", "mean")
 SEEDS = ("max", "min")
 SEG_METHODS = ("arrows", "marker")
 SELECTS = ("both", "contrast", "entropy")
-#: texfuse refuses inputs with more pixels than this unless told otherwise (about 16k x 16k)
-MAX_PIXELS = 2**28
+#: texfuse refuses inputs with more pixels than this unless told otherwise (10k x 10k)
+MAX_PIXELS = 10**8
 
 
 @dataclass(frozen=True)
 class FusionParams(_Params):
     """Parameters of ``texfuse.fuse`` (SPEC stages 0-4); the defaults are the paper's method."""
 
-    mode: str = param("paper", "choice", "paper: the paper's method (SPEC 1-4); quality: the improved mode",
+    mode: str = param("paper", "choice", "`paper`: the paper's method (SPEC stages 1-4); `quality`: the improved mode beyond the paper",
                       choices=MODES)
-    align: str | None = param(None, "choice", "register inputs 1.. to input 0 before fusing, with this model",
+    align: str | None = param(None, "choice", "register inputs 1.. to input 0 before fusing: `translation`, `similarity`, `affine` or `homography`",
                               choices=ALIGN_MODELS, optional=True, none_word="none", none_means="none",
                               metavar="MODEL")
-    pixel_rule: str = param("scan", "choice", "stage 1 pixel rule: scan (the paper's variance fusion), max, min, mean",
+    pixel_rule: str = param("scan", "choice", "stage 1: `scan` (the paper's variance fusion: from the max (min) seed, each pixel in raster order takes the input value nearest the mean of its 8 neighbours), or the classic `max`, `min`, `mean`",
                             choices=PIXEL_RULES)
-    seed: str = param("max", "choice", "seed and tie rule of the scan", choices=SEEDS)
-    seg_method: str = param("arrows", "choice", "stage 2: arrows (the paper's watershed) or marker (scikit-image)",
+    seed: str = param("max", "choice", "the scan's seed and tie rule: `max` or `min`", choices=SEEDS)
+    seg_method: str = param("arrows", "choice", "stage 2: `arrows` (the paper's watershed) or `marker` (scikit-image's marker watershed)",
                             choices=SEG_METHODS)
-    smooth_passes: int = param(2, "int", "3x3 mean filter passes (paper eq. 1)", lo=0, hi=100, metavar="N")
+    smooth_passes: int = param(2, "int", "3 x 3 mean filter passes (paper eq. 1)", lo=0, hi=100, metavar="N")
     seg_levels: int = param(20, "int", "gray-level reduction to N + 1 levels (paper eq. 2)", lo=1, hi=255,
                             metavar="N")
-    arrow_threshold: int = param(2, "int", "a pixel receiving more arrows than this is a dam", lo=0, hi=8,
+    arrow_threshold: int = param(2, "int", "a pixel receiving more arrows than this (more lower neighbours) is a dam", lo=0, hi=8,
                                  metavar="N")
-    dam_width: int = param(1, "int", "3x3 dilations closing the dams", lo=0, hi=64, metavar="N")
-    min_region: int | None = param(None, "int", "smaller regions take the label of the nearest region; 0: off",
+    dam_width: int = param(1, "int", "3 x 3 dilations that close the dams", lo=0, hi=64, metavar="N")
+    min_region: int | None = param(None, "int", "smaller regions, like the dams, take the label of the nearest region; 0 keeps all",
                                    lo=0, optional=True, none_means="max(16, H*W/10000)",
                                    metavar="PIXELS")
     glcm_levels: int = param(256, "int", "gray levels of the co-occurrence matrices (stage 3)", lo=2, hi=256,
                              metavar="N")
     distances: tuple = param((1.0,), "floats", "GLCM pixel-pair distances", lo=0, hi=1024, metavar="D")
-    angles: tuple = param((0.0,), "floats", "GLCM pixel-pair angles in radians (0: the right neighbour)",
+    angles: tuple = param((0.0,), "floats", "GLCM pixel-pair angles in radians, as in scikit-image (0: the right neighbour); features are averaged over all offsets",
                           lo=-100.0, hi=100.0, metavar="RAD")
-    select: str = param("both", "choice", "stage 4 region score: both, contrast or entropy", choices=SELECTS)
-    feather: float = param(0.0, "float", "blend across region borders with this Gaussian sigma in pixels; 0: off",
+    select: str = param("both", "choice", "stage 4 score: `both` (contrast / max + entropy / max), `contrast` or `entropy`", choices=SELECTS)
+    feather: float = param(0.0, "float", "blend across region borders with a Gaussian of this sigma in pixels; 0 pastes regions as they are",
                            lo=0.0, hi=256.0, metavar="SIGMA")
-    resize: bool = param(False, "bool", "resize every image to the size of the first instead of refusing")
+    resize: bool = param(False, "bool", "resize every image to the size of the first instead of refusing different sizes")
     allow_single: bool = param(False, "bool", "accept a single image (it passes through)")
-    max_pixels: int = param(MAX_PIXELS, "int", "refuse input images with more pixels than this", lo=1,
+    max_pixels: int = param(MAX_PIXELS, "int", "refuse an input image with more pixels than this (read from its header, before decoding)", lo=1,
                             metavar="N")
 
 
@@ -389,24 +397,23 @@ TEXEL_SCALES = ("auto", "cover")
 class MappingParams(_Params):
     """Parameters of ``texfuse.map_texture`` (SPEC stages 5-6)."""
 
-    mapping: str = param("segments", "choice", "segments onto compatible charts (the paper's method) or plain uv",
+    mapping: str = param("segments", "choice", "`segments`: each fused region onto a compatible chart of the mesh in an atlas (the paper's method); `uv`: the whole fused texture through plain UVs",
                          choices=MAPPINGS)
-    charts: str = param("planar", "choice", "charts grown over near-planar faces, or one per triangle",
+    charts: str = param("planar", "choice", "`planar`: charts grown over edge-adjacent faces within `--chart-angle` of the seed normal; `triangles`: one chart per face",
                         choices=CHART_METHODS)
-    chart_angle: float = param(30.0, "float", "planar charts: largest angle to the seed face's normal, degrees",
+    chart_angle: float = param(30.0, "float", "largest angle, in degrees, between a planar chart's faces and its seed face",
                                lo=0.0, hi=180.0, metavar="DEG")
-    texel_scale: Any = param("auto", "scale", "world units per texel side: auto, cover or a number",
-                             choices=TEXEL_SCALES, lo=0.0, lo_open=True, metavar="auto|cover|S")
-    tol: float = param(2.0, "float", "a segment and a chart are compatible within this area ratio",
-                       lo=1.0, lo_open=True, hi=1e6)
-    projection: str = param("auto", "choice", "mapping uv: the mesh's own UVs (auto: when present, else box) "
-                            "or a projection", choices=PROJECTIONS)
-    padding: int = param(4, "int", "texels of padding around each atlas tile (>= 4 for segments)", lo=0, hi=256,
+    texel_scale: Any = param("auto", "scale", "world units per texel side: `auto` (typical charts fit typical segments), `cover` (the texture covers the mesh's area) or a number",
+                             choices=TEXEL_SCALES, lo=0.0, lo_open=True, metavar="SCALE")
+    tol: float = param(2.0, "float", "a segment and a chart are compatible when their area ratio is within [1/tol, tol]",
+                       lo=1.0, lo_open=True, hi=1e6, metavar="TOL")
+    projection: str = param("auto", "choice", "`--mapping uv`: `mesh` (its own UVs), `spherical`, `cylindrical`, `box`; `auto` uses the mesh's UVs when it has them, else box", choices=PROJECTIONS)
+    padding: int = param(4, "int", "padding around each atlas tile, edge texels repeated into it (at least 4 for `segments`)", lo=0, hi=256,
                          metavar="TEXELS")
-    outside_color: tuple | None = param(None, "rgb", "colour of tile texels outside their segment",
+    outside_color: tuple | None = param(None, "rgb", "colour of a tile's texels outside its segment, 0..255 each",
                                         lo=0.0, hi=255.0, optional=True, none_word="none",
                                         none_means="the fused texture around it", metavar="R,G,B")
-    exact_limit: int = param(10**6, "int", "exact assignment while segments x charts is at most this, else greedy",
+    exact_limit: int = param(10**6, "int", "the exact assignment while segments x charts is at most this, else the greedy one",
                              lo=0, hi=10**9, metavar="N")
 
     def _check_together(self) -> None:
@@ -426,15 +433,16 @@ class RenderParams(_Params):
     """Parameters of ``texfuse.render`` (SPEC stage 7) besides the mesh, camera and lights."""
 
     size: tuple = param((512, 512), "size", "image size", lo=1, hi=MAX_RENDER_SIZE, metavar="WxH")
-    shading: str = param("smooth", "choice", "flat (face normals, paper Fig. 10a) or smooth (vertex normals)",
+    shading: str = param("smooth", "choice", "`flat` (face normals, paper Fig. 10a) or `smooth` (vertex normals, Fig. 10b)",
                          choices=SHADINGS)
-    sampling: str = param("bilinear", "choice", "texture sampling", choices=SAMPLINGS)
-    wrap: str = param("clamp", "choice", "texture wrap", choices=WRAPS)
-    ambient: tuple = param((0.1, 0.1, 0.1), "rgb", "ambient light, one number or R,G,B", lo=0.0, hi=100.0,
+    sampling: str = param("bilinear", "choice", "texture sampling: `bilinear` or `nearest`", choices=SAMPLINGS)
+    wrap: str = param("clamp", "choice", "texture wrap: `clamp` or `repeat`", choices=WRAPS)
+    ambient: tuple = param((0.1, 0.1, 0.1), "rgb", "ambient light: one number, or R,G,B", lo=0.0, hi=100.0,
                            allow_scalar=True, metavar="A")
-    specular: float = param(0.0, "float", "Blinn-Phong weight; 0: off", lo=0.0, hi=100.0)
-    shininess: float = param(32.0, "float", "Blinn-Phong exponent", lo=0.0, lo_open=True, hi=1e4)
-    background: tuple = param((0.0, 0.0, 0.0), "rgb", "background colour, 0..255 each", lo=0.0, hi=255.0,
+    specular: float = param(0.0, "float", "Blinn-Phong weight (white, only where N . L > 0); 0 turns it off", lo=0.0, hi=100.0,
+                            metavar="W")
+    shininess: float = param(32.0, "float", "Blinn-Phong exponent", lo=0.0, lo_open=True, hi=1e4, metavar="E")
+    background: tuple = param((0.0, 0.0, 0.0), "rgb", "background colour, R,G,B in 0..255", lo=0.0, hi=255.0,
                               metavar="R,G,B")
     cull_backfaces: bool = param(False, "bool", "skip back faces", flag="--cull")
     ssaa: int = param(1, "int", "supersampling factor", lo=1, hi=16, metavar="N")
@@ -452,10 +460,10 @@ PRIMITIVES = ("sphere", "torus", "cube", "plane", "cylinder")
 class MeshParams(_Params):
     """The object of a run: a mesh file or a built-in primitive with its sizes."""
 
-    mesh: Any = param(None, "path", "the object: OBJ, PLY, STL, OFF, GLB or glTF", optional=True, metavar="FILE")
-    primitive: str | None = param(None, "choice", "a built-in object instead of --mesh", choices=PRIMITIVES,
+    mesh: Any = param(None, "path", "the object: OBJ, PLY, STL, OFF, GLB or glTF (quads and polygons are triangulated)", optional=True, metavar="FILE")
+    primitive: str | None = param(None, "choice", "a built-in object: sphere, torus, cube, plane, cylinder", choices=PRIMITIVES,
                                   optional=True, metavar="NAME")
-    primitive_size: tuple = param((), "texts", "a size of the primitive, e.g. radius=2 (repeatable)",
+    primitive_size: tuple = param((), "texts", "a size of the primitive, repeatable: sphere `radius`, `subdivisions`; torus `major_radius`, `minor_radius`, `major_sections`, `minor_sections`; cube `size`; plane `size`, `segments`; cylinder `radius`, `height`, `sections`",
                                   metavar="NAME=NUMBER")
 
     def _check_together(self) -> None:

@@ -1,28 +1,31 @@
 """``run()``: the whole job, from texture images and a mesh to an output folder (SPEC section 8).
 
 The folder is written under a temporary name beside ``output`` and renamed
-into place at the end, so an interrupted run leaves no half-written folder.
+into place at the end (``texfuse.outputs``), so an interrupted run leaves no
+half-written folder and no file is ever lost.
 """
 
 from __future__ import annotations
 
-import contextlib
+import logging
 import os
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .errors import TexfuseError
 from ._io import save_image, save_text
+from .config import DEFAULT_LIGHTS, RUN_SIZE, Job
+from .errors import TexfuseError
+from .outputs import check_output_folder, staged_folder
+from .params import FusionParams, MappingParams, MeshParams, RenderParams
 from .progress import ensure, timed
 from .report import versions
 
-#: default lights of a run: key light from the upper left front, fill light from the right
-DEFAULT_LIGHTS = ("dir:-1,-1,-1", "point:3,1,3:intensity=0.8")
+log = logging.getLogger("texfuse")
+
+__all__ = ["run", "run_job", "RunResult", "DEFAULT_LIGHTS", "load_object", "check_mesh"]
 
 
 @dataclass
@@ -34,42 +37,9 @@ class RunResult:
     report: dict
 
 
-def check_output_folder(output, overwrite: bool = False) -> Path:
-    """Refuse an existing output folder (unless ``overwrite``), a file, or a missing parent."""
-    output = Path(output)
-    if output.exists() and not output.is_dir():
-        raise TexfuseError(f"output folder '{output}' is a file")
-    if output.exists() and not overwrite:
-        raise TexfuseError(f"output folder '{output}' exists (use overwrite=True / --overwrite to replace it)")
-    parent = output.parent if str(output.parent) else Path(".")
-    if not parent.is_dir():
-        raise TexfuseError(f"output folder '{output}': its parent '{parent}' does not exist")
-    if not os.access(parent, os.W_OK):
-        raise TexfuseError(f"output folder '{output}': its parent '{parent}' is not writable")
-    return output
-
-
-@contextlib.contextmanager
-def staged_folder(output: Path):
-    """Yield a temporary folder beside ``output``; on success it replaces ``output``, else it is removed."""
-    tmp = Path(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".part", dir=output.parent))
-    try:
-        yield tmp
-        if output.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{output.name}.", suffix=".old", dir=output.parent))
-            os.replace(output, old / output.name)
-            os.replace(tmp, output)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, output)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-
-
-def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | None = None,
-        render: dict | None = None, lights=DEFAULT_LIGHTS, overwrite: bool = False,
-        input_names=None, mesh_name: str = "", progress=None) -> RunResult:
+def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=DEFAULT_LIGHTS,
+        overwrite: bool = False, renders: bool = True, input_names=None, mesh_name: str = "", protect=(),
+        progress=None) -> RunResult:
     """Fuse ``images``, map the result onto ``mesh``, render it, and write everything to ``output``.
 
     Parameters
@@ -80,15 +50,20 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
         The object (``texfuse.load_mesh`` or ``texfuse.primitive``).
     output : str or Path
         The output folder; it must not exist unless ``overwrite``.
-    fusion, mapping, render : dict, optional
-        Keyword arguments of ``fuse``, ``map_texture`` and ``render``
-        (``size`` defaults to 768 x 768 here).
+    fusion, mapping, render : FusionParams, MappingParams, RenderParams or dict, optional
+        The parameters of ``fuse``, ``map_texture`` and ``render`` (dicts of
+        their keyword arguments; ``size`` defaults to 768 x 768 here).
     lights : sequence of lights or light specs (``"dir:1,-1,-1"``)
         One render per light, and one with all.
     overwrite : bool
-        Replace an existing ``output`` folder (only once the new one is complete).
+        Replace an existing ``output`` folder that texfuse wrote (only once
+        the new one is complete; see ``texfuse.outputs``).
+    renders : bool
+        False: stop after the model files (``texfuse map``): no renders, no panel of them.
     input_names, mesh_name : optional
         Names for the report; paths are used when images are given as paths.
+    protect : sequence of paths
+        Files the output folder must not hold (the mesh file, the config); image paths are added.
     progress : optional
         A ``texfuse.progress`` object.
 
@@ -99,38 +74,44 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
         fused.png, regions.csv, atlas.png, model.obj + model.mtl + model.png,
         model.glb, mapping.json, unlit.png, render_light1.png, ...,
         render_all.png, panel.png, report.json and report.html.
+
+    Raises
+    ------
+    TexfuseError
+        Any bad parameter, mesh or output folder, before the slow work starts.
     """
     from . import fuse, map_texture
-    from .fusion import check_fuse_params
-    from .images import as_image, load_images, to_rgb8
+    from .fusion import check_fuse_params, read_inputs
+    from .images import as_image, to_rgb8
     from .lights import parse_light
-    from .mapping import check_parameters
-    from .raster import parse_size
 
-    fusion, mapping, render = dict(fusion or {}), dict(mapping or {}), dict(render or {})
-    render.setdefault("size", (768, 768))
+    # everything is checked before the slow work
+    fusion = FusionParams.coerce(fusion, "`fusion`")
+    mapping = MappingParams.coerce(mapping, "`mapping`")
+    render = RenderParams.coerce(dict({"size": RUN_SIZE}, **(render or {})) if not isinstance(render, RenderParams)
+                                 else render, "`render`")
     check_fuse_params(fusion)
-    check_parameters(**mapping)
-    parse_size(render["size"])
     lights = [parse_light(x) if isinstance(x, str) else x for x in lights]
-    output = check_output_folder(output, overwrite)
-    if all(isinstance(p, (str, os.PathLike)) for p in images):
+    check_mesh(mesh, mapping, mesh_name)
+    paths = [p for p in images if isinstance(p, (str, os.PathLike))]
+    output = check_output_folder(output, overwrite, protect=[*protect, *paths])
+    if paths and len(paths) == len(images):
         input_names = input_names or [str(p) for p in images]
-        images = load_images(images, allow_single=fusion.get("allow_single", False))
+    images = read_inputs(images, fusion)
     input_names = input_names or [f"input {k}" for k in range(len(images))]
     progress = ensure(progress)
     timings = {}
     t_start = time.perf_counter()
 
-    with staged_folder(output) as tmp:
-        result = fuse(images, progress=progress, **fusion)
+    with staged_folder(output, overwrite) as tmp:
+        result = fuse(images, progress=progress, **fusion.kwargs())
         timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
         files = write_fusion(tmp, result, progress, timings)
-        textured, mreport = map_texture(mesh, result, progress=progress, **mapping)
+        textured, mreport = map_texture(mesh, result, progress=progress, **mapping.kwargs())
         timings.update({f"mapping: {k}": v for k, v in mreport.timings.items()})
-        files.update(write_model(tmp, textured, mreport, progress, timings))
-        renders = render_all(textured, lights, render, progress, timings)
-        files.update({name: save_image(tmp / f"{name}.png", img) for name, img in renders.items()})
+        files.update(write_model(tmp, textured, mreport, render, progress, timings))
+        shown, covered = render_all(textured, lights, render, progress, timings) if renders else ({}, None)
+        files.update({name: save_image(tmp / f"{name}.png", img) for name, img in shown.items()})
         sources = [to_rgb8(as_image(im)) for im in images]
         with timed(progress, timings, "metrics"):
             metrics = _metrics(sources, result.fused)
@@ -141,16 +122,80 @@ def run(images, mesh, output, *, fusion: dict | None = None, mapping: dict | Non
             "mesh": mesh_name or getattr(mesh, "name", ""),
             "image_size": [int(result.fused.shape[1]), int(result.fused.shape[0])],
             "parameters": {"fusion": dict(result.params), "mapping": dict(mreport.params),
-                           "render": dict(render), "lights": [repr(x) for x in lights]},
+                           "render": render.asdict(), "lights": [repr(x) for x in lights]},
             "versions": versions(),
             "timings": timings,
-            "fusion": {"regions": result.count,
-                       "regions_per_input": np.bincount(result.choice, minlength=len(sources)).tolist()},
+            "fusion": {"regions": result.count, "mode": fusion.mode,
+                       "regions_per_input": np.bincount(result.choice, minlength=len(sources)).tolist(),
+                       "transforms": np.asarray(result.transforms).tolist()},
             "mapping": {k: v for k, v in mreport.to_dict().items() if k not in ("tiles", "params", "timings")},
             "metrics": metrics,
+            "notes": [] if covered is None or covered else [
+                "the object covers no pixel of the renders (check the mesh's coordinates and size)"],
         }
-        files.update(write_report(tmp, report, sources, result, renders, len(lights), files, progress))
+        files.update(write_report(tmp, report, sources, result, shown, len(lights), files, progress))
     return RunResult(output=output, files={k: output / Path(v).name for k, v in files.items()}, report=report)
+
+
+def run_job(job: Job, *, renders: bool = True, protect=(), progress=None) -> RunResult:
+    """``run`` with the options of a :class:`texfuse.config.Job` (the CLI's ``run``, ``map`` and ``batch``).
+
+    The mesh is loaded and checked before the images are read, and both before any fusion.
+    """
+    from .images import load_images
+
+    if not job.images:
+        raise TexfuseError("no images given: fusion needs at least two (as arguments or images = [...] in the config)")
+    if job.output is None:
+        raise TexfuseError("no output folder: give -o/--output DIR (or output = \"DIR\" in the config)")
+    if job.mesh.mesh is None and job.mesh.primitive is None:
+        raise TexfuseError("no object given: use --mesh FILE or --primitive NAME (mesh = / primitive = in the config)")
+    protect = [*protect, *job.images, job.mesh.mesh]
+    check_output_folder(job.output, job.overwrite, protect=protect)  # before loading anything
+    progress = ensure(progress)
+    with progress.stage("load"):
+        mesh = load_object(job.mesh)
+        check_mesh(mesh, job.mapping, job.mesh.mesh)
+        images = load_images(job.images, resize=job.fusion.resize, allow_single=job.fusion.allow_single,
+                             max_pixels=job.fusion.max_pixels)
+    return run(images, mesh, job.output, fusion=job.fusion, mapping=job.mapping, render=job.render,
+               lights=job.lights, overwrite=job.overwrite, renders=renders, input_names=[str(p) for p in job.images],
+               mesh_name=str(job.mesh.mesh or f"primitive {job.mesh.primitive}"), protect=protect, progress=progress)
+
+
+def load_object(mesh: MeshParams):
+    """The Mesh a :class:`~texfuse.params.MeshParams` names: a file, or a primitive with its sizes."""
+    from .config import parse_primitive_size
+    from .mesh import load_mesh, primitive
+
+    if mesh.mesh is not None:
+        return load_mesh(mesh.mesh)
+    if mesh.primitive is None:
+        raise TexfuseError("no object given: use --mesh FILE or --primitive NAME")
+    return primitive(mesh.primitive, **parse_primitive_size(mesh.primitive_size))
+
+
+def check_mesh(mesh, mapping: MappingParams | None = None, name=None) -> None:
+    """Refuse, before any fusion, a mesh ``map_texture`` cannot use: no usable face, or UVs it lacks.
+
+    ``name`` (the file) names the mesh in the message.
+    """
+    from .geometry import face_geometry
+    from .mesh import Mesh
+
+    if not isinstance(mesh, Mesh):
+        raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
+    label = f"mesh '{name}'" if name else f"mesh {mesh.name!r}"
+    faces = np.asarray(mesh.faces)
+    if len(faces) == 0:
+        raise TexfuseError(f"{label} has no faces")
+    _, _, _, non_finite, zero_area = face_geometry(np.asarray(mesh.vertices, dtype=np.float64), faces)
+    if (non_finite | zero_area).all():
+        raise TexfuseError(f"{label} has no usable face ({len(faces)} faces: {int(non_finite.sum())} with non-finite "
+                           f"vertices, {int(zero_area.sum())} with zero area)")
+    mapping = MappingParams.coerce(mapping)
+    if mapping.mapping == "uv" and mapping.projection == "mesh" and getattr(mesh, "uvs", None) is None:
+        raise TexfuseError(f"`projection` 'mesh': {label} has no UVs of its own (use --projection auto or box)")
 
 
 def write_intermediates(folder: Path, result) -> dict:
@@ -167,6 +212,10 @@ def write_intermediates(folder: Path, result) -> dict:
     }
 
 
+#: the files ``write_intermediates`` writes
+INTERMEDIATE_FILES = ("intermediate.png", "segmentation.png", "decision.png", "regions.csv")
+
+
 def write_fusion(folder: Path, result, progress=None, timings=None) -> dict:
     """The image side's files: the intermediates (``write_intermediates``) and fused.png."""
     with timed(progress, {} if timings is None else timings, "write fusion images"):
@@ -175,7 +224,8 @@ def write_fusion(folder: Path, result, progress=None, timings=None) -> dict:
         return files
 
 
-def write_model(folder: Path, textured, mapping_report, progress=None, timings=None) -> dict:
+def write_model(folder: Path, textured, mapping_report, render: RenderParams | None = None, progress=None,
+                timings=None) -> dict:
     """The atlas, model.obj (+ .mtl, .png), model.glb and mapping.json."""
     from .export import export_glb, export_obj
     from .report import report_json
@@ -191,18 +241,23 @@ def write_model(folder: Path, textured, mapping_report, progress=None, timings=N
         }
 
 
-def render_all(textured, lights, render: dict, progress=None, timings=None) -> dict:
-    """The unlit object, one render per light and one with all: {"unlit", "render_light1", ..., "render_all"}."""
+def render_all(textured, lights, render: RenderParams, progress=None, timings=None) -> tuple[dict, int]:
+    """The unlit object, one render per light and one with all, and the number of pixels the object covers.
+
+    Returns ``({"unlit", "render_light1", ..., "render_all"}, covered)``.
+    """
     from .raster import render as render_one
     from .raster import render_per_light
 
+    options = render.kwargs()
     with timed(progress, {} if timings is None else timings, "render", total=len(lights) + 2) as task:
-        renders = {"unlit": render_one(textured, None, [], **dict(render, ambient=1.0, specular=0.0))}
+        unlit, depth = render_one(textured, None, [], return_depth=True, **dict(options, ambient=1.0, specular=0.0))
+        renders = {"unlit": unlit}
         task.advance()
-        for name, img in render_per_light(textured, None, lights, **render).items():
+        for name, img in render_per_light(textured, None, lights, **options).items():
             renders[f"render_{name}"] = img
             task.advance()
-    return renders
+    return renders, int(np.isfinite(depth).sum())
 
 
 def write_report(folder: Path, report: dict, sources, result, renders, n_lights: int, files: dict,
@@ -212,15 +267,17 @@ def write_report(folder: Path, report: dict, sources, result, renders, n_lights:
 
     with timed(progress, report["timings"], "report"):
         panels = [(f"Texture {k + 1}", im) for k, im in enumerate(sources)]
-        panels += [("Fused image", result.fused), ("Mapped object", renders["unlit"])]
-        panels += [(f"Light {k + 1} effect", renders[f"render_light{k + 1}"]) for k in range(n_lights)]
-        if n_lights > 1:
-            panels.append(("All lights", renders["render_all"]))
+        panels.append(("Fused image", result.fused))
+        if renders:
+            panels.append(("Mapped object", renders["unlit"]))
+            panels += [(f"Light {k + 1} effect", renders[f"render_light{k + 1}"]) for k in range(n_lights)]
+            if n_lights > 1:
+                panels.append(("All lights", renders["render_all"]))
         out = {"panel": save_image(folder / "panel.png", panel_figure(panels))}
         names = {**files, **out}
         report["files"] = {k: Path(v).name for k, v in names.items()}
         report["files"].update(report="report.json", html="report.html")
-        shown = [(caption, Path(names[key]).read_bytes()) for key, caption in (
+        shown = [(caption, folder / Path(names[key]).name) for key, caption in (
             ("panel", "panel"), ("segmentation", "segmentation: regions and dams"),
             ("decision", "decision map: input of each region"), ("atlas", "texture atlas"))]
         out["report"] = save_text(folder / "report.json", report_json(report))
@@ -229,9 +286,7 @@ def write_report(folder: Path, report: dict, sources, result, renders, n_lights:
 
 
 def _metrics(sources, fused) -> dict:
-    """Fusion-quality metrics when ``texfuse.metrics`` exists (SPEC section 11), else empty."""
-    try:
-        from .metrics import fusion_metrics
-    except ImportError:
-        return {}
+    """Fusion-quality metrics (SPEC section 11)."""
+    from .metrics import fusion_metrics
+
     return fusion_metrics(sources, fused)

@@ -7,6 +7,7 @@ import html
 import io
 import json
 import platform
+from pathlib import Path
 
 import numpy as np
 
@@ -29,10 +30,7 @@ def panel_figure(panels: list[tuple[str, np.ndarray]], title: str = "", columns:
 
     ``panels`` is a list of (title, image); panels are labelled a), b), ...
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # no pyplot, no backend switch: the library leaves matplotlib alone
 
     from PIL import Image
 
@@ -76,15 +74,21 @@ def report_json(report: dict) -> str:
     return json.dumps(_jsonable(report), indent=2) + "\n"
 
 
-def _png_data_uri(image) -> str:
-    """A data URI of a PNG: ``image`` is the PNG's bytes or an image array."""
-    if not isinstance(image, (bytes, bytearray)):
-        from PIL import Image
+#: pictures in report.html are at most this many pixels a side (the full-size file is linked)
+THUMBNAIL = 480
 
+
+def _thumbnail_uri(image) -> str:
+    """A data URI of a PNG of ``image`` (a path or an array) at most ``THUMBNAIL`` pixels a side."""
+    from PIL import Image
+
+    im = Image.open(image) if not isinstance(image, np.ndarray) else Image.fromarray(image)
+    with im:
+        im = im.convert("RGB")
+        im.thumbnail((THUMBNAIL, THUMBNAIL), Image.Resampling.LANCZOS)
         buf = io.BytesIO()
-        Image.fromarray(np.asarray(image)).save(buf, format="PNG")
-        image = buf.getvalue()
-    return "data:image/png;base64," + base64.b64encode(image).decode("ascii")
+        im.save(buf, format="PNG", compress_level=6)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 def _table(rows) -> str:
@@ -95,12 +99,19 @@ def _table(rows) -> str:
 def report_html(report: dict, images: list) -> str:
     """A self-contained HTML page: the images inline (data URIs), the report's tables; no network request.
 
-    ``images`` is a list of (caption, PNG bytes or image array).
+    ``images`` is a list of (caption, image path or array). Each picture is
+    shown at most ``THUMBNAIL`` pixels a side, linked to its full-size file
+    next to the page when it is a path, so the page stays small.
     """
     r = _jsonable(report)
-    figures = "".join(
-        f'<figure><img src="{_png_data_uri(img)}" alt="{html.escape(name)}"><figcaption>{html.escape(name)}'
-        "</figcaption></figure>" for name, img in images)
+
+    def figure(name, img):
+        tag = f'<img src="{_thumbnail_uri(img)}" alt="{html.escape(name)}">'
+        if not isinstance(img, np.ndarray):
+            tag = f'<a href="{html.escape(Path(img).name)}">{tag}</a>'
+        return f"<figure>{tag}<figcaption>{html.escape(name)}</figcaption></figure>"
+
+    figures = "".join(figure(name, img) for name, img in images)
     sections = [
         ("Result", _table([("regions", r["fusion"]["regions"]),
                            ("regions per input", r["fusion"]["regions_per_input"]),
@@ -108,9 +119,12 @@ def report_html(report: dict, images: list) -> str:
                            ("segments not mapped", sum(len(v) for v in r["mapping"].get("unmatched_segments", {}).values())),
                            ("charts without a segment", sum(len(v) for v in r["mapping"].get("unmatched_charts", {}).values())),
                            ("faces skipped", r["mapping"].get("skipped_faces_total")),
-                           ("atlas size (h, w)", r["mapping"].get("atlas_size"))])),
+                           ("atlas size (w, h)", r["mapping"].get("atlas_size"))])),
         ("Times (s)", _table([(k, f"{v:.3f}") for k, v in r["timings"].items()])),
     ]
+    if r.get("notes"):
+        sections.insert(0, ("Notes", "<ul>" + "".join(f"<li>{html.escape(str(n))}</li>" for n in r["notes"])
+                            + "</ul>"))
     if r.get("metrics"):
         sections.append(("Fusion quality", _table([(k, f"{v:.4f}" if isinstance(v, float) else v)
                                                     for k, v in r["metrics"].items()])))

@@ -2,17 +2,24 @@
 
 Each subcommand module has a docstring (its help), ``add_arguments(parser)`` and
 ``run(args) -> int``; it only parses arguments and calls the public API.
-Bad input (``TexfuseError``, unreadable files) is one line on stderr and exit
-status 2, never a traceback.
+Every fault is one line on stderr and exit status 2, never a traceback: bad
+input (``TexfuseError``), a usage error (with "see `texfuse CMD --help`"), a
+file system error (disk full, read-only, name too long) or too little
+memory. Ctrl-C, SIGTERM and SIGHUP remove what was being written and exit
+with 128 + the signal number (130 for Ctrl-C).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import importlib
 import importlib.util
+import json
 import logging
+import os
+import signal
 import sys
 
 from .. import __version__
@@ -20,6 +27,29 @@ from ..errors import TexfuseError
 
 #: subcommands in the order ``--help`` lists them
 SUBCOMMANDS = ("run", "demo", "fuse", "map", "render", "metrics", "batch")
+
+
+class UsageError(Exception):
+    """A command line argparse cannot parse; ``main`` prints it as one line."""
+
+    def __init__(self, message: str, prog: str):
+        super().__init__(message)
+        self.prog = prog
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no 20-line usage)."""
+
+    def error(self, message):
+        raise UsageError(message, self.prog)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, handled as Ctrl-C is: what was being written is removed."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
 
 
 def _subcommand_modules():
@@ -30,12 +60,10 @@ def _subcommand_modules():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="texfuse",
-        description="Fuse texture images, map them onto a mesh and render it under lights, on the CPU.",
-    )
+    parser = Parser(prog="texfuse",
+                    description="Fuse texture images, map them onto a mesh and render it under lights, on the CPU.")
     parser.add_argument("--version", action="version", version=f"texfuse {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
     for name, module in _subcommand_modules():
         doc = (module.__doc__ or "").strip()
@@ -65,38 +93,98 @@ def _logging_to_stderr(quiet: bool):
         logger.propagate = saved[1]
 
 
+@contextlib.contextmanager
+def _signals_as_interrupts():
+    """SIGTERM and SIGHUP raise :class:`Interrupted` in the main thread while the command runs."""
+    def handler(signum, frame):
+        raise Interrupted(signum)
+
+    saved = {}
+    if threading_is_main():
+        for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if sig is not None:
+                saved[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, old in saved.items():
+            signal.signal(sig, old)
+
+
+def threading_is_main() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _os_error(exc: OSError) -> str:
+    """One line for a file system error, naming the file."""
+    where = f"'{exc.filename}': " if getattr(exc, "filename", None) else ""
+    reason = {errno.ENOSPC: "no space left on the device", errno.EROFS: "the file system is read-only",
+              errno.EACCES: "permission denied", errno.ENAMETOOLONG: "the file name is too long",
+              errno.EBUSY: "the file or folder is busy (in use)", errno.EDQUOT: "the disk quota is exceeded",
+              }.get(exc.errno, exc.strerror or str(exc))
+    return f"{where}{reason}"
+
+
+def emit_json(data) -> None:
+    """Write ``data`` as JSON on stdout; a TexfuseError when stdout is closed or full."""
+    if sys.stdout is None:
+        raise TexfuseError("--json: standard output is closed (the results are written; drop --json)")
+    try:
+        json.dump(data, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        sys.stdout.flush()
+    except (OSError, ValueError) as exc:
+        with contextlib.suppress(OSError, ValueError):
+            sys.stdout = open(os.devnull, "w")  # nothing more to write there, even at exit
+        why = _os_error(exc) if isinstance(exc, OSError) else "it is closed"
+        raise TexfuseError(f"--json: cannot write to standard output ({why}); the results are written") from None
+
+
+def _error(prefix: str, message: str) -> int:
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        print(f"{prefix}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _usage(exc: UsageError) -> int:
+    """A usage error: one line naming the command, and where its help is."""
+    command = exc.prog.split(" ", 1)[1] if " " in exc.prog else ""
+    return _error("texfuse", f"{command + ': ' if command else ''}{exc} (see `{exc.prog} --help`)")
+
+
 def main(argv=None) -> int:
     """Run the command line; return the exit status (0 ok, 2 bad input, 130 interrupted)."""
-    parser = build_parser()
+    prog = "texfuse"
     try:
-        args = parser.parse_args(argv)
-        if getattr(args, "config", None) is not None:
-            # the file's values become the subcommand's defaults; the command line overrides them
-            from ._config import apply_config
-
-            apply_config(args._parser, args.config)
-            args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
-        return int(exc.code or 0)
+        with _signals_as_interrupts():
+            parser = build_parser()
+            try:
+                args = parser.parse_args(argv)
+            except UsageError as exc:
+                return _usage(exc)
+            except SystemExit as exc:  # --help, --version
+                return int(exc.code or 0)
+            with _logging_to_stderr(getattr(args, "quiet", False)):
+                return int(args._run(args) or 0)
     except TexfuseError as exc:
-        print(f"texfuse: error: {exc}", file=sys.stderr)
-        return 2
-    try:
-        with _logging_to_stderr(getattr(args, "quiet", False)):
-            return int(args._run(args) or 0)
-    except TexfuseError as exc:
-        print(f"texfuse: error: {exc}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, IsADirectoryError, PermissionError, NotADirectoryError) as exc:
-        target = f" '{exc.filename}'" if getattr(exc, "filename", None) else ""
-        print(f"texfuse: error:{target} {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return _error(prog, str(exc))
+    except UsageError as exc:
+        return _usage(exc)
     except BrokenPipeError:  # stdout closed early (e.g. piped into head)
-        sys.stderr.close()
+        with contextlib.suppress(OSError, ValueError):
+            sys.stdout = open(os.devnull, "w")
         return 0
-    except KeyboardInterrupt:
-        print("texfuse: interrupted; no partial output was left", file=sys.stderr)
-        return 130
+    except OSError as exc:
+        return _error(prog, _os_error(exc))
+    except MemoryError:
+        return _error(prog, "not enough memory for this job (try smaller images or fewer faces)")
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            print(f"{prog}: interrupted; no partial output was left", file=sys.stderr)
+        return 128 + int(signum)
 
 
 if __name__ == "__main__":  # pragma: no cover

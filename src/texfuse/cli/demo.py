@@ -8,6 +8,7 @@ Writes the same folder as ``texfuse run`` (open demo-out/report.html).
 
 from __future__ import annotations
 
+from ..params import PRIMITIVES
 from .run import add_output_arguments, finish
 
 DEMO_SIZE = 512
@@ -15,26 +16,25 @@ DEMO_SIZE = 512
 
 def add_arguments(parser) -> None:
     add_output_arguments(parser)
-    parser.add_argument("--primitive", default="torus", choices=("sphere", "torus", "cube", "plane", "cylinder"),
+    parser.add_argument("--primitive", default="torus", metavar="{" + ",".join(PRIMITIVES) + "}",
                         help="the built-in object (default torus)")
-    parser.set_defaults(output=None)
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from .. import primitive
     from ..data import demo_images
-    from ..pipeline import check_output_folder, run as run_pipeline
+    from ..outputs import check_output_folder
+    from ..params import MeshParams
+    from ..pipeline import load_object, run as run_pipeline
     from ._progress import CliProgress
 
-    output = Path(args.output) if args.output is not None else Path("demo-out")
-    check_output_folder(output, args.overwrite)
+    output = args.output if args.output is not None else "demo-out"
+    mesh_params = MeshParams(primitive=args.primitive)
+    check_output_folder(output, bool(args.overwrite))
     progress = CliProgress(quiet=args.quiet or args.json)
     with progress.stage("make demo data"):
         images = demo_images(DEMO_SIZE, 3)
-        mesh = primitive(args.primitive)
-    result = run_pipeline(images, mesh, output, overwrite=args.overwrite,
+        mesh = load_object(mesh_params)
+    result = run_pipeline(images, mesh, output, overwrite=bool(args.overwrite),
                           input_names=[f"astronaut, sharp in band {k + 1} of 3" for k in range(3)],
                           mesh_name=f"primitive {args.primitive}", progress=progress)
     return finish(result, args, progress)

@@ -17,9 +17,14 @@ import logging
 
 import numpy as np
 
+from ..params import RenderParams
+from ._params import add_run_option, add_stage_options, given_options, specs_of
+
 log = logging.getLogger("texfuse")
 
 DEFAULT_LIGHT = "dir:-1,-1,-1"
+#: the image size of ``texfuse render``
+RENDER_SIZE = (1024, 1024)
 
 
 def _floats(text, n, name):
@@ -29,35 +34,20 @@ def _floats(text, n, name):
         values = [float(x) for x in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != n:
-        raise TexfuseError(f"--{name} '{text}' must be {n} numbers separated by commas")
+    if len(values) != n or not all(np.isfinite(values)):
+        raise TexfuseError(f"--{name} '{text}' must be {n} finite numbers separated by commas")
     return values
-
-
-def add_shading_arguments(parser) -> None:
-    """The shading and sampling options ``render`` and ``run`` share (``parser`` may be an argument group)."""
-    parser.add_argument("--shading", choices=("smooth", "flat"), default="smooth", help="default smooth")
-    parser.add_argument("--sampling", choices=("bilinear", "nearest"), default="bilinear", help="default bilinear")
-    parser.add_argument("--wrap", choices=("clamp", "repeat"), default="clamp", help="default clamp")
-    parser.add_argument("--ambient", type=float, default=0.1, help="ambient light (default 0.1)")
-    parser.add_argument("--specular", type=float, default=0.0, help="Blinn-Phong weight (default 0: off)")
-    parser.add_argument("--shininess", type=float, default=32.0, help="Blinn-Phong exponent (default 32)")
-    parser.add_argument("--ssaa", type=int, default=1, help="supersampling factor (default 1)")
-    parser.add_argument("--cull", action="store_true", help="skip back faces")
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("model", help="mesh file: OBJ, PLY, STL, OFF, GLB / glTF")
     parser.add_argument("-o", "--output", required=True, help="output image (.png, .jpg, .tif, .bmp)")
-    parser.add_argument("--light", action="append", default=None, metavar="SPEC",
-                        help=f"a light, repeatable (default {DEFAULT_LIGHT})")
-    parser.add_argument("--size", default="1024x1024", help="W x H, default 1024x1024")
-    parser.add_argument("--background", default="0,0,0", help="R,G,B in 0..255, default 0,0,0")
-    add_shading_arguments(parser)
+    group = add_stage_options(parser, "render", RenderParams, defaults={"size": RENDER_SIZE})
+    add_run_option(group, "light", DEFAULT_LIGHT)
     parser.add_argument("--texture", help="image to use as the texture (the model must have UVs)")
     parser.add_argument("--eye", help="camera position X,Y,Z (default: framed)")
     parser.add_argument("--target", help="point looked at X,Y,Z (default: the model's centre)")
-    parser.add_argument("--fov", type=float, default=45.0, help="vertical field of view in degrees")
+    parser.add_argument("--fov", type=float, default=45.0, help="vertical field of view in degrees (default 45)")
     parser.add_argument("--per-light", action="store_true",
                         help="also write one image per light, OUTPUT_light1.png, ... (paper Fig. 11-13)")
 
@@ -80,22 +70,36 @@ def _textured(mesh, texture_path):
     return TexturedMesh(mesh.vertices, mesh.faces, mesh.uvs, texture)
 
 
+def _outputs(out, n_lights, per_light):
+    """Every image this command writes."""
+    names = [out]
+    if per_light:
+        names += [out.with_name(f"{out.stem}_light{k + 1}{out.suffix}") for k in range(n_lights)]
+    return names
+
+
 def run(args) -> int:
     from .. import load_mesh
     from .._io import check_output_path, image_format, save_image
     from ..camera import Camera
     from ..lights import parse_light
-    from ..raster import parse_size, render, render_per_light
+    from ..outputs import refuse_overwriting_inputs
+    from ..raster import render, render_per_light
     from ._progress import CliProgress
 
+    options = given_options(args, specs_of(RenderParams, extra=("light",)))
+    lights = [parse_light(spec) for spec in options.pop("light", None) or [DEFAULT_LIGHT]]
+    params = RenderParams(**{"size": RENDER_SIZE, **options})
     out = check_output_path(args.output, "output image")
     image_format(out, "output image")
-    size = parse_size(args.size)
-    lights = [parse_light(spec) for spec in (args.light or [DEFAULT_LIGHT])]
-    background = _floats(args.background, 3, "background")
     progress = CliProgress(args.quiet)
     with progress.stage("load mesh"):
-        mesh = _textured(load_mesh(args.model), args.texture)
+        mesh = load_mesh(args.model)
+    inputs = [args.model, args.texture, *getattr(mesh, "files", ())]
+    for target in _outputs(out, len(lights), args.per_light):
+        refuse_overwriting_inputs(target, inputs, "output image")
+    mesh = _textured(mesh, args.texture)
+    size = params.size
     if args.eye is not None:
         target = _floats(args.target, 3, "target") if args.target else \
             (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0)) / 2
@@ -104,19 +108,15 @@ def run(args) -> int:
         camera = Camera(eye, target, fov_y_deg=args.fov, near=max(1e-3, dist * 1e-4), far=4 * dist)
     else:
         camera = Camera.frame(mesh, fov_y_deg=args.fov, aspect=size[0] / size[1])
-    options = dict(size=size, shading=args.shading, sampling=args.sampling, wrap=args.wrap,
-                   ambient=args.ambient, specular=args.specular, shininess=args.shininess,
-                   background=background, cull_backfaces=args.cull, ssaa=args.ssaa)
     if args.per_light:
-        images = render_per_light(mesh, camera, lights, progress=progress, **options)
+        images = render_per_light(mesh, camera, lights, progress=progress, **params.kwargs())
         for name, image in images.items():
             if name != "all":
                 path = save_image(out.with_name(f"{out.stem}_{name}{out.suffix}"), image)
                 log.info("wrote %s", path)
         image = images["all"]
     else:
-        image = render(mesh, camera, lights, progress=progress, **options)
+        image = render(mesh, camera, lights, progress=progress, **params.kwargs())
     save_image(out, image)
     log.info("wrote %s", out)
     return 0
-
