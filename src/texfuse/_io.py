@@ -42,7 +42,9 @@ def atomic_path(path, what="output"):
     On any exception the temporary file is removed and ``path`` is untouched.
     """
     path = check_output_path(path, what)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent or ".")
+    # the temporary name stays short, so a long output name does not become too long a temporary one
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem[:60]}.", suffix=".part" + path.suffix[:16],
+                               dir=path.parent or ".")
     os.close(fd)
     tmp = Path(tmp)
     try:

@@ -270,8 +270,10 @@ def to_gray(image, out: np.ndarray | None = None) -> np.ndarray:
 
     Parameters
     ----------
-    image : (H, W) or (H, W, 3) uint8 or uint16 ndarray
-    out : (H, W) float64 C-contiguous ndarray, optional
+    image : (H, W), (H, W, 3) or (H, W, 4) ndarray
+        uint8 or uint16 (or what :func:`as_image` accepts: bool, other
+        integers in 0..65535, floats in [0, 1]).
+    out : (H, W) float64 C-contiguous writeable ndarray, optional
         Where to write the result (for example one slice of a stack).
 
     Returns
@@ -279,9 +281,21 @@ def to_gray(image, out: np.ndarray | None = None) -> np.ndarray:
     gray : (H, W) float64
         ``0.299 R + 0.587 G + 0.114 B``; for 16-bit images the luma is then divided by
         257 (equal to dividing the channels first, up to rounding).
+
+    Raises
+    ------
+    TexfuseError
+        A shape or dtype :func:`as_image` refuses, or an ``out`` that is not
+        a C-contiguous writeable (H, W) float64 array.
     """
-    arr = np.asarray(image)
+    arr = as_image(image)
     scale = 257.0 if arr.dtype == np.uint16 else 1.0
+    if out is not None:
+        if (not isinstance(out, np.ndarray) or out.dtype != np.float64 or out.shape != arr.shape[:2]
+                or not out.flags.c_contiguous or not out.flags.writeable):
+            got = f"{out.dtype} shape {out.shape}" if isinstance(out, np.ndarray) else type(out).__name__
+            raise TexfuseError(f"`out` must be a C-contiguous writeable float64 array of shape {arr.shape[:2]}, "
+                               f"got {got}")
     gray = np.empty(arr.shape[:2], dtype=np.float64) if out is None else out
     if arr.ndim == 2:
         np.copyto(gray, arr)

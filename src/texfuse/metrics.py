@@ -58,6 +58,72 @@ QABF_CEILING = (GAMMA_G / (1.0 + math.exp(KAPPA_G * (1.0 - SIGMA_G)))
                 * GAMMA_A / (1.0 + math.exp(KAPPA_A * (1.0 - SIGMA_A))))
 
 
+class _Accumulator:
+    """The sums behind every metric of ``fusion_metrics``, added block of rows by block of rows."""
+
+    def __init__(self, k: int):
+        self.f_hist = np.zeros(LEVELS, np.int64)
+        self.s_hist = np.zeros((k, LEVELS), np.int64)
+        self.joint = np.zeros((k, LEVELS * LEVELS), np.int64)
+        self.n = 0
+        self.mean = 0.0
+        self.m2 = 0.0  # sum of squared deviations from the mean (Chan et al.'s pairwise update)
+        self.rf2 = self.cf2 = self.ag = 0.0
+        self.q_num = self.q_den = 0.0
+
+    def add_rows(self, sources, fused, r0: int, r1: int) -> None:
+        height = np.shape(fused)[0]
+        e0, e1 = max(0, r0 - 1), min(height, r1 + 1)  # one row of context each side, for the differences
+        inner = slice(r0 - e0, r1 - e0)
+        f = _gray(np.asarray(fused)[e0:e1], "fused")
+        fi = f[inner]
+        fb = _bins(fi)
+        self.f_hist += np.bincount(fb, minlength=LEVELS)
+        n, mean = fi.size, float(fi.mean())
+        m2 = float(np.square(fi - mean).sum())
+        delta = mean - self.mean
+        total = self.n + n
+        self.m2 += m2 + delta * delta * self.n * n / total
+        self.mean += delta * n / total
+        self.n = total
+        dx = np.diff(fi, axis=1)
+        self.rf2 += float(np.square(dx).sum())
+        below = f[r0 - e0:r1 - e0 + 1] if r1 < height else fi  # rows r0..r1 (the last image row has no pair)
+        dy_pairs = np.diff(below, axis=0)
+        self.cf2 += float(np.square(dy_pairs).sum())
+        dxa = np.concatenate([dx, np.zeros((fi.shape[0], 1))], axis=1)  # last column replicated: 0
+        dya = dy_pairs if r1 < height else np.concatenate([dy_pairs, np.zeros((1, fi.shape[1]))], axis=0)
+        self.ag += float(np.sqrt((dxa * dxa + dya * dya) / 2.0).sum())
+        gf, alf = _sobel(f)
+        gf, alf = gf[inner], alf[inner]
+        for k, src in enumerate(sources):
+            g = _gray(np.asarray(src)[e0:e1], f"sources[{k}]")
+            sb = _bins(g[inner])
+            self.s_hist[k] += np.bincount(sb, minlength=LEVELS)
+            self.joint[k] += np.bincount(sb * LEVELS + fb, minlength=LEVELS * LEVELS)
+            gs, als = _sobel(g)
+            gs, als = gs[inner], als[inner]
+            self.q_num += float((_edge_preservation(gs, als, gf, alf) * gs).sum())
+            self.q_den += float(gs.sum())
+
+    def metrics(self) -> dict:
+        mis = [_mi_joint(j.reshape(LEVELS, LEVELS), self.n) for j in self.joint]
+        hf = _entropy_counts(self.f_hist)
+        qmi = 0.0
+        for mi, hist in zip(mis, self.s_hist):
+            den = _entropy_counts(hist) + hf
+            qmi += mi / den if den > 0 else 0.0
+        return {
+            "EN": hf,
+            "SF": float(math.sqrt(self.rf2 / self.n + self.cf2 / self.n)),
+            "SD": float(math.sqrt(self.m2 / self.n)),
+            "AG": self.ag / self.n,
+            "MI": _fusion_mi(mis),
+            "QMI": 4.0 / len(mis) * qmi,
+            "QABF": self.q_num / self.q_den if self.q_den > 0 else float("nan"),
+        }
+
+
 # --------------------------------------------------------------------------- validation
 
 
@@ -108,8 +174,12 @@ def _entropy_counts(counts: np.ndarray) -> float:
 
 def _mi_bins(a: np.ndarray, b: np.ndarray) -> float:
     """I(A; B) in bits from the 256 x 256 joint histogram of two bin-index vectors."""
-    joint = np.bincount(a * LEVELS + b, minlength=LEVELS * LEVELS).reshape(LEVELS, LEVELS)
-    pab = joint / a.size
+    return _mi_joint(np.bincount(a * LEVELS + b, minlength=LEVELS * LEVELS).reshape(LEVELS, LEVELS), a.size)
+
+
+def _mi_joint(joint: np.ndarray, n: int) -> float:
+    """I(A; B) in bits from a 256 x 256 joint histogram of ``n`` pixel pairs."""
+    pab = joint / n
     pa = pab.sum(axis=1)
     pb = pab.sum(axis=0)
     nz = pab > 0
@@ -470,7 +540,7 @@ def ssim(reference, image) -> float:
 # --------------------------------------------------------------------------- all at once
 
 
-def fusion_metrics(sources, fused, reference=None) -> dict:
+def fusion_metrics(sources, fused, reference=None, *, block_rows: int | None = None) -> dict:
     """Every SPEC 11 metric of a fusion result, as a JSON-friendly dict.
 
     Parameters
@@ -481,6 +551,12 @@ def fusion_metrics(sources, fused, reference=None) -> dict:
         The fused image F, same height and width as the sources.
     reference : (H, W, 3) or (H, W) uint8 ndarray, optional
         A ground-truth image; adds PSNR and SSIM of ``fused`` against it.
+    block_rows : int, optional
+        The images are taken ``block_rows`` rows at a time (with one row of
+        context above and below), so the working memory is that of a few
+        such blocks, not of K + 1 float images; the sums are the same as
+        the single-image functions' up to rounding. Default: blocks of
+        about 2^18 pixels.
 
     Returns
     -------
@@ -505,20 +581,12 @@ def fusion_metrics(sources, fused, reference=None) -> dict:
     sources = _sources(sources, fused)
     if reference is not None:
         _same_size(reference, "reference", fused, "fused")
-    f_gray = _gray(fused, "fused")
-    src_gray = [_gray(s, f"sources[{k}]") for k, s in enumerate(sources)]
-    f_bins = _bins(f_gray)
-    src_bins = [_bins(s) for s in src_gray]
-    mis = [_mi_bins(s, f_bins) for s in src_bins]
-    out = {
-        "EN": _entropy_counts(np.bincount(f_bins, minlength=LEVELS)),
-        "SF": _sf(f_gray),
-        "SD": float(np.std(f_gray)),
-        "AG": _ag(f_gray),
-        "MI": _fusion_mi(mis),
-        "QMI": _qmi(mis, src_bins, f_bins),
-        "QABF": _qabf(src_gray, f_gray),
-    }
+    acc = _Accumulator(len(sources))
+    height, width = np.shape(fused)[:2]
+    block_rows = max(16, (1 << 18) // max(width, 1)) if block_rows is None else max(1, int(block_rows))
+    for r0 in range(0, height, block_rows):
+        acc.add_rows(sources, fused, r0, min(height, r0 + block_rows))
+    out = acc.metrics()
     if reference is not None:
         out["PSNR"] = psnr(reference, fused)
         out["SSIM"] = ssim(reference, fused)

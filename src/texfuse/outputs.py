@@ -86,6 +86,45 @@ def refuse_overwriting_inputs(output, inputs, what="output") -> None:
             raise TexfuseError(f"{what} '{output}' is one of the inputs ('{p}'); choose another name")
 
 
+def referenced_files(mesh_path) -> list[Path]:
+    """The files a mesh file reads besides itself: an OBJ's MTL files and their maps, a glTF's buffers and images.
+
+    These are inputs too: an output must not replace them.
+    """
+    mesh_path = Path(mesh_path)
+    out = []
+    suffix = mesh_path.suffix.lower()
+    try:
+        if suffix == ".obj":
+            for mtl in _statements(mesh_path, ("mtllib",)):
+                mtl_path = mesh_path.parent / mtl
+                out.append(mtl_path)
+                out += [mtl_path.parent / m for m in _statements(mtl_path, (
+                    "map_kd", "map_ka", "map_ks", "map_d", "map_bump", "bump", "norm", "disp", "map_ns"))]
+        elif suffix == ".gltf":
+            data = json.loads(mesh_path.read_text(encoding="utf-8"))
+            for item in [*data.get("buffers", []), *data.get("images", [])]:
+                uri = item.get("uri") if isinstance(item, dict) else None
+                if isinstance(uri, str) and not uri.startswith("data:"):
+                    from urllib.parse import unquote
+
+                    out.append(mesh_path.parent / unquote(uri))
+    except (OSError, ValueError, AttributeError):
+        pass  # an unreadable file is the loader's to report
+    return out
+
+
+def _statements(path: Path, keywords) -> list[str]:
+    """The arguments of the lines of an OBJ or MTL file that start with one of ``keywords`` (last token)."""
+    found = []
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for line in f:
+            parts = line.strip().split()
+            if len(parts) >= 2 and parts[0].lower() in keywords:
+                found.append(parts[-1] if parts[0].lower() != "mtllib" else " ".join(parts[1:]))
+    return found
+
+
 def _inside(path: Path, folder: Path) -> bool:
     try:
         Path(path).resolve().relative_to(Path(folder).resolve())
@@ -221,7 +260,7 @@ def staged_folder(output, overwrite: bool = False):
         yield tmp
         (tmp / OWNER).unlink()
         write_stamp(tmp)
-        _finish(tmp, output)
+        _finish(tmp, output, reserved is not None)
         done = True
     finally:
         if not done:
@@ -231,14 +270,17 @@ def staged_folder(output, overwrite: bool = False):
                     output.rmdir()  # only when still empty
 
 
-def _finish(tmp: Path, output: Path) -> None:
-    """Move the finished folder ``tmp`` onto ``output``, never losing what is there."""
+def _finish(tmp: Path, output: Path, reserved: bool) -> None:
+    """Move the finished folder ``tmp`` onto ``output``, never losing what is there.
+
+    ``reserved``: the run made ``output`` as an empty reservation (it did not exist before).
+    """
     def keep_result(reason):
         kept = output.with_name(f"{output.name}.texfuse-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
         os.replace(tmp, kept)
         raise TexfuseError(f"output folder '{output}' {reason}; the finished result was left in '{kept}'")
 
-    if not output.is_dir() or not any(output.iterdir()):
+    if reserved or not output.is_dir() or not any(output.iterdir()):
         try:
             os.replace(tmp, output)  # onto the still-empty reservation, or a name that is free again
         except OSError:

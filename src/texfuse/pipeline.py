@@ -150,7 +150,9 @@ def run_job(job: Job, *, renders: bool = True, protect=(), progress=None) -> Run
         raise TexfuseError("no output folder: give -o/--output DIR (or output = \"DIR\" in the config)")
     if job.mesh.mesh is None and job.mesh.primitive is None:
         raise TexfuseError("no object given: use --mesh FILE or --primitive NAME (mesh = / primitive = in the config)")
-    protect = [*protect, *job.images, job.mesh.mesh]
+    from .outputs import referenced_files
+
+    protect = [*protect, *job.images, job.mesh.mesh, *(referenced_files(job.mesh.mesh) if job.mesh.mesh else ())]
     check_output_folder(job.output, job.overwrite, protect=protect)  # before loading anything
     progress = ensure(progress)
     with progress.stage("load"):

@@ -83,7 +83,7 @@ def run(args) -> int:
     from .._io import check_output_path, image_format, save_image
     from ..camera import Camera
     from ..lights import parse_light
-    from ..outputs import refuse_overwriting_inputs
+    from ..outputs import referenced_files, refuse_overwriting_inputs
     from ..raster import render, render_per_light
     from ._progress import CliProgress
 
@@ -95,7 +95,7 @@ def run(args) -> int:
     progress = CliProgress(args.quiet)
     with progress.stage("load mesh"):
         mesh = load_mesh(args.model)
-    inputs = [args.model, args.texture, *getattr(mesh, "files", ())]
+    inputs = [args.model, args.texture, *referenced_files(args.model)]
     for target in _outputs(out, len(lights), args.per_light):
         refuse_overwriting_inputs(target, inputs, "output image")
     mesh = _textured(mesh, args.texture)
