@@ -95,7 +95,7 @@ def _read_one(path, max_pixels=None) -> np.ndarray:
     try:
         with _PILLOW_LOCK:  # Pillow's own bomb limit is global: ours replaces it while the header is read
             saved = Image.MAX_IMAGE_PIXELS
-            Image.MAX_IMAGE_PIXELS = max_pixels
+            Image.MAX_IMAGE_PIXELS = None  # open() reads the header only; the size is checked just below
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", Image.DecompressionBombWarning)

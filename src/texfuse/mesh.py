@@ -224,6 +224,10 @@ def _plane(size=2.0, segments=1):
     return vertices, faces, uv[faces]
 
 
+#: a primitive with more faces than this is refused (about 2 GB of mesh arrays)
+MAX_PRIMITIVE_FACES = 20_000_000
+
+
 def primitive(name: str, **size) -> Mesh:
     """A built-in mesh: ``sphere``, ``torus``, ``cube``, ``plane``, ``cylinder``.
 
@@ -278,6 +282,14 @@ def primitive(name: str, **size) -> Mesh:
             raise TexfuseError(f"`{key}` of primitive '{name}' must be {'an integer >= ' + str(low) if integer else 'a positive number'}, got {value!r}")
     if name == "sphere" and p["subdivisions"] > 8:
         raise TexfuseError(f"`subdivisions` of primitive 'sphere' must be at most 8, got {p['subdivisions']}")
+    faces = {"sphere": lambda: 20 * 4 ** int(p["subdivisions"]),
+             "torus": lambda: 2 * int(p["major_sections"]) * int(p["minor_sections"]),
+             "cylinder": lambda: 4 * int(p["sections"]),
+             "plane": lambda: 2 * int(p["segments"]) ** 2, "cube": lambda: 12}[name]()
+    if faces > MAX_PRIMITIVE_FACES:
+        sizes = ", ".join(f"{k}={v}" for k, v in size.items())
+        raise TexfuseError(f"primitive '{name}' with {sizes} would have {faces} faces, more than "
+                           f"{MAX_PRIMITIVE_FACES}; use smaller sizes")
     uvs = None
     if name == "sphere":
         tm = creation.icosphere(subdivisions=int(p["subdivisions"]), radius=float(p["radius"]))

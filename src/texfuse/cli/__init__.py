@@ -148,10 +148,13 @@ def _error(prefix: str, message: str) -> int:
     return 2
 
 
-def _usage(exc: UsageError) -> int:
+def _usage(exc: UsageError, argv) -> int:
     """A usage error: one line naming the command, and where its help is."""
     command = exc.prog.split(" ", 1)[1] if " " in exc.prog else ""
-    return _error("texfuse", f"{command + ': ' if command else ''}{exc} (see `{exc.prog} --help`)")
+    if not command:  # the top-level parser (unrecognized arguments): name the subcommand given
+        command = next((a for a in argv if a in SUBCOMMANDS), "")
+    prog = f"texfuse {command}".strip()
+    return _error("texfuse", f"{command + ': ' if command else ''}{exc} (see `{prog} --help`)")
 
 
 def main(argv=None) -> int:
@@ -163,7 +166,7 @@ def main(argv=None) -> int:
             try:
                 args = parser.parse_args(argv)
             except UsageError as exc:
-                return _usage(exc)
+                return _usage(exc, sys.argv[1:] if argv is None else argv)
             except SystemExit as exc:  # --help, --version
                 return int(exc.code or 0)
             with _logging_to_stderr(getattr(args, "quiet", False)):
@@ -171,7 +174,7 @@ def main(argv=None) -> int:
     except TexfuseError as exc:
         return _error(prog, str(exc))
     except UsageError as exc:
-        return _usage(exc)
+        return _usage(exc, sys.argv[1:] if argv is None else argv)
     except BrokenPipeError:  # stdout closed early (e.g. piped into head)
         with contextlib.suppress(OSError, ValueError):
             sys.stdout = open(os.devnull, "w")
