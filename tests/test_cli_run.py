@@ -30,9 +30,18 @@ def _size(path):
         return im.size
 
 
-def test_run_writes_every_output(tmp_path, inputs):
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def done(inputs, tmp_path_factory):
+    """One run with three lights, shared by the tests that only read its folder."""
+    before = [p.read_bytes() for p in inputs]
+    out = tmp_path_factory.mktemp("run") / "out"
     assert _run(inputs, out, "--light", "dir:1,-1,-1", "--light", "point:0,2,3", "--light", "dir:0,0,-1") == 0
+    return out, before
+
+
+def test_run_writes_every_output(done):
+    out, _ = done
+    tmp_path = out.parent
     report = json.loads((out / "report.json").read_text())
     for name in ("intermediate", "segmentation", "decision", "fused"):
         assert _size(out / f"{name}.png") == (160, 160)
@@ -144,10 +153,17 @@ def test_interrupt_leaves_no_partial_output(tmp_path, inputs, monkeypatch, capsy
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
-def test_inputs_are_not_modified(tmp_path, inputs):
-    before = [p.read_bytes() for p in inputs]
-    assert _run(inputs, tmp_path / "out") == 0
-    assert [p.read_bytes() for p in inputs] == before
+def test_inputs_are_not_modified(done, inputs):
+    assert [p.read_bytes() for p in inputs] == done[1]
+
+
+def test_every_parameter_reaches_the_report(done):
+    from texfuse.params import FusionParams, MappingParams, RenderParams, fields_of
+
+    report = json.loads((done[0] / "report.json").read_text())
+    for section, cls in (("fusion", FusionParams), ("mapping", MappingParams), ("render", RenderParams)):
+        assert set(report["parameters"][section]) == {f.name for f in fields_of(cls)}, section
+    assert report["parameters"]["fusion"] == FusionParams().asdict()  # the defaults, as JSON
 
 
 def test_demo(tmp_path, capsys):

@@ -71,10 +71,18 @@ def test_fuse_from_paths_16_bit_and_rgba(tmp_path):
     _, a, b = _focus_pair()
     pa, pb = tmp_path / "a.png", tmp_path / "b.tif"
     Image.fromarray(np.dstack([a, np.full(a.shape[:2], 128, np.uint8)])).save(pa)  # RGBA
-    Image.fromarray((to_gray(b) * 257).round().astype(np.uint16)).save(pb)  # 16-bit gray
+    b16 = (to_gray(b) * 257).round().astype(np.uint16)
+    Image.fromarray(b16).save(pb)  # 16-bit gray
     r = fuse([pa, pb])
-    assert r.fused.shape == a.shape
-    assert r.count > 1
+    ref = fuse([a, b16])  # the same images in memory: alpha dropped, 16 bits kept
+    assert np.array_equal(r.labels, ref.labels) and np.array_equal(r.fused, ref.fused)
+    k_map = r.choice[r.labels]
+    assert (k_map == 0).mean() > 0.3 and (k_map == 1).mean() > 0.3
+    assert np.array_equal(r.fused[k_map == 0], a[k_map == 0])  # the RGB of the RGBA input
+    b8 = np.repeat(np.rint(b16 / 257.0).astype(np.uint8)[:, :, None], 3, axis=2)  # gray, 16-bit / 257
+    assert np.array_equal(r.fused[k_map == 1], b8[k_map == 1])
+    # the decisions use the 16-bit gray at full precision: the same as its float gray
+    np.testing.assert_allclose(to_gray(b16), b16 / 257.0)
 
 
 def test_constant_images_one_region_and_single_image():

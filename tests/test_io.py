@@ -12,7 +12,7 @@ from texfuse._io import atomic_path, save_image, save_text
 def test_atomic_path_leaves_nothing_on_error(tmp_path):
     target = tmp_path / "out.txt"
     target.write_text("old")
-    with pytest.raises(RuntimeError):
+    with pytest.raises(RuntimeError, match="interrupted"):
         with atomic_path(target) as tmp:
             tmp.write_text("half")
             raise RuntimeError("interrupted")

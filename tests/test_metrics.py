@@ -398,7 +398,7 @@ def test_bad_shapes_raise():
     _check_message(e, "`reference`", "`image`")
     with pytest.raises(TexfuseError, match="empty"):
         fusion_metrics([], a)
-    with pytest.raises(TexfuseError):
+    with pytest.raises(TexfuseError, match=r"`gray` must have shape \(H, W\), \(H, W, 3\) or \(H, W, 4\), got \(4, 5, 2\)"):
         entropy(np.zeros((4, 5, 2), dtype=np.uint8))
-    with pytest.raises(TexfuseError):
+    with pytest.raises(TexfuseError, match="`gray` has NaN or infinite values"):
         entropy(np.array([[1.0, np.nan]]))

@@ -137,14 +137,14 @@ def test_a_second_run_into_a_reserved_name_fails_at_once(tmp_path):
 
 def test_an_interrupted_run_removes_its_reservation_but_never_others_files(tmp_path):
     out = tmp_path / "out"
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt, match="stop"):
         with staged_folder(out):
-            raise KeyboardInterrupt
+            raise KeyboardInterrupt("stop")
     assert list(tmp_path.iterdir()) == []
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt, match="stop"):
         with staged_folder(out):
             (out / "mine.txt").write_text("mine")
-            raise KeyboardInterrupt
+            raise KeyboardInterrupt("stop")
     assert [p.name for p in tmp_path.iterdir()] == ["out"] and (out / "mine.txt").exists()
 
 

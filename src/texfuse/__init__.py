@@ -8,8 +8,12 @@ load only when a stage needs them).
 from __future__ import annotations
 
 import importlib
+import logging
 
 __version__ = "0.1.0"
+
+# the library never prints: its log goes nowhere until the application configures logging
+logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 # public name -> module that defines it
 _API = {
@@ -17,6 +21,7 @@ _API = {
     # stage 0-4: images
     "load_images": "images",
     "to_gray": "images",
+    "gray_u8": "images",
     "variance_fuse": "pixel_fusion",
     "segment": "segmentation",
     "Segmentation": "segmentation",
@@ -38,12 +43,26 @@ _API = {
     "DirectionalLight": "lights",
     "PointLight": "lights",
     "render": "raster",
+    "render_per_light": "raster",
+    # the whole job, parameters, metrics
+    "run": "pipeline",
+    "FusionParams": "params",
+    "MappingParams": "params",
+    "RenderParams": "params",
+    "fusion_metrics": "metrics",
 }
+
+#: submodules reachable as attributes after ``import texfuse`` (``texfuse.metrics.qabf``)
+_MODULES = ("images", "pixel_fusion", "segmentation", "glcm", "region_fusion", "fusion", "mesh", "charts",
+            "mapping", "export", "camera", "lights", "raster", "metrics", "params", "config", "pipeline",
+            "baselines", "align", "batch", "geometry")
 
 __all__ = sorted(_API) + ["__version__"]
 
 
 def __getattr__(name):
+    if name in _MODULES:
+        return importlib.import_module(f".{name}", __name__)
     module = _API.get(name)
     if module is None:
         raise AttributeError(f"module 'texfuse' has no attribute '{name}'")

@@ -129,7 +129,7 @@ class Spec:
             what = "a list of strings"
         else:
             what = "a string"
-        return what + (" or none" if self.optional and self.none_word else "")
+        return what + (f" or {self.none_word}" if self.optional and self.none_word else "")
 
     def _bad(self, name: str, value) -> TexfuseError:
         return TexfuseError(f"`{name}` must be {self.expected()}, got {show(value)}")
@@ -371,7 +371,7 @@ class FusionParams(_Params):
                                  metavar="N")
     dam_width: int = param(1, "int", "3 x 3 dilations that close the dams", lo=0, hi=64, metavar="N")
     min_region: int | None = param(None, "int", "smaller regions, like the dams, take the label of the nearest region; 0 keeps all",
-                                   lo=0, optional=True, none_means="max(16, H*W/10000)",
+                                   lo=0, optional=True, none_word="auto", none_means="auto: max(16, H*W/10000)",
                                    metavar="PIXELS")
     glcm_levels: int = param(256, "int", "gray levels of the co-occurrence matrices (stage 3)", lo=2, hi=256,
                              metavar="N")
