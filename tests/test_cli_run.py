@@ -104,7 +104,7 @@ light = ["dir:0,0,-1"]
 
 @pytest.mark.parametrize("text, message", [
     ("[fusion]\nmin_regoin = 3\n", "unknown key [fusion] 'min_regoin'"),
-    ("[fusion]\nmin_region = 'big'\n", "`min_region` must be an integer >= 0, got 'big'"),
+    ("[fusion]\nmin_region = 'big'\n", "`min_region` must be an integer >= 0 or auto, got 'big'"),
     ("[render]\nmin_region = 3\n", "key 'min_region' belongs in [fusion]"),
     ("[paint]\ncolour = 1\n", "unknown section [paint]"),
     ("[render]\nshading = 'toon'\n", "must be one of smooth, flat"),
@@ -122,7 +122,7 @@ def test_bad_config_is_refused_naming_the_key(tmp_path, inputs, capsys, text, me
 @pytest.mark.parametrize("args, message", [
     (["--light", "sun:1,2,3"], "unknown kind"),
     (["--tol", "0.5"], "`--tol` must be a finite number > 1"),
-    (["--min-region", "-3"], "`--min-region` must be an integer >= 0, got '-3'"),
+    (["--min-region", "-3"], "`--min-region` must be an integer >= 0 or auto, got '-3'"),
     (["--size", "0x10"], "size"),
 ])
 def test_bad_options_exit_2_before_any_work(tmp_path, inputs, capsys, args, message):

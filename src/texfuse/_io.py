@@ -15,6 +15,9 @@ import numpy as np
 
 from .errors import TexfuseError
 
+#: zlib level of every PNG texfuse writes: 3-4 x faster to write than 6, files about a fifth larger
+PNG_LEVEL = 1
+
 
 def check_output_path(path, what="output") -> Path:
     """Return ``path`` as a Path after checking that its folder exists and is writable."""
@@ -78,11 +81,17 @@ def save_image(path, image, what="output image") -> Path:
     fmt = image_format(path, what)
     options = {}
     if fmt == "PNG":
-        # zlib level 1 above a megapixel: 3-4 x faster to write, files about a fifth larger
-        options["compress_level"] = 1 if image.shape[0] * image.shape[1] > 1 << 20 else 6
+        options["compress_level"] = PNG_LEVEL
     with atomic_path(path, what) as tmp:
         Image.fromarray(np.ascontiguousarray(image)).save(tmp, format=fmt, **options)
     return path
+
+
+def save_images(items, what="output image") -> list[Path]:
+    """``save_image`` for each (path, image) of ``items``, encoded at once on the shared thread pool."""
+    from ._threads import map_tasks
+
+    return map_tasks(lambda item: save_image(item[0], item[1], what), list(items))
 
 
 def save_text(path, text: str, what="output") -> Path:

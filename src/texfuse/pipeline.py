@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import save_image, save_text
+from ._io import save_image, save_images, save_text
 from .config import DEFAULT_LIGHTS, RUN_SIZE, Job
 from .errors import TexfuseError
 from .outputs import check_output_folder, staged_folder
@@ -111,7 +111,7 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
         timings.update({f"mapping: {k}": v for k, v in mreport.timings.items()})
         files.update(write_model(tmp, textured, mreport, render, progress, timings))
         shown, covered = render_all(textured, lights, render, progress, timings) if renders else ({}, None)
-        files.update({name: save_image(tmp / f"{name}.png", img) for name, img in shown.items()})
+        files.update(zip(shown, save_images((tmp / f"{name}.png", img) for name, img in shown.items())))
         sources = [to_rgb8(as_image(im)) for im in images]
         with timed(progress, timings, "metrics"):
             metrics = _metrics(sources, result.fused)
@@ -205,13 +205,13 @@ def write_intermediates(folder: Path, result) -> dict:
     from .pictures import decision_picture, segmentation_picture
     from .region_fusion import region_table, table_csv
 
-    return {
-        "intermediate": save_image(folder / "intermediate.png", result.intermediate),
-        "segmentation": save_image(folder / "segmentation.png", segmentation_picture(result.labels, result.dams)),
-        "decision": save_image(folder / "decision.png", decision_picture(result.labels, result.choice)),
-        "regions": save_text(folder / "regions.csv", table_csv(
-            region_table(result.labels, result.choice, result.contrast, result.entropy))),
-    }
+    pictures = {"intermediate": result.intermediate,
+                "segmentation": segmentation_picture(result.labels, result.dams),
+                "decision": decision_picture(result.labels, result.choice)}
+    files = dict(zip(pictures, save_images((folder / f"{k}.png", v) for k, v in pictures.items())))
+    files["regions"] = save_text(folder / "regions.csv", table_csv(
+        region_table(result.labels, result.choice, result.contrast, result.entropy)))
+    return files
 
 
 #: the files ``write_intermediates`` writes

@@ -25,32 +25,39 @@ def versions() -> dict:
     return out
 
 
+#: the side of one panel picture, in pixels
+PANEL_CELL = 320
+
+
 def panel_figure(panels: list[tuple[str, np.ndarray]], title: str = "", columns: int = 4) -> np.ndarray:
     """Images side by side with titles, laid out like the paper's Fig. 11; (H, W, 3) uint8.
 
     ``panels`` is a list of (title, image); panels are labelled a), b), ...
+    Each image is scaled (Lanczos) to fit a ``PANEL_CELL`` square under its
+    title. Drawn with Pillow alone (no matplotlib), so it costs milliseconds.
     """
-    from matplotlib.figure import Figure  # no pyplot, no backend switch: the library leaves matplotlib alone
-
-    from PIL import Image
+    from PIL import Image, ImageDraw, ImageFont
 
     n = len(panels)
-    cols = min(columns, n)
-    rows = (n + cols - 1) // cols
-    fig = Figure(figsize=(3.2 * cols, 3.4 * rows + (0.4 if title else 0)), dpi=100)
-    for k, (name, img) in enumerate(panels):
-        ax = fig.add_subplot(rows, cols, k + 1)
-        small = Image.fromarray(np.asarray(img))
-        small.thumbnail((320, 320), Image.Resampling.LANCZOS)  # the panel's own size: no resampling in matplotlib
-        ax.imshow(np.asarray(small), cmap="gray" if small.mode == "L" else None, interpolation="nearest")
-        ax.set_title(f"{chr(ord('a') + k)}) {name}", fontsize=10)
-        ax.set_axis_off()
+    cols = max(1, min(columns, n))
+    rows = max(1, (n + cols - 1) // cols)
+    font = ImageFont.load_default(size=15)
+    pad, caption = 10, 26
+    top = 34 if title else 0
+    cell_w, cell_h = PANEL_CELL + 2 * pad, PANEL_CELL + caption + 2 * pad
+    sheet = Image.new("RGB", (cols * cell_w, top + rows * cell_h), "white")
+    draw = ImageDraw.Draw(sheet)
     if title:
-        fig.suptitle(title, fontsize=12)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    return np.asarray(Image.open(io.BytesIO(buf.getvalue())).convert("RGB"))
+        draw.text((sheet.width / 2, 8), title, fill="black", font=ImageFont.load_default(size=18), anchor="ma")
+    for k, (name, img) in enumerate(panels):
+        r, c = divmod(k, cols)
+        x0, y0 = c * cell_w, top + r * cell_h
+        draw.text((x0 + cell_w / 2, y0 + pad), f"{chr(ord('a') + k)}) {name}", fill="black", font=font, anchor="ma")
+        small = Image.fromarray(np.asarray(img)).convert("RGB")
+        small.thumbnail((PANEL_CELL, PANEL_CELL), Image.Resampling.LANCZOS)
+        sheet.paste(small, (x0 + (cell_w - small.width) // 2,
+                            y0 + pad + caption + (PANEL_CELL - small.height) // 2))
+    return np.asarray(sheet)
 
 
 def _jsonable(value):
