@@ -579,6 +579,12 @@ def fusion_metrics(sources, fused, reference=None, *, block_rows: int | None = N
     ['AG', 'EN', 'MI', 'QABF', 'QMI', 'SD', 'SF']
     """
     sources = _sources(sources, fused)
+    for k, image in enumerate([fused, *sources]):  # shape and dtype before any work (values block by block)
+        name = "fused" if k == 0 else f"sources[{k - 1}]"
+        arr = np.asarray(image)
+        if arr.ndim not in (2, 3) or arr.shape[0] == 0 or arr.shape[1] == 0:
+            raise TexfuseError(f"`{name}` must be a non-empty (H, W) or (H, W, 3) image, got shape {arr.shape}")
+        _gray(arr[:1], name)
     if reference is not None:
         _same_size(reference, "reference", fused, "fused")
     acc = _Accumulator(len(sources))
