@@ -268,11 +268,12 @@ def warp(gray, colour, transforms, *, reference: int = 0):
 def plausibility(transform, width: int, height: int, model: str = "homography") -> str | None:
     """Why a transform is outside the plausible range of a capture, or None when it is inside.
 
-    The local linear part at the image centre (the Jacobian of the map, for a
-    homography) must have singular values in 0.8..1.25 and rotate by at most
-    10 degrees; the image centre must move by at most 20 % of the width and of
-    the height; a homography's third coordinate at every corner, relative to
-    its value at the centre, must lie in 0.8..1.25 (no strong perspective).
+    Checked in this order: a homography's third coordinate at every corner,
+    relative to its value at the centre, must lie in 0.8..1.25 (no strong
+    perspective); the local linear part at the image centre (the Jacobian of
+    the map, for a homography) must keep the orientation (no mirror), have
+    singular values in 0.8..1.25 and rotate by at most 10 degrees; the image
+    centre must move by at most 20 % of the width and of the height.
     """
     m = np.asarray(transform, dtype=np.float64)
     c = np.array([(width - 1) / 2.0, (height - 1) / 2.0, 1.0])
@@ -281,9 +282,17 @@ def plausibility(transform, width: int, height: int, model: str = "homography") 
         return "the centre maps to infinity"
     p = (m @ c)[:2] / w
     jac = (m[:2, :2] - np.outer(p, m[2, :2])) / w  # d(p)/d(x, y) at the centre
+    if model == "homography":
+        corners = np.array([[0, 0, 1], [width - 1, 0, 1], [0, height - 1, 1], [width - 1, height - 1, 1]], float)
+        ratio = (corners @ m[2]) / w
+        lo, hi = PLAUSIBLE["perspective"]
+        if ratio.min() < lo or ratio.max() > hi:
+            return f"perspective too strong (third coordinate {ratio.min():.3g}..{ratio.max():.3g} of the centre's)"
     s = np.linalg.svd(jac, compute_uv=False)
     lo, hi = PLAUSIBLE["scale"]
-    if np.linalg.det(jac) <= 0 or s[-1] < lo or s[0] > hi:
+    if np.linalg.det(jac) <= 0:
+        return "the transform mirrors the image"
+    if s[-1] < lo or s[0] > hi:
         return f"scale {s[-1]:.3g}..{s[0]:.3g} is outside {lo}..{hi}"
     angle = math.degrees(math.atan2(jac[1, 0] - jac[0, 1], jac[0, 0] + jac[1, 1]))
     if abs(angle) > PLAUSIBLE["rotation"]:
@@ -291,12 +300,6 @@ def plausibility(transform, width: int, height: int, model: str = "homography") 
     dx, dy = p - c[:2]
     if abs(dx) > PLAUSIBLE["shift"] * width or abs(dy) > PLAUSIBLE["shift"] * height:
         return f"shift ({dx:.4g}, {dy:.4g}) px is beyond {PLAUSIBLE['shift']:.0%} of the {width}x{height} image"
-    if model == "homography":
-        corners = np.array([[0, 0, 1], [width - 1, 0, 1], [0, height - 1, 1], [width - 1, height - 1, 1]], float)
-        ratio = (corners @ m[2]) / w
-        lo, hi = PLAUSIBLE["perspective"]
-        if ratio.min() < lo or ratio.max() > hi:
-            return f"perspective too strong (third coordinate {ratio.min():.3g}..{ratio.max():.3g} of the centre's)"
     return None
 
 
@@ -351,10 +354,6 @@ class _Frame:
         return n @ m_px @ np.linalg.inv(n)
 
 
-import os
-_PASSES = [int(v) for v in os.environ.get("ALPASS", "1").split(",")]
-
-
 def _pyramid(image: np.ndarray) -> list[np.ndarray]:
     """Levels 0 (full resolution) .. L of 2 x 2 block means, each smoothed by the 3 x 3 binomial.
 
@@ -368,15 +367,9 @@ def _pyramid(image: np.ndarray) -> list[np.ndarray]:
         _rows(_k.downsample_rows, h // 2, raw[-1], nxt)
         raw.append(nxt)
     levels = []
-    for i, level in enumerate(raw):
+    for level in raw:
         out = np.empty_like(level)
-        npass = _PASSES[min(i, len(_PASSES) - 1)]
-        if npass == 0:
-            levels.append(level); continue
         _rows(_k.smooth_rows, level.shape[0], level, out)
-        for _ in range(npass - 1):
-            tmp = out.copy()
-            _rows(_k.smooth_rows, level.shape[0], tmp, out)
         levels.append(out)
     return levels
 
@@ -502,7 +495,7 @@ def _iterate(tpl: _Template, moving: np.ndarray, m_u: np.ndarray, model: str, ma
         rho = cov / math.sqrt(var_t * var_i)
         resid = math.sqrt(max(var_i - gain * cov, 0.0))
         if gain <= 0:
-            return _Step(m_u, rho, resid, it, step, f"the images are anti-correlated (correlation {rho:.2f})")
+            return _Step(m_u, rho, resid, it, step, f"the images do not correlate (correlation {rho:.2f})")
         offset = mi - gain * mt
         rhs = sums[6:6 + n] - gain * sums[6 + n:6 + 2 * n] - offset * sums[6 + 2 * n:6 + 3 * n]
         h_in = hessian - sums[6 + 3 * n:].reshape(n, n)
