@@ -22,7 +22,7 @@ Printed per image and in total:
     images are fused as they are (the pixels input B does not cover hold
     input A's values).
 Then the registration time of one 1024 x 1024 and one 4096 x 4096 pair (a
-tiled photograph, multi-focus, moved by a similarity), texfuse against the
+mosaic of photographs, multi-focus, moved by a similarity), texfuse against the
 peer in the same run: the median of ``--repeat`` runs each, and the ratio.
 
 Run:  python bench/align.py [--quick] [--repeat 5] [--skip-peer] [--skip-timing]
@@ -200,15 +200,30 @@ def accuracy(quick: bool, skip_peer: bool) -> None:
     print(f"target: aligned within 0.5 dB of true: {gap:+.3f} dB -> {'met' if gap > -0.5 else 'NOT met'}")
 
 
-def timing_pair(size: int, rng) -> tuple[np.ndarray, np.ndarray]:
-    """A multi-focus pair of a tiled photograph at size x size, B moved by a similarity: (gray (2, H, W), T)."""
-    from skimage import data
+def mosaic(size: int, rng) -> np.ndarray:
+    """(size, size, 3) uint8: 512-pixel tiles of bundled photographs, picked and flipped at random (no period)."""
+    from skimage.transform import resize
 
+    tiles = []
+    for name in ("astronaut", "coffee", "chelsea", "rocket", "camera", "brick", "gravel", "grass"):
+        im = photograph(name)
+        tiles.append(np.clip(np.rint(resize(im, (512, 512, 3), order=1, preserve_range=True)), 0, 255).astype(np.uint8))
+    n = -(-size // 512)
+    rows = []
+    for _ in range(n):
+        row = []
+        for _ in range(n):
+            tile = tiles[rng.integers(len(tiles))]
+            row.append(tile[:: rng.choice([-1, 1]), :: rng.choice([-1, 1])])
+        rows.append(np.concatenate(row, axis=1))
+    return np.ascontiguousarray(np.concatenate(rows, axis=0)[:size, :size])
+
+
+def timing_pair(size: int, rng) -> tuple[np.ndarray, np.ndarray]:
+    """A multi-focus pair of a photograph mosaic at size x size, B moved by a similarity: (gray (2, H, W), T)."""
     from texfuse.images import to_gray
 
-    tile = np.concatenate([data.astronaut(), data.astronaut()[:, ::-1]], 1)
-    reps = (size // tile.shape[0] + 1, size // tile.shape[1] + 1, 1)
-    truth = np.ascontiguousarray(np.tile(tile, reps)[:size, :size])
+    truth = mosaic(size, rng)
     a, b = multi_focus(truth, focus_mask("half 60", size, size, rng), 2.0)
     t = similarity(5.5, -3.25, 0.7, 1.012, size, size)
     return np.stack([to_gray(a), to_gray(moved(b, t))]), t

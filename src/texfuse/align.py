@@ -55,6 +55,8 @@ PLAUSIBLE = dict(scale=(0.8, 1.25), rotation=10.0, shift=0.2, perspective=(0.8, 
 # iteration limits and stopping steps (pixels of the level) of the coarse levels and the finest
 _ITER_COARSE, _ITER_FINE = 50, 30
 _TOL_COARSE, _TOL_FINE = 0.01, 0.002
+#: the phase-correlation start replaces the identity's only when its correlation is higher by this much
+_PERIODIC_MARGIN = 0.02
 #: the finest level fails to converge when its last step still moved a corner this far (px)
 _STEP_FAIL = 0.1
 
@@ -414,6 +416,12 @@ class _Template:
         h, w = level.shape
         stride = max(1, math.ceil(math.sqrt(max(h - 2, 1) * max(w - 2, 1) / _SAMPLES)))
         ys, xs = np.mgrid[1:h - 1:stride, 1:w - 1:stride]
+        if stride > 1:
+            # one pixel at random in each stride x stride cell (a lattice aliases), the cells of one row of
+            # cells sharing their row, so that the samples are visited row by row through the image
+            rng = np.random.default_rng(0)
+            ys = np.minimum(ys + rng.integers(0, stride, (ys.shape[0], 1)), h - 2)
+            xs = np.minimum(xs + rng.integers(0, stride, xs.shape), w - 2)
         ys, xs = ys.ravel(), xs.ravel()
         self.image = level
         self.shape = (h, w)
@@ -531,12 +539,14 @@ def _register_pair(ref_levels: list[_Template], mov_pyr: list[np.ndarray], frame
     tx, ty = _phase_correlation(tpl.image, mov_pyr[top])
     iterations = 0
     best = None
-    for start in {(0.0, 0.0), (tx, ty)}:
+    for start in [(0.0, 0.0)] + ([(tx, ty)] if (tx, ty) != (0.0, 0.0) else []):
         m_px = np.eye(3)
         m_px[:2, 2] = start
         trial = _iterate(tpl, mov_pyr[top], frame.to_normalised(m_px, top), "translation", _ITER_COARSE, _TOL_COARSE)
         iterations += trial.iterations
-        if trial.failure is None and (best is None or trial.correlation > best.correlation):
+        # the phase-correlation start must do clearly better: a periodic texture matches itself one period
+        # away as well, and the smaller motion is the more plausible one
+        if trial.failure is None and (best is None or trial.correlation > best.correlation + _PERIODIC_MARGIN):
             best = trial
     if best is None:
         return _Fit(np.eye(3), 0.0, 0.0, iterations, False, trial.failure)
