@@ -260,6 +260,36 @@ def timing(repeat: int, skip_peer: bool) -> None:
         print(f"{size:4d}x{size:<4d} {ours:10.3f} {err:8.4f} {peer_s:8.3f} {peer_err:8.4f} {peer_s / ours:6.1f}x"
               f"   (target < {target} s: {'met' if ours < target else 'NOT met'})", flush=True)
     print("(medians; ratio = peer time / texfuse time; 2 cores shared with other work)")
+    warp_timing(repeat, skip_peer, rng)
+
+
+def warp_timing(repeat: int, skip_peer: bool, rng) -> None:
+    """texfuse.align.warp of a 4096 x 4096 pair (gray and colour) against cv2.warpAffine of the same."""
+    from texfuse.align import warp
+    from texfuse.images import to_gray
+
+    size = 4096
+    colour = np.stack([mosaic(size, rng)] * 2)
+    gray = np.stack([to_gray(c) for c in colour])
+    t = np.stack([np.eye(3), similarity(5.5, -3.25, 0.7, 1.012, size, size)])
+    warp(gray[:, :64, :64].copy(), colour[:, :64, :64].copy(), t)  # compile first
+    ours, peer = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        warp(gray, colour, t)
+        ours.append(time.perf_counter() - t0)
+        if not skip_peer:
+            import cv2
+
+            t0 = time.perf_counter()
+            flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+            cv2.warpAffine(gray[1], t[1][:2], (size, size), flags=flags)
+            cv2.warpAffine(colour[1], t[1][:2], (size, size), flags=flags)
+            peer.append(time.perf_counter() - t0)
+    ours_s = statistics.median(ours)
+    peer_s = statistics.median(peer) if peer else np.nan
+    print(f"warp of a {size}x{size} pair (gray + colour, input 0 copied): texfuse {ours_s:.3f} s, "
+          f"cv2.warpAffine {peer_s:.3f} s (ratio {peer_s / ours_s:.2f}x; OpenCV interpolates in 5-bit fixed point)")
 
 
 def main(argv=None) -> int:

@@ -129,6 +129,18 @@ def test_multi_focus_pair_is_registered(name, sigma):
     assert reg.converged[1]
 
 
+def test_differently_lit_and_noisy_inputs_are_registered():
+    # the fitted gain and offset absorb an exposure change; a gamma change and sensor noise cost little
+    image = photo("astronaut")
+    h, w = image.shape
+    t = similarity(3.1, 2.4, -1.1, 0.99, w, h)
+    rng = np.random.default_rng(2)
+    b = moved(image, t)
+    for other in (0.6 * b + 40, 255 * (np.clip(b, 0, 255) / 255) ** 1.5, b + rng.normal(0, 8, b.shape)):
+        reg = register(np.stack([image, other]), "similarity")
+        assert corner_error(reg.transforms[1], t, w, h) < 0.05
+
+
 def test_reference_other_than_zero_gives_the_inverse():
     image = photo("coins")
     h, w = image.shape

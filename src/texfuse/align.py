@@ -17,10 +17,12 @@ matrix in this same convention, with the reference as template: the matrix
 Method: inverse-compositional Lucas-Kanade (Baker and Matthews 2004) with a
 global gain and offset fitted at every iteration, so that it maximises the
 same normalised correlation as ECC (Evangelidis and Psarakis 2008), coarse to
-fine over a pyramid of 2 x 2 block means, each level lightly smoothed. The
+fine over a pyramid of 2 x 2 block means, each level lightly smoothed
+(the 3 x 3 binomial). The
 coarsest level (at most 128 px a side) starts from the identity and from the
-phase-correlation peak and keeps the better, so shifts of 5 % of the image
-size and more are found. Gaussian defocus is symmetric, so a sharp and a
+phase-correlation peak, and keeps the second only when it correlates clearly
+better (a periodic texture also matches itself one period away), so shifts of
+5 % of the image size and more are found. Gaussian defocus is symmetric, so a sharp and a
 blurred view of one region still correlate best where they line up: this is
 why it works on multi-focus inputs.
 """
@@ -39,13 +41,11 @@ from .progress import ensure
 
 #: the transform models, from the fewest parameters to the most
 MODELS = ("translation", "similarity", "affine", "homography")
-#: parameters of each model
-_NPARAMS = {"translation": 2, "similarity": 4, "affine": 6, "homography": 8}
 #: the smallest image side that can be registered (pixels)
 MIN_SIZE = 16
 #: the coarsest pyramid level has at most this many pixels a side
 _COARSEST = 128
-#: sampled pixels per pyramid level (a regular lattice when the level has more)
+#: sampled reference pixels per pyramid level (a jittered lattice when the level has more)
 _SAMPLES = 1 << 18
 #: a registration whose final normalised correlation is below this has failed
 MIN_CORRELATION = 0.5
@@ -88,7 +88,9 @@ class Registration:
         Iterations over all pyramid levels (0 for the reference).
     converged : (K,) bool
         The last step on the finest level moved every image corner by less
-        than 0.002 px (True for the reference).
+        than 0.002 px (True for the reference). A registration whose last step
+        stays under 0.1 px is still accepted, with False here; beyond that it
+        is an error.
     """
 
     model: str
@@ -150,18 +152,29 @@ def register(gray, model: str, *, reference: int = 0, progress=None) -> Registra
     and Psarakis 2008), coarse to fine over a pyramid of 2 x 2 block means; the
     parameters live in coordinates centred on the image and scaled by half
     its larger side, so the normal equations stay well conditioned at any
-    size. Each level samples at most 2**18 pixels (a regular lattice); the
-    finest level is the full resolution.
+    size. Each level samples at most 2**18 reference pixels (every pixel, or
+    one pixel at random in each cell of a lattice: a plain lattice aliases);
+    the finest level is the full resolution. Registering a 1024 x 1024 pair
+    takes about 0.1 s and a 4096 x 4096 pair about 0.6 s on two cores
+    (``bench/align.py``).
+
+    On multi-focus pairs the sharp / blurred mismatch biases the optimum a
+    little: 0.04 px RMS over the image corners on average on the 512-pixel
+    protocol of ``bench/align.py`` (blur sigma 2 and 3), at most 0.17 px.
 
     Examples
     --------
     >>> from skimage import data  # doctest: +SKIP
     >>> from scipy import ndimage  # doctest: +SKIP
-    >>> a = data.camera().astype(float); b = ndimage.shift(a, (1.5, -2.25), order=3)  # doctest: +SKIP
+    >>> a = data.camera().astype(float)  # doctest: +SKIP
+    >>> b = ndimage.shift(a, (1.5, -2.25), mode="nearest")  # b(x - 2.25, y + 1.5) = a(x, y)  # doctest: +SKIP
     >>> register(np.stack([a, b]), "translation").transforms[1].round(2)  # doctest: +SKIP
-    array([[ 1.  ,  0.  , -2.25],
-           [ 0.  ,  1.  , -1.5 ],
+    array([[ 1.  ,  0.  , -2.26],
+           [ 0.  ,  1.  ,  1.5 ],
            [ 0.  ,  0.  ,  1.  ]])
+
+    (The 0.01 px left is the bias of bilinear interpolation at a quarter-pixel
+    offset.)
     """
     model = check_model(model)
     gray = _check_stack(gray)
@@ -185,7 +198,8 @@ def register(gray, model: str, *, reference: int = 0, progress=None) -> Registra
             raise TexfuseError(f"`align`: input {k} is a constant image; there is nothing to register it on")
     frame = _Frame(H, W)
     ref_pyr = _pyramid(gray[reference])
-    ref_levels = [_Template(level, frame.normaliser(l), model) for l, level in enumerate(ref_pyr)]
+    ref_levels = [_Template(level, frame.normaliser(i), _SAMPLES if i == 0 else _SAMPLES // 4)
+                  for i, level in enumerate(ref_pyr)]
     with ensure(progress).stage("align", total=len(others)) as task:
         for k in others:
             try:
@@ -357,22 +371,19 @@ class _Frame:
 
 
 def _pyramid(image: np.ndarray) -> list[np.ndarray]:
-    """Levels 0 (full resolution) .. L of 2 x 2 block means, each smoothed by the 3 x 3 binomial.
+    """Levels 0 (the image itself) .. L of 2 x 2 block means.
 
     The coarsest level is the first with at most ``_COARSEST`` pixels a side,
-    or the last whose sides stay at least ``MIN_SIZE``.
+    or the last whose sides stay at least ``MIN_SIZE``. Registration compares
+    every level smoothed by the 3 x 3 binomial; the kernels smooth on the fly
+    where they sample, so no smoothed copy is made.
     """
-    raw = [np.ascontiguousarray(image, dtype=np.float64)]
-    while max(raw[-1].shape) > _COARSEST and min(raw[-1].shape) // 2 >= MIN_SIZE:
-        h, w = raw[-1].shape
+    levels = [image]
+    while max(levels[-1].shape) > _COARSEST and min(levels[-1].shape) // 2 >= MIN_SIZE:
+        h, w = levels[-1].shape
         nxt = np.empty((h // 2, w // 2))
-        _rows(_k.downsample_rows, h // 2, raw[-1], nxt)
-        raw.append(nxt)
-    levels = []
-    for level in raw:
-        out = np.empty_like(level)
-        _rows(_k.smooth_rows, level.shape[0], level, out)
-        levels.append(out)
+        _rows(_k.downsample_rows, h // 2, levels[-1], nxt)
+        levels.append(nxt)
     return levels
 
 
@@ -391,30 +402,24 @@ def _params_matrix(model: str, p) -> np.ndarray:
     return m
 
 
-def _steepest(model: str, u, v, gu, gv) -> np.ndarray:
-    """(S, n) steepest-descent rows: grad T . dW/dp at p = 0, in normalised coordinates."""
-    if model == "translation":
-        cols = [gu, gv]
-    elif model == "similarity":
-        cols = [gu * u + gv * v, gv * u - gu * v, gu, gv]
-    else:
-        cols = [gu * u, gu * v, gu, gv * u, gv * v, gv]
-        if model == "homography":
-            w = gu * u + gv * v
-            cols += [-w * u, -w * v]
-    return np.ascontiguousarray(np.stack(cols, axis=1))
+#: the kernels' model codes
+_MODEL_CODE = {model: code for code, model in enumerate(MODELS)}
+#: parameters of each model
+_NPARAMS = {"translation": 2, "similarity": 4, "affine": 6, "homography": 8}
 
 
 class _Template:
     """One pyramid level of the reference: the sampled pixels and their steepest-descent rows.
 
-    The same samples serve every input and every model at that level (the
-    rows are made for one model; ``for_model`` makes them for another).
+    The same samples serve every input at that level; the rows are made for
+    each model on first use (``for_model``). The finest level samples up to
+    ``_SAMPLES`` pixels, the coarser ones a quarter of that: they only have
+    to bring the estimate near enough for the next level.
     """
 
-    def __init__(self, level: np.ndarray, normaliser: np.ndarray, model: str):
+    def __init__(self, level: np.ndarray, normaliser: np.ndarray, budget: int):
         h, w = level.shape
-        stride = max(1, math.ceil(math.sqrt(max(h - 2, 1) * max(w - 2, 1) / _SAMPLES)))
+        stride = max(1, math.ceil(math.sqrt(max(h - 2, 1) * max(w - 2, 1) / budget)))
         ys, xs = np.mgrid[1:h - 1:stride, 1:w - 1:stride]
         if stride > 1:
             # one pixel at random in each stride x stride cell (a lattice aliases), the cells of one row of
@@ -422,24 +427,21 @@ class _Template:
             rng = np.random.default_rng(0)
             ys = np.minimum(ys + rng.integers(0, stride, (ys.shape[0], 1)), h - 2)
             xs = np.minimum(xs + rng.integers(0, stride, xs.shape), w - 2)
-        ys, xs = ys.ravel(), xs.ravel()
         self.image = level
         self.shape = (h, w)
         self.normaliser = normaliser
-        self.xs, self.ys = xs.astype(np.float64), ys.astype(np.float64)
-        self.t = np.ascontiguousarray(level[ys, xs])
-        scale = 1.0 / normaliser[0, 0]  # d(level px)/du
-        self._gu = 0.5 * (level[ys, xs + 1] - level[ys, xs - 1]) * scale
-        self._gv = 0.5 * (level[ys + 1, xs] - level[ys - 1, xs]) * scale
-        self._u = normaliser[0, 0] * self.xs + normaliser[0, 2]
-        self._v = normaliser[1, 1] * self.ys + normaliser[1, 2]
+        self.xs = np.ascontiguousarray(xs.ravel(), dtype=np.int64)
+        self.ys = np.ascontiguousarray(ys.ravel(), dtype=np.int64)
+        self.t = np.empty(len(self.xs))
         self._rows = {}
-        self.for_model(model)
 
     def for_model(self, model: str):
-        """(sd (S, n), hessian (n, n)) for the model."""
+        """(sd (S, n), hessian (n, n)) for the model; fills ``t`` on the way."""
         if model not in self._rows:
-            sd = _steepest(model, self._u, self._v, self._gu, self._gv)
+            sd = np.empty((len(self.xs), _NPARAMS[model]))
+            nm = self.normaliser
+            _k.template_rows(self.image, self.xs, self.ys, nm[0, 0], nm[0, 2], nm[1, 2], _MODEL_CODE[model],
+                             self.t, sd)
             self._rows[model] = (sd, sd.T @ sd)
         return self._rows[model]
 

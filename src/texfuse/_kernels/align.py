@@ -28,22 +28,48 @@ def downsample_rows(lo, hi, src, dst):
 
 
 @ngjit
-def smooth_rows(lo, hi, src, dst):
-    """Rows lo..hi-1 of ``dst``: src filtered by the 3 x 3 binomial [1 2 1]^T [1 2 1] / 16.
+def smooth_at(img, y, x):
+    """The 3 x 3 binomial [1 2 1]^T [1 2 1] / 16 of ``img`` at pixel (x, y), borders replicated.
 
-    Borders are replicated. (The binomial is a Gaussian of sigma 1/sqrt(2) px, nearly.)
+    (The binomial is nearly a Gaussian of sigma 1/sqrt(2) px.)
     """
-    H, W = src.shape
-    for i in range(lo, hi):
-        ra = max(i - 1, 0)
-        rc = min(i + 1, H - 1)
-        for j in range(W):
-            ja = max(j - 1, 0)
-            jc = min(j + 1, W - 1)
-            top = src[ra, ja] + 2.0 * src[ra, j] + src[ra, jc]
-            mid = src[i, ja] + 2.0 * src[i, j] + src[i, jc]
-            bot = src[rc, ja] + 2.0 * src[rc, j] + src[rc, jc]
-            dst[i, j] = (top + 2.0 * mid + bot) * 0.0625
+    H, W = img.shape
+    ya = max(y - 1, 0)
+    yc = min(y + 1, H - 1)
+    xa = max(x - 1, 0)
+    xc = min(x + 1, W - 1)
+    top = img[ya, xa] + 2.0 * img[ya, x] + img[ya, xc]
+    mid = img[y, xa] + 2.0 * img[y, x] + img[y, xc]
+    bot = img[yc, xa] + 2.0 * img[yc, x] + img[yc, xc]
+    return (top + 2.0 * mid + bot) * 0.0625
+
+
+@ngjit
+def smooth_bilinear(img, px, py):
+    """Bilinear interpolation at (px, py), inside the image, of ``img`` smoothed by the 3 x 3 binomial.
+
+    Bilinear weights (1 - f, f) over cells x0, x0 + 1 of the smoothed image are
+    weights ((1 - f), (2 - f), (1 + f), f) / 4 over x0 - 1 .. x0 + 2 of the
+    image itself (indices clamped: the replicated border), likewise in y; so
+    the smoothed image is never made.
+    """
+    H, W = img.shape
+    x0, _, fx = cell(px, W)
+    y0, _, fy = cell(py, H)
+    wx0, wx1, wx2, wx3 = (1.0 - fx) * 0.25, (2.0 - fx) * 0.25, (1.0 + fx) * 0.25, fx * 0.25
+    xa, xb, xc, xd = max(x0 - 1, 0), x0, min(x0 + 1, W - 1), min(x0 + 2, W - 1)
+    v = 0.0
+    for j in range(4):
+        if j == 0:
+            yy, wy = max(y0 - 1, 0), (1.0 - fy) * 0.25
+        elif j == 1:
+            yy, wy = y0, (2.0 - fy) * 0.25
+        elif j == 2:
+            yy, wy = min(y0 + 1, H - 1), (1.0 + fy) * 0.25
+        else:
+            yy, wy = min(y0 + 2, H - 1), fy * 0.25
+        v += wy * (((wx0 * img[yy, xa] + wx1 * img[yy, xb]) + (wx2 * img[yy, xc] + wx3 * img[yy, xd])))
+    return v
 
 
 @ngjit
@@ -80,6 +106,47 @@ def cell(p, n):
 
 
 @ngjit
+def template_rows(level, xs, ys, a, bx, by, model, t, sd):
+    """Reference value, and steepest-descent row of the model, at every sample (xs[s], ys[s]).
+
+    Values are those of ``level`` smoothed by the 3 x 3 binomial (``smooth_at``).
+    The sample's normalised coordinates are u = a x + bx, v = a y + by; the
+    gradient (central differences of the smoothed level) is taken per unit of u. The
+    row is grad T . dW/dp at p = 0 for ``model`` 0 translation (tx, ty),
+    1 similarity (a, b, tx, ty), 2 affine (row-major 2 x 3 minus the
+    identity), 3 homography (the affine six, then the two perspective terms).
+    """
+    inv = 0.5 / a
+    for s in range(xs.shape[0]):
+        x = xs[s]
+        y = ys[s]
+        t[s] = smooth_at(level, y, x)
+        gu = (smooth_at(level, y, x + 1) - smooth_at(level, y, x - 1)) * inv
+        gv = (smooth_at(level, y + 1, x) - smooth_at(level, y - 1, x)) * inv
+        u = a * x + bx
+        v = a * y + by
+        if model == 0:
+            sd[s, 0] = gu
+            sd[s, 1] = gv
+        elif model == 1:
+            sd[s, 0] = gu * u + gv * v
+            sd[s, 1] = gv * u - gu * v
+            sd[s, 2] = gu
+            sd[s, 3] = gv
+        else:
+            sd[s, 0] = gu * u
+            sd[s, 1] = gu * v
+            sd[s, 2] = gu
+            sd[s, 3] = gv * u
+            sd[s, 4] = gv * v
+            sd[s, 5] = gv
+            if model == 3:
+                r = gu * u + gv * v
+                sd[s, 6] = -r * u
+                sd[s, 7] = -r * v
+
+
+@ngjit
 def ic_sums(lo, hi, xs, ys, tv, sd, m, projective, img, out):
     """The sums one inverse-compositional iteration needs, over samples lo..hi-1.
 
@@ -102,13 +169,9 @@ def ic_sums(lo, hi, xs, ys, tv, sd, m, projective, img, out):
     vec = np.zeros(3 * n)
     outside = np.zeros((n, n))
     for s in range(lo, hi):
-        px, py = map_point(m, xs[s], ys[s], projective)
+        px, py = map_point(m, float(xs[s]), float(ys[s]), projective)
         if inside(px, py, W, H):
-            x0, x1, fx = cell(px, W)
-            y0, y1, fy = cell(py, H)
-            top = img[y0, x0] + fx * (img[y0, x1] - img[y0, x0])
-            bot = img[y1, x0] + fx * (img[y1, x1] - img[y1, x0])
-            v = top + fy * (bot - top)
+            v = smooth_bilinear(img, px, py)
             t = tv[s]
             c += 1.0
             si += v
