@@ -235,14 +235,15 @@ def timing(repeat: int, skip_peer: bool) -> None:
     rng = np.random.default_rng(12)
     register(timing_pair(256, rng)[0], "similarity")  # compile (or load the numba cache) first
     print()
-    print(f"{'size':>9s} {'texfuse s':>10s} {'err px':>8s} {'peer s':>8s} {'peer px':>8s} {'ratio':>7s}")
+    print(f"{'size':>9s} {'texfuse s':>10s} {'cpu s':>7s} {'err px':>8s} {'peer s':>8s} {'peer px':>8s} {'ratio':>7s}")
     for size, target in ((1024, 0.3), (4096, 2.0)):
         gray, t = timing_pair(size, rng)
-        times = []
+        times, cpu = [], []
         for _ in range(repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             reg = register(gray, "similarity")
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         ours = statistics.median(times)
         err = corner_error(reg.transforms[1], t, size, size)
         peer_s, peer_err = np.nan, np.nan
@@ -257,9 +258,10 @@ def timing(repeat: int, skip_peer: bool) -> None:
                     peer_err = np.inf
                 ptimes.append(time.perf_counter() - t0)
             peer_s = statistics.median(ptimes)
-        print(f"{size:4d}x{size:<4d} {ours:10.3f} {err:8.4f} {peer_s:8.3f} {peer_err:8.4f} {peer_s / ours:6.1f}x"
+        print(f"{size:4d}x{size:<4d} {ours:10.3f} {statistics.median(cpu):7.3f} {err:8.4f} {peer_s:8.3f} {peer_err:8.4f} {peer_s / ours:6.1f}x"
               f"   (target < {target} s: {'met' if ours < target else 'NOT met'})", flush=True)
-    print("(medians; ratio = peer time / texfuse time; 2 cores shared with other work)")
+    print("(medians of wall time; cpu s: texfuse's CPU time over its threads; ratio = peer wall time / texfuse "
+          "wall time; 2 cores shared with other work)")
     warp_timing(repeat, skip_peer, rng)
 
 

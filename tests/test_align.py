@@ -439,3 +439,69 @@ def test_misaligned_multi_focus_pair_fuses_close_to_the_aligned_one():
     assert abs(p_aligned - p_true) < 0.5
     # (against the pair as if the camera had not moved, 40.8 dB here, both lose about 5 dB: B's sharp half is
     # resampled twice, by the camera model's cubic spline and by warp's bilinear interpolation)
+
+
+# --- the registration kernels against references ------------------------------------------------------------
+
+BINOMIAL = np.outer([1, 2, 1], [1, 2, 1]) / 16.0
+
+
+def test_smoothed_bilinear_sampling_matches_scipy():
+    from texfuse._kernels.align import smooth_bilinear
+
+    rng = np.random.default_rng(7)
+    img = rng.uniform(0, 255, (13, 17))
+    smooth = ndimage.correlate(img, BINOMIAL, mode="nearest")
+    pts = np.concatenate([rng.uniform(0, 1, (200, 2)) * [16, 12], [[0, 0], [16, 12], [16, 0], [0, 12], [3, 5]]])
+    ours = np.array([smooth_bilinear(img, px, py) for px, py in pts])
+    ref = ndimage.map_coordinates(smooth, [pts[:, 1], pts[:, 0]], order=1, mode="nearest")
+    assert np.allclose(ours, ref, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_steepest_descent_rows_match_a_numpy_reference(model):
+    from texfuse.align import _NPARAMS, _Frame, _params_matrix, _Template
+
+    rng = np.random.default_rng(8)
+    level = rng.uniform(0, 255, (40, 70))
+    frame = _Frame(80, 141)  # a level-1 image of a 141 x 80 input
+    norm = frame.normaliser(1)
+    tpl = _Template(level, norm, budget=500)  # fewer samples than pixels: the jittered lattice
+    sd, hessian = tpl.for_model(model)
+    xs, ys = tpl.xs, tpl.ys
+    assert len(xs) <= 500 * 1.3 and xs.min() >= 1 and xs.max() <= 68 and ys.min() >= 1 and ys.max() <= 38
+    smooth = ndimage.correlate(level, BINOMIAL, mode="nearest")
+    assert np.allclose(tpl.t, smooth[ys, xs])
+    # gradient per unit of the normalised coordinate, and the warp's derivative by finite differences
+    gu = (smooth[ys, xs + 1] - smooth[ys, xs - 1]) / 2 / norm[0, 0]
+    gv = (smooth[ys + 1, xs] - smooth[ys - 1, xs]) / 2 / norm[0, 0]
+    u, v = norm[0, 0] * xs + norm[0, 2], norm[1, 1] * ys + norm[1, 2]
+    pts = np.stack([u, v, np.ones_like(u)])
+    ref = np.empty((len(xs), _NPARAMS[model]))
+    eps = 1e-7
+    for j in range(_NPARAMS[model]):
+        p = np.zeros(_NPARAMS[model])
+        p[j] = eps
+        q = _params_matrix(model, p) @ pts
+        du, dv = (q[0] / q[2] - u) / eps, (q[1] / q[2] - v) / eps
+        ref[:, j] = gu * du + gv * dv
+    assert np.allclose(sd, ref, rtol=1e-5, atol=1e-5 * np.abs(ref).max())
+    assert np.allclose(hessian, sd.T @ sd)
+
+
+def test_normalised_frame_round_trips_and_matches_the_pyramid():
+    from texfuse.align import _Frame, _pyramid
+
+    frame = _Frame(37, 50)
+    m = similarity(2.0, -1.0, 3.0, 1.02, 50, 37)
+    m[2, :2] = (1e-4, -2e-4)
+    for level in range(3):
+        assert np.allclose(frame.to_pixels(frame.to_normalised(m, level), level), m)
+    # level-1 pixel (x, y) is the mean of the full-resolution block centred on (2x + 1/2, 2y + 1/2)
+    n0, n1 = frame.normaliser(0), frame.normaliser(1)
+    assert np.allclose(n1 @ [3, 4, 1], n0 @ [6.5, 8.5, 1])
+    img = np.random.default_rng(9).uniform(0, 255, (263, 300))
+    levels = _pyramid(img)
+    assert levels[0] is img and [lv.shape for lv in levels] == [(263, 300), (131, 150), (65, 75)]  # 75 <= 128
+    assert np.allclose(levels[1], img[:262].reshape(131, 2, 150, 2).mean(axis=(1, 3)))
+    assert np.allclose(levels[2], levels[1][:130].reshape(65, 2, 75, 2).mean(axis=(1, 3)))
