@@ -249,7 +249,7 @@ def timing(repeat: int, skip_peer: bool) -> None:
         peer_s, peer_err = np.nan, np.nan
         if not skip_peer:
             ptimes = []
-            for _ in range(max(1, repeat // 2) if size > 2048 else repeat):
+            for _ in range(1 if size > 2048 else repeat):  # the peer takes a minute at 4096
                 t0 = time.perf_counter()
                 try:
                     m = peer_ecc(gray)
