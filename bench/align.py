@@ -258,8 +258,8 @@ def timing(repeat: int, skip_peer: bool) -> None:
                     peer_err = np.inf
                 ptimes.append(time.perf_counter() - t0)
             peer_s = statistics.median(ptimes)
-        print(f"{size:4d}x{size:<4d} {ours:10.3f} {statistics.median(cpu):7.3f} {err:8.4f} {peer_s:8.3f} {peer_err:8.4f} {peer_s / ours:6.1f}x"
-              f"   (target < {target} s: {'met' if ours < target else 'NOT met'})", flush=True)
+        print(f"{size:4d}x{size:<4d} {ours:10.3f} {statistics.median(cpu):7.3f} {err:8.4f} {peer_s:8.3f} "
+              f"{peer_err:8.4f} {peer_s / ours:6.1f}x   (target < {target} s: {'met' if ours < target else 'NOT met'})", flush=True)
     print("(medians of wall time; cpu s: texfuse's CPU time over its threads; ratio = peer wall time / texfuse "
           "wall time; 2 cores shared with other work)")
     warp_timing(repeat, skip_peer, rng)

@@ -229,7 +229,8 @@ def warp_rows(lo, hi, src_gray, src_colour, m, projective, fill_gray, fill_colou
             w01 = fx * (1.0 - fy)
             w10 = (1.0 - fx) * fy
             w11 = fx * fy
-            out_gray[y, x] = (w00 * src_gray[y0, x0] + w01 * src_gray[y0, x1]) + (w10 * src_gray[y1, x0] + w11 * src_gray[y1, x1])
+            out_gray[y, x] = ((w00 * src_gray[y0, x0] + w01 * src_gray[y0, x1])
+                              + (w10 * src_gray[y1, x0] + w11 * src_gray[y1, x1]))
             for ch in range(3):
                 v = ((w00 * src_colour[y0, x0, ch] + w01 * src_colour[y0, x1, ch])
                      + (w10 * src_colour[y1, x0, ch] + w11 * src_colour[y1, x1, ch]))
