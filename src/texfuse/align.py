@@ -155,12 +155,12 @@ def register(gray, model: str, *, reference: int = 0, progress=None) -> Registra
     size. Each level samples at most 2**18 reference pixels (every pixel, or
     one pixel at random in each cell of a lattice: a plain lattice aliases);
     the finest level is the full resolution. Registering a 1024 x 1024 pair
-    takes about 0.1 s and a 4096 x 4096 pair about 0.6 s on two cores
+    takes about 0.1 s and a 4096 x 4096 pair 0.3 to 0.7 s on two shared cores
     (``bench/align.py``).
 
     On multi-focus pairs the sharp / blurred mismatch biases the optimum a
     little: 0.04 px RMS over the image corners on average on the 512-pixel
-    protocol of ``bench/align.py`` (blur sigma 2 and 3), at most 0.17 px.
+    protocol of ``bench/align.py`` (blur sigma 2 and 3), at most 0.15 px.
 
     Examples
     --------
