@@ -109,7 +109,7 @@ def check_model(model) -> str:
     return model
 
 
-def register(gray, model: str, *, reference: int = 0, progress=None) -> Registration:
+def register(gray, model: str, *, reference: int = 0, names=None, progress=None) -> Registration:
     """Register every input of a gray stack to the reference input.
 
     Parameters
@@ -122,6 +122,8 @@ def register(gray, model: str, *, reference: int = 0, progress=None) -> Registra
         general affine map; a projective map.
     reference : int
         The input whose frame the others are registered to (default 0).
+    names : sequence of str, optional
+        The inputs' names (their files) for the messages; default "input k".
     progress : optional
         A progress object (``texfuse.progress``): stage ``"align"``, one step
         per input registered.
@@ -182,6 +184,10 @@ def register(gray, model: str, *, reference: int = 0, progress=None) -> Registra
     if not isinstance(reference, (int, np.integer)) or not 0 <= reference < K:
         raise TexfuseError(f"`reference` must be an input index in 0..{K - 1}, got {reference!r}")
     reference = int(reference)
+
+    def label(k):
+        return f"input {k} ('{names[k]}')" if names is not None and k < len(names) else f"input {k}"
+
     transforms = np.tile(np.eye(3), (K, 1, 1))
     residuals = np.zeros(K)
     correlation = np.ones(K)
@@ -195,7 +201,7 @@ def register(gray, model: str, *, reference: int = 0, progress=None) -> Registra
                            f"{MIN_SIZE} pixels a side")
     for k in [reference] + others:
         if np.ptp(gray[k]) == 0:
-            raise TexfuseError(f"`align`: input {k} is a constant image; there is nothing to register it on")
+            raise TexfuseError(f"`align`: {label(k)} is a constant image; there is nothing to register it on")
     frame = _Frame(H, W)
     ref_pyr = _pyramid(gray[reference])
     ref_levels = [_Template(level, frame.normaliser(i), _SAMPLES if i == 0 else _SAMPLES // 4)
@@ -209,7 +215,7 @@ def register(gray, model: str, *, reference: int = 0, progress=None) -> Registra
                 reason = "the normal equations are singular"
                 fit = None
             if reason:
-                raise TexfuseError(f"`align`: input {k} could not be registered to input {reference} ({reason})")
+                raise TexfuseError(f"`align`: {label(k)} could not be registered to {label(reference)} ({reason})")
             transforms[k] = fit.transform
             residuals[k] = fit.residual
             correlation[k] = fit.correlation

@@ -43,6 +43,9 @@ class FusionResult:
         ``transforms[k]`` maps a pixel (x, y, 1) of the reference frame
         (input 0) to the point of input k that was sampled for it (SPEC
         section 12); all the identity without ``align``.
+    registration : dict or None
+        With ``align``: the model, the transforms and each registration's
+        residual, correlation, iterations and convergence (``texfuse.align``).
     timings : dict[str, float]
         Seconds per stage.
     params : dict
@@ -58,6 +61,7 @@ class FusionResult:
     entropy: np.ndarray
     fused: np.ndarray
     transforms: np.ndarray | None = None
+    registration: dict | None = None
     timings: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
 
@@ -72,7 +76,7 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
          arrow_threshold: int = 2, dam_width: int = 1, min_region: int | None = None,
          glcm_levels: int = 256, distances=(1,), angles=(0.0,), select: str = "both",
          feather: float = 0.0, resize: bool = False, allow_single: bool = False, max_pixels: int = MAX_PIXELS,
-         progress=None) -> FusionResult:
+         names=None, progress=None) -> FusionResult:
     """Fuse K texture images of one surface into one texture (SPEC stages 1-4).
 
     1. pixel fusion (``variance_fuse``) -> the intermediate fused (IF) image;
@@ -109,6 +113,8 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
     max_pixels : int
         Refuse images with more pixels than this (checked from a file's
         header before it is decoded).
+    names : sequence of str, optional
+        The inputs' names for messages (default: their paths, when paths are given).
     progress : optional
         A progress object (``texfuse.progress``); one stage per step.
 
@@ -135,33 +141,117 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
     progress = ensure(progress)
     timings = {}
     timed = functools.partial(timed_stage, progress, timings)
+    images = images if isinstance(images, np.ndarray) else list(images)
+    if names is None and _are_paths(images):
+        names = [str(im) for im in images]
     with timed("prepare"):
         gray, colour = _prepare(read_inputs(images, p), allow_single=p.allow_single)
+    registration, valid = None, None
+    if p.align is not None:
+        with timed("align"):
+            registration, gray, colour, valid = align_stack(gray, colour, p.align, names, progress)
     with timed("pixel fusion"):
         intermediate, source_map, if_gray = fuse_stack(gray, colour, p.pixel_rule, p.seed)
+        if valid is not None and p.pixel_rule == "mean":  # the mean of the inputs that cover each pixel
+            intermediate, if_gray = _masked_mean(gray, colour, valid)
     with timed("segmentation"):
         seg = segment(if_gray, method=p.seg_method, smooth_passes=p.smooth_passes, levels=p.seg_levels,
                       arrow_threshold=p.arrow_threshold, dam_width=p.dam_width, min_region=p.min_region)
         del if_gray
+        if valid is not None:  # a region that an input covers only in part becomes two
+            seg.labels, seg.count = split_by_coverage(seg.labels, seg.count, valid)
     with timed("glcm"):
         contrast, entropy = RegionIndex(seg.labels).features(quantise_gray(gray, p.glcm_levels), p.glcm_levels, offs)
         del gray
     with timed("region choice"):
-        choice = choose_regions(contrast, entropy, p.select)
+        eligible = None if valid is None else covering_inputs(valid, seg.labels, seg.count)
+        choice = choose_regions(contrast, entropy, p.select, eligible)
         fused = fused_texture(colour, seg.labels, choice, p.feather)
     timings["total"] = sum(timings.values())
+    K = colour.shape[0]
     return FusionResult(intermediate=intermediate, source_map=source_map, labels=seg.labels, dams=seg.dams,
                         choice=choice, contrast=contrast, entropy=entropy, fused=fused,
-                        transforms=np.repeat(np.eye(3)[None], colour.shape[0], axis=0),
+                        transforms=np.repeat(np.eye(3)[None], K, axis=0) if registration is None
+                        else registration.transforms, registration=_registration_summary(registration),
                         timings=timings, params=p.asdict())
+
+
+def _are_paths(images) -> bool:
+    return (not isinstance(images, np.ndarray) and len(images) > 0
+            and all(isinstance(im, (str, bytes)) or hasattr(im, "__fspath__") for im in images))
+
+
+def align_stack(gray, colour, model, names=None, progress=None):
+    """Register inputs 1.. to input 0 and resample them into its frame (``texfuse.align``).
+
+    Returns (registration, gray, colour, valid): the stacks in the reference
+    frame, and ``valid`` (K, H, W) bool, False where a reference pixel falls
+    outside input k. There input k holds input 0's own values, so the scan
+    (which breaks ties towards the lowest input) never takes it, and
+    ``covering_inputs`` keeps it out of the regions it does not cover.
+    """
+    from .align import register, warp
+
+    registration = register(gray, model, names=names, progress=progress)
+    gray, colour, valid = warp(gray, colour, registration.transforms)
+    return registration, gray, colour, valid
+
+
+def split_by_coverage(labels, count, valid):
+    """Split every region where the set of inputs covering its pixels changes.
+
+    Each part of a region is then covered wholly, or not at all, by each
+    input, so an input competes for exactly the regions it covers. Labels are
+    renumbered 0..R'-1 in raster order of each region's first pixel.
+    Returns (labels (H, W) int32, R').
+    """
+    from .segmentation import renumber
+
+    partial = ~valid.all(axis=0)
+    if not partial.any():
+        return labels, count
+    labels = labels.copy()
+    signature = np.zeros(int(partial.sum()), dtype=np.int64)
+    for k in range(valid.shape[0]):  # which inputs cover each partly covered pixel, as bits
+        signature |= valid[k][partial].astype(np.int64) << np.int64(k % 63)
+    _, new = np.unique(np.stack([labels[partial].astype(np.int64), signature]), axis=1, return_inverse=True)
+    labels[partial] = count + new.ravel().astype(np.int32)
+    return renumber(labels, count + int(new.max()) + 1)
+
+
+def covering_inputs(valid, labels, count) -> np.ndarray:
+    """(K, R) bool: input k covers every pixel of region r (input 0 always does)."""
+    area = np.bincount(labels.ravel(), minlength=count)
+    covered = np.stack([np.bincount(labels.ravel(), weights=v.ravel(), minlength=count) for v in valid])
+    eligible = covered >= area[None, :]
+    eligible[0] = True
+    return eligible
+
+
+def _masked_mean(gray, colour, valid):
+    """The ``mean`` rule over the inputs that cover each pixel: IF colour (H, W, 3) uint8 and its gray."""
+    n = valid.sum(axis=0)
+    mean = (colour * valid[..., None]).sum(axis=0, dtype=np.float64) / n[..., None]
+    return np.rint(mean).astype(np.uint8), (gray * valid).sum(axis=0) / n
+
+
+def _registration_summary(registration) -> dict | None:
+    """What report.json records of a registration (None without alignment)."""
+    if registration is None:
+        return None
+    return {"model": registration.model, "reference": int(registration.reference),
+            "transforms": np.asarray(registration.transforms).tolist(),
+            "residuals": np.asarray(registration.residuals).tolist(),
+            "correlation": np.asarray(registration.correlation).tolist(),
+            "iterations": np.asarray(registration.iterations).tolist(),
+            "converged": np.asarray(registration.converged).tolist()}
 
 
 def read_inputs(images, params: FusionParams) -> list:
     """The images of ``fuse``: read (``load_images``) when they are paths, resized when asked."""
     from .images import resize_all
 
-    images = list(images)
-    if images and all(isinstance(im, (str, bytes)) or hasattr(im, "__fspath__") for im in images):
+    if _are_paths(images):
         return load_images(images, resize=params.resize, allow_single=params.allow_single,
                            max_pixels=params.max_pixels)
     return resize_all(images) if params.resize else images
@@ -176,6 +266,4 @@ def check_fuse_params(params) -> list[tuple[int, int]]:
     params = FusionParams.coerce(params, "fusion")
     if params.mode == "quality":
         raise TexfuseError("`mode='quality'` is not available yet; use mode='paper'")
-    if params.align is not None:
-        raise TexfuseError("`align` is not available yet; use align=None")
     return offsets(params.distances, params.angles)

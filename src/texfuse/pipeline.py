@@ -104,7 +104,7 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
     t_start = time.perf_counter()
 
     with staged_folder(output, overwrite) as tmp:
-        result = fuse(images, progress=progress, **fusion.kwargs())
+        result = fuse(images, names=input_names, progress=progress, **fusion.kwargs())
         timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
         files = write_fusion(tmp, result, progress, timings)
         textured, mreport = map_texture(mesh, result, progress=progress, **mapping.kwargs())
@@ -127,7 +127,7 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
             "timings": timings,
             "fusion": {"regions": result.count, "mode": fusion.mode,
                        "regions_per_input": np.bincount(result.choice, minlength=len(sources)).tolist(),
-                       "transforms": np.asarray(result.transforms).tolist()},
+                       "transforms": np.asarray(result.transforms).tolist(), "registration": result.registration},
             "mapping": {k: v for k, v in mreport.to_dict().items() if k not in ("tiles", "params", "timings")},
             "metrics": metrics,
             "notes": [] if covered is None or covered else [

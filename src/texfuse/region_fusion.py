@@ -14,7 +14,8 @@ def _normalised(feature: np.ndarray) -> np.ndarray:
     return np.divide(feature, top, out=np.zeros_like(feature, dtype=np.float64), where=top > 0)
 
 
-def choose_regions(contrast: np.ndarray, entropy: np.ndarray, select: str = "both") -> np.ndarray:
+def choose_regions(contrast: np.ndarray, entropy: np.ndarray, select: str = "both",
+                   eligible: np.ndarray | None = None) -> np.ndarray:
     """The input with the best score for each region.
 
     Parameters
@@ -24,18 +25,27 @@ def choose_regions(contrast: np.ndarray, entropy: np.ndarray, select: str = "bot
     select : {"both", "contrast", "entropy"}
         ``both``: score_k = C_k / max_j C_j + E_k / max_j E_j (a term is 0
         where its max is 0); the others use one feature. Ties: lowest k.
+    eligible : (K, R) bool, optional
+        Which inputs may supply each region (after alignment: the inputs
+        that cover the whole region); the maxima run over those only. Every
+        region needs one eligible input (input 0 covers everything).
 
     Returns
     -------
     choice : (R,) int64
     """
     check_value(FusionParams, "select", select)
+    if eligible is not None:
+        contrast = np.where(eligible, contrast, 0.0)
+        entropy = np.where(eligible, entropy, 0.0)
     if select == "contrast":
         score = contrast
     elif select == "entropy":
         score = entropy
     else:
         score = _normalised(contrast) + _normalised(entropy)
+    if eligible is not None:
+        score = np.where(eligible, score, -np.inf)
     return np.argmax(score, axis=0).astype(np.int64)  # first maximum: lowest k
 
 
