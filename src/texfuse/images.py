@@ -44,7 +44,7 @@ def _read_16_bit_colour_png(path):
         import cv2
     except ImportError:
         log.warning("image '%s': a 16-bit colour PNG, read with 8 bits per channel "
-                    "(pip install opencv-python-headless to keep 16 bits)", path)
+                    "(pip install \"texfuse[png16]\" to keep 16 bits)", path)
         return None
     arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if arr is None or arr.dtype != np.uint16 or arr.ndim != 3:
