@@ -9,7 +9,9 @@ z-buffer, shading) and llvmpipe's draw + finish + readback (buffers uploaded
 beforehand) are timed in the same run, interleaved, ``--repeat`` times; the
 medians and their ratio are printed, with the share of pixels within 2 levels.
 Also the time of a cold first call (numba compiling, empty cache) in a fresh
-process.
+process, and (issue 9) ``render_per_light`` on the demo's model: the 512-px
+astronaut fused and mapped onto the default torus, 768 x 768, the two default
+lights of a run (three images: light 1, light 2, all).
 
 Run:  python bench/render.py [--repeat 7] [--no-cold]
 """
@@ -104,6 +106,24 @@ def bench(name, mesh, size, repeat):
         peer.release(scene)
 
 
+def bench_per_light(repeat):
+    from texfuse import fuse, map_texture, primitive
+    from texfuse.data import demo_images
+    from texfuse.pipeline import DEFAULT_LIGHTS
+    from texfuse.raster import render_per_light
+
+    textured, _ = map_texture(primitive("torus"), fuse(demo_images(512, 3)))
+    render_per_light(textured, None, DEFAULT_LIGHTS, size=(768, 768))  # warm
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        render_per_light(textured, None, DEFAULT_LIGHTS, size=(768, 768))
+        times.append(time.perf_counter() - t)
+    print(f"C demo render_per_light: {len(textured.faces):,} faces, 768 x 768, lights {', '.join(DEFAULT_LIGHTS)}")
+    print(f"  texfuse  median {statistics.median(times) * 1e3:8.1f} ms   (min {min(times) * 1e3:.1f}, "
+          f"max {max(times) * 1e3:.1f}, n={repeat}; 3 images)")
+
+
 def cold_call():
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
@@ -120,13 +140,18 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--no-cold", action="store_true")
     parser.add_argument("--no-big", action="store_true")
+    parser.add_argument("--only-per-light", action="store_true", help="only the demo's render_per_light")
     args = parser.parse_args(argv)
     import numba
 
     print(f"{os.cpu_count()} CPUs, numba {numba.__version__} with {numba.get_num_threads()} threads")
+    if args.only_per_light:
+        bench_per_light(args.repeat)
+        return
     bench("A icosphere", scene_sphere(), (1024, 1024), args.repeat)
     if not args.no_big:
         bench("B torus", scene_torus(), (2048, 2048), max(3, args.repeat // 2))
+    bench_per_light(args.repeat)
     if not args.no_cold:
         cold_call()
 

@@ -86,6 +86,34 @@ def naive_normals(vertices, faces):
     return face_n, vert_n
 
 
+def naive_corner_normals(vertices, faces, crease_angle=180.0):
+    """(F, 3, 3) smooth-shading corner normals with a crease angle, one corner at a time (SPEC section 12).
+
+    Corner (f, k) sums the area-weighted normals of the faces at the same
+    position (welded with np.unique) whose unit normal is less than
+    ``crease_angle`` degrees from f's (f itself always; every face at 180).
+    """
+    cross = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    length = np.linalg.norm(cross, axis=1)
+    good = length > 0
+    unit = np.divide(cross, length[:, None], out=np.zeros_like(cross), where=good[:, None])
+    _, weld = np.unique(vertices, axis=0, return_inverse=True)
+    weld = weld.ravel()[faces]  # (F, 3) position of every corner
+    around = {}
+    for f in np.flatnonzero(good):
+        for k in range(3):
+            around.setdefault(weld[f, k], []).append(f)
+    out = np.zeros((len(faces), 3, 3))
+    for f in np.flatnonzero(good):
+        for k in range(3):
+            near = [g for g in around[weld[f, k]]
+                    if g == f or crease_angle >= 180
+                    or np.degrees(np.arccos(np.clip(unit[f] @ unit[g], -1, 1))) < crease_angle]
+            total = cross[near].sum(axis=0)
+            out[f, k] = total / np.linalg.norm(total)
+    return out
+
+
 def sample(texture, uv, bilinear, repeat):
     """Texture lookup at (N, 2) uv, texel centres at half-integers, v up; (N, 3) 0..1."""
     th, tw = texture.shape[:2]
@@ -113,7 +141,8 @@ def sample(texture, uv, bilinear, repeat):
 
 
 def naive_render(mesh, camera, lights, size, shading="smooth", sampling="bilinear", wrap="clamp",
-                 ambient=0.1, specular=0.0, shininess=32, background=(0, 0, 0), cull_backfaces=False):
+                 ambient=0.1, specular=0.0, shininess=32, background=(0, 0, 0), cull_backfaces=False,
+                 crease_angle=30.0):
     """Ray-cast reference of ``texfuse.render``.
 
     Returns
@@ -167,7 +196,7 @@ def naive_render(mesh, camera, lights, size, shading="smooth", sampling="bilinea
     uv = np.einsum("nk,nkc->nc", bh, mesh.uvs[fh])
     tex = sample(mesh.texture, uv, sampling == "bilinear", wrap == "repeat")
     if shading == "smooth":
-        n = np.einsum("nk,nkc->nc", bh, vert_n[faces[fh]])
+        n = np.einsum("nk,nkc->nc", bh, naive_corner_normals(vertices, faces, crease_angle)[fh])
         n /= np.linalg.norm(n, axis=1, keepdims=True)
     else:
         n = face_n[fh]

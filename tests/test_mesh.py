@@ -105,5 +105,5 @@ def test_load_bad(tmp_path, name, text, message):
 
 
 def test_load_missing(tmp_path):
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(TexfuseError, match="nope.obj' does not exist"):
         load_mesh(tmp_path / "nope.obj")

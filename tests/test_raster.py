@@ -7,7 +7,7 @@ import skimage.data
 import naive_raster as nr
 from texfuse import Camera, DirectionalLight, PointLight, TexfuseError, TexturedMesh, render
 from texfuse.mesh import Mesh
-from texfuse.raster import _rasterise, mesh_normals, parse_size, render_per_light
+from texfuse.raster import mesh_normals, rasterise, parse_size, render_per_light
 
 TEX = np.ascontiguousarray(skimage.data.astronaut()[::8, ::8])  # 64 x 64 photo
 
@@ -28,7 +28,7 @@ FULL = Camera(eye=(0, 0, 1), target=(0, 0, 0), fov_y_deg=90, near=0.1, far=10)
 
 def face_ids(mesh, camera, size, cull=False, only=None):
     ok = np.ones(len(mesh.faces), bool) if only is None else np.isin(np.arange(len(mesh.faces)), only)
-    return _rasterise(mesh.vertices, mesh.faces, ok, camera, size[0], size[1], cull).face_ids()
+    return rasterise(mesh.vertices, mesh.faces, ok, camera, size[0], size[1], cull).face_ids()
 
 
 # ------------------------------------------------------------------ hand-worked
@@ -182,12 +182,12 @@ def scenes():
     yield "inside", s, Camera((0.1, 0.0, 0.2), (0, 0, -1), near=0.05, far=5, fov_y_deg=100), "repeat"
 
 
-@pytest.mark.parametrize("shading", ["flat", "smooth"])
+@pytest.mark.parametrize("shading, crease", [("flat", 30), ("smooth", 180), ("smooth", 30), ("smooth", 50)])
 @pytest.mark.parametrize("sampling", ["nearest", "bilinear"])
-def test_matches_ray_cast_reference(shading, sampling):
+def test_matches_ray_cast_reference(shading, crease, sampling):
     size = (48, 40)
     for name, mesh, cam, wrap in scenes():
-        kw = dict(shading=shading, sampling=sampling, wrap=wrap, specular=0.4, ambient=0.15)
+        kw = dict(shading=shading, sampling=sampling, wrap=wrap, specular=0.4, ambient=0.15, crease_angle=crease)
         img, depth = render(mesh, cam, LIGHTS, size=size, return_depth=True, **kw)
         ref, ref_depth, ref_face = nr.naive_render(mesh, cam, LIGHTS, size, **kw)
         ids = face_ids(mesh, cam, size)

@@ -13,16 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import TexfuseError
+from .geometry import MAX_COORDINATE, check_vector
+from .params import show
 
 
 def _vec3(value, name) -> np.ndarray:
-    try:
-        v = np.array(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`{name}` must be 3 numbers, got {value!r}") from None
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise TexfuseError(f"`{name}` must be 3 finite numbers, got {value!r}")
-    return v
+    return check_vector(value, f"camera `{name}`")
 
 
 def _number(value, name) -> float:
@@ -30,7 +26,19 @@ def _number(value, name) -> float:
     try:
         return float(value)
     except (TypeError, ValueError):
-        raise TexfuseError(f"camera `{name}` must be a number, got {value!r}") from None
+        raise TexfuseError(f"camera `{name}` must be a number, got {show(value)}") from None
+
+
+def check_extent(vertices, what: str = "the mesh") -> None:
+    """Refuse a mesh whose finite coordinates are too large to render (more than 1e150 in size)."""
+    v = np.asarray(vertices)
+    if v.size == 0:
+        return
+    with np.errstate(invalid="ignore"):
+        largest = float(np.max(np.abs(np.where(np.isfinite(v), v, 0.0))))
+    if largest > MAX_COORDINATE:
+        raise TexfuseError(f"{what}'s coordinates are too large to render: the largest is {largest:.3g} "
+                           f"(at most {MAX_COORDINATE:.0e}; scale the mesh down)")
 
 
 def _normalize(v: np.ndarray) -> np.ndarray:
@@ -74,18 +82,23 @@ class Camera:
         self.target = _vec3(self.target, "target")
         self.up = _vec3(self.up, "up")
         forward = self.target - self.eye
-        if np.linalg.norm(forward) <= 1e-12 * max(1.0, np.abs(self.eye).max()):
-            raise TexfuseError(f"camera `eye` {tuple(self.eye)} equals `target`: no view direction")
+        # relative to where they are: a camera 1e-10 from a target at 1e-9 is fine
+        if np.linalg.norm(forward) <= 1e-14 * max(np.abs(self.eye).max(), np.abs(self.target).max()):
+            raise TexfuseError(f"camera `eye` {show(self.eye)} equals `target`: no view direction")
         if np.linalg.norm(self.up) == 0:
             raise TexfuseError("camera `up` must not be the zero vector")
         if np.linalg.norm(np.cross(_normalize(forward), _normalize(self.up))) < 1e-9:
-            raise TexfuseError(f"camera `up` {tuple(self.up)} is parallel to the view direction")
+            raise TexfuseError(f"camera `up` {show(self.up)} is parallel to the view direction")
         self.fov_y_deg = _number(self.fov_y_deg, "fov_y_deg")
         if not (0.0 < self.fov_y_deg < 180.0):
-            raise TexfuseError(f"camera `fov_y_deg` must be in (0, 180), got {self.fov_y_deg}")
+            raise TexfuseError(f"camera `fov_y_deg` must be in (0, 180), got {show(self.fov_y_deg)}")
         self.near, self.far = _number(self.near, "near"), _number(self.far, "far")
         if not (np.isfinite(self.near) and np.isfinite(self.far) and 0.0 < self.near < self.far):
-            raise TexfuseError(f"camera needs 0 < near < far, got near={self.near}, far={self.far}")
+            raise TexfuseError(f"camera needs 0 < near < far, got near={show(self.near)}, far={show(self.far)}")
+        for name in ("eye", "target"):
+            if np.abs(getattr(self, name)).max() > MAX_COORDINATE:
+                raise TexfuseError(f"camera `{name}` {show(getattr(self, name))} is too far out to render "
+                                   f"(coordinates at most {MAX_COORDINATE:.0e})")
 
     @property
     def forward(self) -> np.ndarray:
@@ -138,7 +151,11 @@ class Camera:
         The camera looks at the centre of the mesh's bounding box from
         ``direction`` (a vector from the centre toward the eye), far enough that
         the bounding sphere (radius x ``margin``) fits both fields of view.
-        ``near`` and ``far`` bracket that sphere.
+        ``near`` and ``far`` bracket that sphere. Everything is relative to the
+        mesh's own size, so a mesh 1e-10 across or one 1e8 away from the
+        origin is framed as well as a unit one (a mesh smaller than about
+        1e-13 of its distance from the origin cannot be told apart in float64
+        and is framed at that size).
 
         Parameters
         ----------
@@ -162,6 +179,7 @@ class Camera:
         vertices = vertices[np.all(np.isfinite(vertices), axis=1)]
         if len(vertices) == 0:
             raise TexfuseError("cannot frame the camera: the mesh has no finite vertices")
+        check_extent(vertices)
         direction = _vec3(direction, "direction")
         if np.linalg.norm(direction) == 0:
             raise TexfuseError("camera `direction` must not be the zero vector")
@@ -179,7 +197,9 @@ class Camera:
             up = np.array([0.0, 0.0, -1.0]) if abs(d[1]) > 0.5 else np.array([0.0, 1.0, 0.0])
         center = (vertices.min(axis=0) + vertices.max(axis=0)) / 2.0
         radius = float(np.sqrt(((vertices - center) ** 2).sum(axis=1).max()))
-        radius = max(radius, 1e-6 * max(1.0, float(np.abs(center).max())), 1e-12)
+        # a size float64 can resolve at this distance from the origin (a point: a unit ball around it)
+        offset = float(np.abs(center).max())
+        radius = max(radius, 1e-13 * offset) if radius > 0 else max(1e-6 * offset, 1.0)
         half_y = np.radians(fov_y_deg) / 2.0
         half_x = np.arctan(aspect * np.tan(half_y))
         dist = radius * margin / np.sin(min(half_y, half_x))

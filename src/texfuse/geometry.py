@@ -88,3 +88,176 @@ def face_geometry(vertices: np.ndarray, faces: np.ndarray):
         longest2[non_finite] = 0.0
     zero_area = ~non_finite & ((twice == 0.0) | (twice <= 1e-12 * longest2))
     return corners, cross, 0.5 * twice, non_finite, zero_area
+
+
+# ---------------------------------------------------------------------------
+# normals
+
+#: largest |coordinate| texfuse renders: squares of differences must stay finite in float64
+MAX_COORDINATE = 1e150
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None = None):
+    """Cross products, unit face normals and the faces that can be drawn (SPEC section 9).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64, indices in range (not checked here)
+    uvs : (F, 3, 2) float64 or None
+        When given, faces with a non-finite UV are not drawable either.
+
+    Returns
+    -------
+    cross : (F, 3) float64
+        (b - a) x (c - a), 0 for faces that are not drawable.
+    face_n : (F, 3) float64
+        Unit normals (right-hand rule), 0 for faces that are not drawable.
+    face_ok : (F,) bool
+        Finite vertices and UVs and a non-zero area.
+    n_bad : int
+        Faces with non-finite vertices or UVs.
+    """
+    from ._kernels.geometry import face_normals_range
+    from ._threads import in_parallel
+
+    n = len(faces)
+    uvs = np.zeros((0, 3, 2)) if uvs is None else uvs
+    cross, face_n = np.empty((n, 3)), np.empty((n, 3))
+    face_ok, finite = np.empty(n, np.bool_), np.empty(n, np.bool_)
+    in_parallel(face_normals_range, n, vertices, faces, uvs, cross, face_n, face_ok, finite, min_chunk=8192)
+    return cross, face_n, face_ok, int(n - np.count_nonzero(finite))
+
+
+def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float = 180.0):
+    """Smooth-shading normals: one row per distinct corner normal and the row of every corner.
+
+    Vertices are welded by exact position (:func:`weld`), so UV seams do not
+    crease the shading. With ``crease_angle >= 180`` every corner at a welded
+    position takes the normalised sum of the area-weighted normals of all the
+    drawable faces there (SPEC section 9): ``normals`` is then (V, 3), one
+    row per vertex, and ``index`` is ``faces``. With a smaller angle, corner
+    (f, k) sums only the faces whose normal is less than ``crease_angle``
+    degrees from f's own, f always included (SPEC section 12): 0 gives flat
+    normals, 30 keeps a cube's faces flat and a sphere smooth.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+    cross, face_n : (F, 3) float64
+    face_ok : (F,) bool
+        From :func:`face_normals`; other faces add nothing.
+    crease_angle : float, degrees in 0..180
+
+    Returns
+    -------
+    normals : (N, 3) float64
+        Unit rows; 0 where no drawable face touches the position.
+    index : (F, 3) int64
+        The row of ``normals`` of every corner.
+    """
+    from ._kernels.geometry import accumulate_kernel, corner_lists_kernel, crease_range, unit_rows_range
+    from ._threads import in_parallel
+
+    group, n_groups = weld(vertices)
+    if crease_angle >= 180.0:
+        acc = np.zeros((n_groups, 3))
+        accumulate_kernel(faces, group, cross, face_ok, acc)
+        vert_n = np.empty((len(vertices), 3))
+        in_parallel(unit_rows_range, len(vertices), group, acc, vert_n, min_chunk=8192)
+        return vert_n, faces
+    start = np.empty(n_groups + 1, np.int64)
+    items = np.empty(3 * len(faces), np.int64)
+    corner_lists_kernel(faces, group, face_ok, start, items)
+    normals = np.zeros((max(3 * len(faces), 1), 3))
+    index = np.zeros(3 * len(faces), np.int64)  # corners of faces that are not drawable: row 0
+    cos_limit = float(np.cos(np.radians(crease_angle)))
+    in_parallel(crease_range, n_groups, start, items, cross, face_n, cos_limit, normals, index, min_chunk=4096)
+    return normals, index.reshape(-1, 3)
+
+
+def corner_normals(vertices, faces, shading: str = "smooth", crease_angle: float = 30.0) -> np.ndarray:
+    """The normal of every face corner as ``texfuse.render`` shades with it.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+    shading : {"smooth", "flat"}
+        ``flat``: every corner takes its face's normal.
+    crease_angle : float, degrees in 0..180
+        For ``smooth`` (see :func:`smooth_normals`).
+
+    Returns
+    -------
+    (F, 3, 3) float64
+        Unit vectors; 0 on faces with no area or non-finite corners.
+    """
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    cross, face_n, face_ok, _ = face_normals(vertices, faces)
+    if shading == "flat":
+        return np.repeat(face_n[:, None, :], 3, axis=1)
+    normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle)
+    return normals[index]
+
+
+# ---------------------------------------------------------------------------
+# checks
+
+def usable_faces(vertices, faces) -> tuple[np.ndarray, dict]:
+    """Which faces the chart stage can use, and why the others cannot (cheap: no charts made).
+
+    A face is skipped when a corner is not finite (``non_finite``), when it has
+    no area (``zero_area``, as :func:`face_geometry` says) or when it repeats
+    an earlier face on the same welded positions (``duplicate``), as
+    ``texfuse.charts`` counts them. Call it before fusion to refuse a mesh
+    with no usable face at once.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int, indices in 0..V-1
+
+    Returns
+    -------
+    ok : (F,) bool
+    counts : dict
+        ``{"non_finite": n, "zero_area": n, "duplicate": n}``.
+
+    Raises
+    ------
+    TexfuseError
+        Shapes that are not (V, 3) and (F, 3), or indices out of range.
+    """
+    from .mesh import _as_faces, _as_vertices
+
+    vertices = _as_vertices(vertices)
+    faces = _as_faces(faces, len(vertices))
+    _, _, _, non_finite, zero_area = face_geometry(vertices, faces)
+    ok = ~(non_finite | zero_area)
+    duplicate = np.zeros(len(faces), dtype=bool)
+    if ok.any():
+        welded = weld(np.where(np.isfinite(vertices), vertices, np.inf))[0][faces]
+        ids = np.flatnonzero(ok)
+        first = np.zeros(len(ids), dtype=bool)
+        first[group_rows(np.sort(welded[ids], axis=1))[1]] = True
+        duplicate[ids] = ~first
+    counts = {"non_finite": int(non_finite.sum()), "zero_area": int(zero_area.sum()),
+              "duplicate": int(duplicate.sum())}
+    return ok & ~duplicate, counts
+
+
+def check_vector(value, name: str, n: int = 3) -> np.ndarray:
+    """``value`` as (n,) finite float64, or a TexfuseError naming ``name`` (e.g. "camera `eye`")."""
+    from .errors import TexfuseError
+    from .params import show
+
+    try:
+        v = np.array(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise TexfuseError(f"{name} must be {n} numbers, got {show(value)}") from None
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise TexfuseError(f"{name} must be {n} finite numbers, got {show(value)}")
+    return v

@@ -14,28 +14,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import TexfuseError
+from .geometry import check_vector
+from .params import show
 
 
 def _vec(value, name, n=3) -> np.ndarray:
-    try:
-        v = np.array(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"light `{name}` must be {n} numbers, got {value!r}") from None
-    if v.shape != (n,) or not np.all(np.isfinite(v)):
-        raise TexfuseError(f"light `{name}` must be {n} finite numbers, got {value!r}")
-    return v
+    return check_vector(value, f"light `{name}`", n)
 
 
 def _color_intensity(color, intensity):
     color = _vec(color, "color")
     if np.any(color < 0):
-        raise TexfuseError(f"light `color` must be >= 0, got {tuple(color)}")
+        raise TexfuseError(f"light `color` must be >= 0, got {show(color)}")
     try:
         intensity = float(intensity)
     except (TypeError, ValueError):
-        raise TexfuseError(f"light `intensity` must be a number, got {intensity!r}") from None
+        raise TexfuseError(f"light `intensity` must be a number, got {show(intensity)}") from None
     if not (np.isfinite(intensity) and intensity >= 0):
-        raise TexfuseError(f"light `intensity` must be a finite number >= 0, got {intensity}")
+        raise TexfuseError(f"light `intensity` must be a finite number >= 0, got {show(intensity)}")
     return color, intensity
 
 
@@ -92,7 +88,7 @@ class PointLight:
         self.color, self.intensity = _color_intensity(self.color, self.intensity)
         self.attenuation = _vec(self.attenuation, "attenuation")
         if np.any(self.attenuation < 0) or not self.attenuation.sum() > 0:
-            raise TexfuseError(f"PointLight `attenuation` must be >= 0 and not all 0, got {tuple(self.attenuation)}")
+            raise TexfuseError(f"PointLight `attenuation` must be >= 0 and not all 0, got {show(self.attenuation)}")
 
 
 _KINDS = {"dir": "dir", "directional": "dir", "point": "point"}

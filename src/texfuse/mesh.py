@@ -14,8 +14,15 @@ import numpy as np
 from .errors import TexfuseError
 
 
+def _array(value, dtype, name) -> np.ndarray:
+    try:
+        return np.ascontiguousarray(value, dtype=dtype)
+    except (TypeError, ValueError):
+        raise TexfuseError(f"`{name}` must be an array of numbers, got a {type(value).__name__}") from None
+
+
 def _as_vertices(vertices, name="vertices") -> np.ndarray:
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    v = _array(vertices, np.float64, name)
     if v.ndim != 2 or v.shape[1] != 3:
         raise TexfuseError(f"`{name}` must have shape (V, 3), got {v.shape}")
     return v
@@ -28,8 +35,10 @@ def _as_faces(faces, n_vertices: int, name="faces") -> np.ndarray:
     if f.ndim != 2 or f.shape[1] != 3:
         raise TexfuseError(f"`{name}` must have shape (F, 3), got {f.shape}")
     if not np.issubdtype(f.dtype, np.integer):
-        if not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
+        if f.dtype.kind not in "fb" or not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
             raise TexfuseError(f"`{name}` must hold integer vertex indices")
+        if f.size and np.abs(f).max() >= 2.0 ** 62:
+            raise TexfuseError(f"`{name}` index out of range: there are {n_vertices} vertices")
     f = np.ascontiguousarray(f, dtype=np.int64)
     if f.size and (f.min() < 0 or f.max() >= n_vertices):
         raise TexfuseError(
@@ -38,24 +47,65 @@ def _as_faces(faces, n_vertices: int, name="faces") -> np.ndarray:
 
 
 def _as_uvs(uvs, n_faces: int, name="uvs") -> np.ndarray:
-    uv = np.ascontiguousarray(uvs, dtype=np.float64)
+    uv = _array(uvs, np.float64, name)
     if uv.shape != (n_faces, 3, 2):
         raise TexfuseError(f"`{name}` (shape {uv.shape}) must have shape (F, 3, 2) = ({n_faces}, 3, 2)")
     return uv
 
 
+def _as_normals(normals, n_faces: int, name="normals") -> np.ndarray:
+    n = _array(normals, np.float64, name)
+    if n.shape != (n_faces, 3, 3):
+        raise TexfuseError(f"`{name}` (shape {n.shape}) must have shape (F, 3, 3) = ({n_faces}, 3, 3)")
+    return n
+
+
 def _as_texture(texture, name="texture") -> np.ndarray:
+    """(h, w, 3) uint8: gray repeated, alpha dropped, uint16 divided by 257, other types rounded and clipped."""
     t = np.asarray(texture)
     if t.ndim == 2:
         t = np.repeat(t[:, :, None], 3, axis=2)
     if t.ndim != 3 or t.shape[2] not in (3, 4) or t.shape[0] < 1 or t.shape[1] < 1:
         raise TexfuseError(f"`{name}` must have shape (h, w, 3), got {t.shape}")
-    if t.dtype != np.uint8:
-        t = np.clip(np.rint(t), 0, 255).astype(np.uint8)
+    if t.dtype == np.uint16:  # 16-bit colour: 65535 -> 255, as images are read (SPEC section 0)
+        t = np.rint(t[:, :, :3] / 257.0).astype(np.uint8)
+    elif t.dtype != np.uint8:
+        if t.dtype.kind not in "biuf":
+            raise TexfuseError(f"`{name}` must hold numbers, got dtype {t.dtype}")
+        with np.errstate(invalid="ignore"):
+            t = np.clip(np.rint(np.nan_to_num(t[:, :, :3].astype(np.float64))), 0, 255).astype(np.uint8)
     return np.ascontiguousarray(t[:, :, :3])
 
 
-@dataclass
+def checked_arrays(mesh, what: str = "`textured_mesh`", need_uvs: bool = True) -> dict:
+    """The arrays of a Mesh or TexturedMesh, checked again as when it was made.
+
+    The fields of a mesh can be changed after it was made (``tm.faces[0, 0] = 10**9``,
+    ``tm.vertices = tm.vertices[:, :2]``); every function that hands them to a
+    kernel calls this first, so a changed mesh is a TexfuseError, never a crash.
+
+    Returns
+    -------
+    dict
+        ``vertices (V, 3) float64``, ``faces (F, 3) int64`` (indices in range),
+        ``uvs (F, 3, 2) float64`` (None when absent and not ``need_uvs``),
+        ``texture (h, w, 3) uint8`` (likewise), ``normals (F, 3, 3) float64`` or None.
+        C-contiguous; the mesh's own arrays when they already are.
+    """
+    for name in ("vertices", "faces") + (("uvs", "texture") if need_uvs else ()):
+        if getattr(mesh, name, None) is None:
+            raise TexfuseError(f"{what} has no {name}: render needs a TexturedMesh (see texfuse.map_texture)")
+    out = {"vertices": _as_vertices(mesh.vertices, what.strip("`") + ".vertices")}
+    out["faces"] = _as_faces(mesh.faces, len(out["vertices"]), what.strip("`") + ".faces")
+    n = len(out["faces"])
+    uvs, texture, normals = (getattr(mesh, k, None) for k in ("uvs", "texture", "normals"))
+    out["uvs"] = None if uvs is None else _as_uvs(uvs, n, what.strip("`") + ".uvs")
+    out["texture"] = None if texture is None else _as_texture(texture, what.strip("`") + ".texture")
+    out["normals"] = None if normals is None else _as_normals(normals, n, what.strip("`") + ".normals")
+    return out
+
+
+@dataclass(eq=False)  # arrays inside: compare fields yourself
 class Mesh:
     """A triangle mesh.
 
@@ -66,8 +116,10 @@ class Mesh:
     uvs : (F, 3, 2) float64 or None
         The file's own per-corner UVs, when it had them.
     texture : (h, w, 3) uint8 or None
-        The file's own texture image, when it had one.
+        The file's own texture image, when it had one (uint16 is divided by 257).
     name : str
+    normals : (F, 3, 3) float64 or None
+        The file's own per-corner normals (OBJ ``vn``, glTF ``NORMAL``), when it had them.
     """
 
     vertices: np.ndarray
@@ -75,6 +127,7 @@ class Mesh:
     uvs: np.ndarray | None = None
     texture: np.ndarray | None = None
     name: str = ""
+    normals: np.ndarray | None = None
 
     def __post_init__(self):
         self.vertices = _as_vertices(self.vertices)
@@ -83,9 +136,11 @@ class Mesh:
             self.uvs = _as_uvs(self.uvs, len(self.faces))
         if self.texture is not None:
             self.texture = _as_texture(self.texture)
+        if self.normals is not None:
+            self.normals = _as_normals(self.normals, len(self.faces))
 
 
-@dataclass
+@dataclass(eq=False)  # arrays inside: compare fields yourself
 class TexturedMesh:
     """A mesh with per-corner UVs and one texture (the atlas).
 
@@ -95,18 +150,26 @@ class TexturedMesh:
     faces : (F, 3) int64
     uvs : (F, 3, 2) float64, origin at the bottom-left of ``texture``
     texture : (h, w, 3) uint8
+        Gray is repeated, alpha dropped, uint16 divided by 257 and rounded.
+    normals : (F, 3, 3) float64 or None
+        Per-corner normals of the mesh's own (a file's ``vn`` / ``NORMAL``).
+        When present, smooth shading and the exports use them instead of
+        the normals computed with the crease angle.
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     uvs: np.ndarray
     texture: np.ndarray
+    normals: np.ndarray | None = None
 
     def __post_init__(self):
         self.vertices = _as_vertices(self.vertices)
         self.faces = _as_faces(self.faces, len(self.vertices))
         self.uvs = _as_uvs(self.uvs, len(self.faces))
         self.texture = _as_texture(self.texture)
+        if self.normals is not None:
+            self.normals = _as_normals(self.normals, len(self.faces))
 
 
 # ---------------------------------------------------------------------------
@@ -139,10 +202,8 @@ def load_mesh(path) -> Mesh:
 
     Raises
     ------
-    FileNotFoundError
-        When ``path`` does not exist.
     TexfuseError
-        Unknown suffix, a file trimesh cannot read, a point cloud, a mesh
+        A missing file, an unknown suffix, a file trimesh cannot read, a point cloud, a mesh
         with no faces, or face indices out of range.
 
     Examples
@@ -158,7 +219,7 @@ def load_mesh(path) -> Mesh:
 
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(2, "No such file or directory", str(path))
+        raise TexfuseError(f"mesh '{path}' does not exist")
     if path.is_dir():
         raise TexfuseError(f"mesh '{path}' is a folder, not a file")
     suffix = path.suffix.lower()

@@ -438,6 +438,9 @@ class RenderParams(_Params):
                               metavar="R,G,B")
     cull_backfaces: bool = param(False, "bool", "skip back faces", flag="--cull")
     ssaa: int = param(1, "int", "supersampling factor", lo=1, hi=16, metavar="N")
+    crease_angle: float = param(30.0, "float", "smooth shading averages normals only over faces less than this "
+                                "angle apart, degrees (180: over every welded vertex)", lo=0.0, hi=180.0,
+                                metavar="DEG")
 
     def _check_together(self) -> None:
         if max(self.size) * self.ssaa > MAX_RENDER_SIZE:

@@ -1,11 +1,20 @@
 """Stage 7: render a textured mesh under lights on the CPU (paper eq. 5-7, Fig. 10).
 
-``render`` is a deferred rasteriser: a z-buffer pass finds the nearest triangle
-at every pixel centre (edge functions, top-left fill rule, faces crossing the
-near plane clipped), then a shading pass interpolates UVs, normals and positions
-with perspective-correct barycentric weights, samples the texture and applies
-Lambert light plus optional Blinn-Phong specular. Kernels live in
-``texfuse._kernels.raster``; conventions are SPEC section 9.
+``render`` is a deferred rasteriser in three steps, each a function here:
+
+1. :func:`prepare` checks the mesh (at every call: a mesh changed after it
+   was made is an error, not a crash), frames the camera and computes the
+   normals shading uses (face normals, or corner normals with the crease
+   angle, or the mesh's own);
+2. :func:`rasterise` projects, clips (near plane, guard band) and z-buffers
+   the faces: the :class:`Visibility` buffers hold the nearest triangle at
+   every pixel centre (edge functions, top-left fill rule);
+3. :func:`shade` interpolates UVs, normals and positions with
+   perspective-correct barycentric weights, samples the texture and applies
+   Lambert light plus optional Blinn-Phong specular, for one or several sets
+   of lights at once (``render_per_light`` rasterises once for all).
+
+Kernels live in ``texfuse._kernels.raster``; conventions are SPEC section 9.
 """
 
 from __future__ import annotations
@@ -16,10 +25,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._threads import in_parallel as _in_parallel
-from .camera import Camera
+from ._threads import thread_count as _thread_count
+from .camera import Camera, check_extent
 from .errors import TexfuseError
-from .geometry import weld
+from .geometry import face_normals, smooth_normals
 from .lights import DirectionalLight, PointLight, parse_light
+from .mesh import checked_arrays
 from .params import RenderParams, check_value
 from .progress import ensure
 
@@ -33,25 +44,6 @@ GUARD_PIXELS = 32768
 def parse_size(size) -> tuple[int, int]:
     """``(W, H)`` from an int (square), a pair or text ``"WxH"``; each side 1..16384 (``RenderParams.size``)."""
     return check_value(RenderParams, "size", size)
-
-
-def _check_mesh(mesh):
-    for name in ("vertices", "faces", "uvs", "texture"):
-        if getattr(mesh, name, None) is None:
-            raise TexfuseError(f"`textured_mesh` has no {name}: render needs a TexturedMesh "
-                               "(see texfuse.map_texture)")
-    # C-contiguous and writeable (copied only when not), so the kernels compile once
-    vertices = np.require(mesh.vertices, np.float64, ("C", "W"))
-    faces = np.require(mesh.faces, np.int64, ("C", "W"))
-    uvs = np.require(mesh.uvs, np.float64, ("C", "W"))
-    texture = np.require(mesh.texture, None, ("C", "W"))
-    if len(faces) == 0:
-        raise TexfuseError("`textured_mesh` has no faces: nothing to render")
-    if texture.dtype != np.uint8 or texture.ndim != 3 or texture.shape[2] != 3:
-        raise TexfuseError(f"`textured_mesh.texture` must be (h, w, 3) uint8, got {texture.shape} {texture.dtype}")
-    if uvs.shape != (len(faces), 3, 2):
-        raise TexfuseError(f"`textured_mesh.uvs` (shape {uvs.shape}) must have shape ({len(faces)}, 3, 2)")
-    return vertices, faces, uvs, texture
 
 
 def _as_lights(lights) -> list:
@@ -70,16 +62,24 @@ def _as_lights(lights) -> list:
     return lights
 
 
-def _check_lights(lights):
-    lights = _as_lights(lights)
-    dirs = [l for l in lights if isinstance(l, DirectionalLight)]
-    pts = [l for l in lights if isinstance(l, PointLight)]
-    dir_l = np.array([l.to_light for l in dirs], dtype=np.float64).reshape(-1, 3)
-    dir_c = np.array([l.color * l.intensity for l in dirs], dtype=np.float64).reshape(-1, 3)
-    pt_pos = np.array([l.position for l in pts], dtype=np.float64).reshape(-1, 3)
-    pt_c = np.array([l.color * l.intensity for l in pts], dtype=np.float64).reshape(-1, 3)
-    pt_att = np.array([l.attenuation for l in pts], dtype=np.float64).reshape(-1, 3)
-    return dir_l, dir_c, pt_pos, pt_c, pt_att
+def _light_arrays(lights):
+    """The lights as the shading kernel takes them: directional lights first, then point lights.
+
+    Returns
+    -------
+    dir_l, dir_c, pt_pos, pt_c, pt_att : (D, 3) and (P, 3) float64
+    order : list of int
+        Kernel position of each light of ``lights``.
+    """
+    dirs = [k for k, l in enumerate(lights) if isinstance(l, DirectionalLight)]
+    pts = [k for k, l in enumerate(lights) if isinstance(l, PointLight)]
+    rows = lambda ks, f: np.array([f(lights[k]) for k in ks], dtype=np.float64).reshape(-1, 3)
+    order = [0] * len(lights)
+    for pos, k in enumerate(dirs + pts):
+        order[k] = pos
+    return (rows(dirs, lambda l: l.to_light), rows(dirs, lambda l: l.color * l.intensity),
+            rows(pts, lambda l: l.position), rows(pts, lambda l: l.color * l.intensity),
+            rows(pts, lambda l: l.attenuation), order)
 
 
 def mesh_normals(vertices, faces, uvs=None):
@@ -87,7 +87,8 @@ def mesh_normals(vertices, faces, uvs=None):
 
     Vertex normals are the area-weighted mean of the normals of the faces around
     the vertex, with vertices welded by exact position so that UV seams do not
-    crease the shading.
+    crease the shading (``crease_angle=180``; see
+    :func:`texfuse.geometry.smooth_normals` for smaller angles).
 
     Parameters
     ----------
@@ -105,28 +106,122 @@ def mesh_normals(vertices, faces, uvs=None):
     n_bad : int
         The number of faces with non-finite vertices or UVs.
     """
-    from ._kernels.raster import normals_kernel
-
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
-    uvs = np.zeros((len(faces), 3, 2)) if uvs is None else np.ascontiguousarray(uvs, dtype=np.float64)
-    group, n_groups = weld(vertices)
-    face_n = np.empty((len(faces), 3))
-    vert_n = np.empty((len(vertices), 3))
-    face_ok = np.empty(len(faces), np.bool_)
-    n_bad = normals_kernel(vertices, faces, uvs, group, n_groups, face_n, vert_n, face_ok)
+    uvs = None if uvs is None else np.ascontiguousarray(uvs, dtype=np.float64)
+    cross, face_n, face_ok, n_bad = face_normals(vertices, faces, uvs)
+    vert_n, _ = smooth_normals(vertices, faces, cross, face_n, face_ok, 180.0)
     return face_n, vert_n, face_ok, n_bad
 
 
-@dataclass
-class _Raster:
-    """The z-buffer pass: triangle ids per pixel and what shading needs of them."""
+@dataclass(eq=False)
+class Scene:
+    """What :func:`prepare` makes: the checked arrays, the camera and the normals shading uses.
 
-    ids: np.ndarray  # (H, W) int32, -1 for background
-    plane: np.ndarray  # (T, 3, 3) float64, interpolation planes
+    Attributes
+    ----------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+    uvs : (F, 3, 2) float64
+    texture : (h, w, 3) uint8
+    face_n : (F, 3) float64
+        Unit face normals, 0 on faces that are not drawn.
+    normals : (N, 3) float64
+    normal_index : (F, 3) int64
+        Smooth shading interpolates ``normals[normal_index[f, k]]``.
+    face_ok : (F,) bool
+        Faces to draw: finite vertices and UVs, non-zero area.
+    camera : Camera
+    params : RenderParams
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    uvs: np.ndarray
+    texture: np.ndarray
+    face_n: np.ndarray
+    normals: np.ndarray
+    normal_index: np.ndarray
+    face_ok: np.ndarray
+    camera: Camera
+    params: RenderParams
+
+
+def _writeable(a, dtype):
+    # C-contiguous and writeable (copied only when not), so the kernels compile once
+    return np.require(a, dtype, ("C", "W"))
+
+
+def prepare(textured_mesh, camera=None, params: RenderParams | None = None, progress=None) -> Scene:
+    """Check the mesh and the camera, and compute the normals that shading uses (step 1 of :func:`render`).
+
+    Parameters
+    ----------
+    textured_mesh : TexturedMesh (or any object with vertices, faces, uvs, texture[, normals])
+        Checked at every call, whatever was changed since it was made.
+    camera : Camera or None
+        ``None`` frames the mesh (:meth:`Camera.frame`) for the aspect of ``params.size``.
+    params : RenderParams or None
+        ``shading`` and ``crease_angle`` choose the normals.
+    progress : progress object or None
+
+    Returns
+    -------
+    Scene
+    """
+    p = RenderParams() if params is None else params
+    arrays = checked_arrays(textured_mesh)
+    vertices, faces = _writeable(arrays["vertices"], np.float64), _writeable(arrays["faces"], np.int64)
+    uvs, texture = _writeable(arrays["uvs"], np.float64), _writeable(arrays["texture"], np.uint8)
+    if len(faces) == 0:
+        raise TexfuseError("`textured_mesh` has no faces: nothing to render")
+    check_extent(vertices, "`textured_mesh`")
+    width, height = p.size
+    if camera is None:
+        camera = Camera.frame(vertices, aspect=width / height)
+    elif not isinstance(camera, Camera):
+        raise TexfuseError(f"`camera` must be a texfuse.Camera, got {type(camera).__name__}")
+    with ensure(progress).stage("render: normals"):
+        cross, face_n, face_ok, n_bad = face_normals(vertices, faces, uvs)
+        if n_bad:
+            log.warning("render: skipped %d faces with non-finite vertices or UVs", n_bad)
+        own = arrays["normals"]
+        if p.shading == "flat":
+            normals, index = face_n, np.zeros((len(faces), 3), np.int64)  # not read
+        elif own is not None:  # the mesh's own corner normals, made unit (0 where they cannot be)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                length = np.linalg.norm(own, axis=2, keepdims=True)
+                normals = np.where((length > 0) & np.isfinite(length), own / length, 0.0).reshape(-1, 3)
+            index = np.arange(3 * len(faces), dtype=np.int64).reshape(-1, 3)
+        else:
+            normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, p.crease_angle)
+    return Scene(vertices, faces, uvs, texture, face_n, _writeable(normals, np.float64),
+                 _writeable(index, np.int64), face_ok, camera, p)
+
+
+@dataclass(eq=False)
+class Visibility:
+    """The visibility buffers of :func:`rasterise`: the triangle at every sample and what shading needs of it.
+
+    Attributes
+    ----------
+    ids : (H, W) int32
+        Triangle drawn at each sample, -1 for background. Triangles below
+        ``n_faces`` are mesh faces; triangle ``n_faces + k`` is the near- or
+        guard-band-clipped piece k of face ``clip_face[k]``.
+    plane : (T, 3, 3) float64
+        Interpolation planes of the triangles (see ``setup_range``).
+    n_faces : int
+    clip_face : (T - F,) int64
+    clip_bary : (T - F, 3, 3) float64
+        Weights of each piece's corners with respect to its face's corners.
+    """
+
+    ids: np.ndarray
+    plane: np.ndarray
     n_faces: int
-    clip_face: np.ndarray  # (T - F,) int64
-    clip_bary: np.ndarray  # (T - F, 3, 3) float64
+    clip_face: np.ndarray
+    clip_bary: np.ndarray
 
     def face_ids(self) -> np.ndarray:
         """(H, W) int64: the mesh face drawn at each pixel, -1 for background."""
@@ -134,10 +229,30 @@ class _Raster:
         faces = np.concatenate([np.arange(self.n_faces), self.clip_face, [-1]])
         return faces[np.where(tri < 0, len(faces) - 1, tri)]
 
+    def covered(self) -> int:
+        """The number of samples where the object is drawn."""
+        return int(np.count_nonzero(self.ids >= 0))
 
-def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster:
-    """Project, clip (near plane, guard band) and z-buffer the faces where ``face_ok``."""
-    from ._kernels.raster import (bin_count_kernel, bin_fill_kernel, classify_range, clip_kernel, project_range,
+
+def rasterise(vertices, faces, face_ok, camera, width, height, cull=False) -> Visibility:
+    """Project, clip (near plane, guard band) and z-buffer the faces where ``face_ok`` (step 2 of :func:`render`).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64, C-contiguous
+    faces : (F, 3) int64, C-contiguous, indices in range
+    face_ok : (F,) bool
+    camera : Camera
+    width, height : int
+        Samples (pixels x ``ssaa``).
+    cull : bool
+        Drop faces that are clockwise on screen.
+
+    Returns
+    -------
+    Visibility
+    """
+    from ._kernels.raster import (bin_count_range, bin_fill_range, classify_range, clip_kernel, project_range,
                                   raster_bands, setup_range)
 
     # world -> clip space; clip w is the distance along the view axis
@@ -165,19 +280,82 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull) -> _Raster
     _in_parallel(setup_range, n_tri, clip_v, faces, state, clip_c, width, height, bool(cull), sxy, inv_w, plane,
                  bbox, ok, min_chunk=4096)
 
+    # bin the triangles by bands of rows, in triangle order (chunks counted and filled in parallel)
     n_bands = -(-height // BAND_ROWS)
-    starts = np.empty(n_bands + 1, np.int64)
-    bin_count_kernel(bbox, ok, BAND_ROWS, starts)
+    chunk = max(8192, -(-n_tri // (8 * _thread_count())))
+    n_chunks = -(-n_tri // chunk)
+    counts = np.empty((n_chunks, n_bands), np.int64)
+    _in_parallel(bin_count_range, n_chunks, chunk, bbox, ok, BAND_ROWS, counts)
+    per_band = counts.sum(axis=0)
+    starts = np.zeros(n_bands + 1, np.int64)
+    np.cumsum(per_band, out=starts[1:])
+    offsets = np.ascontiguousarray(starts[:-1] + np.cumsum(counts, axis=0) - counts)
     items = np.empty(starts[-1], np.int64)
-    bin_fill_kernel(bbox, ok, BAND_ROWS, starts, items)
+    _in_parallel(bin_fill_range, n_chunks, chunk, bbox, ok, BAND_ROWS, offsets, items)
     ids = np.full((height, width), -1, np.int32)
     _in_parallel(raster_bands, n_bands, sxy, inv_w, bbox, starts, items, BAND_ROWS, 1.0 / camera.far, ids)
-    return _Raster(ids, plane, len(faces), clip_face, clip_bary)
+    return Visibility(ids, plane, len(faces), clip_face, clip_bary)
+
+
+def shade(scene: Scene, visibility: Visibility, light_sets, return_depth=False):
+    """Light and texture every pixel, once for every set of lights (step 3 of :func:`render`).
+
+    Parameters
+    ----------
+    scene : Scene
+        From :func:`prepare`; ``scene.params`` gives sampling, wrap, specular,
+        shininess, background and ssaa.
+    visibility : Visibility
+        From :func:`rasterise` at ``size x ssaa``.
+    light_sets : list of (lights, ambient)
+        One image per entry: its lights (a list of light objects) and its
+        ambient light ((3,) float). The image of one set is exactly what
+        :func:`render` makes with those lights and that ambient.
+    return_depth : bool
+
+    Returns
+    -------
+    images : list of (H, W, 3) uint8
+    depth : (H, W) float64 or None
+    """
+    from ._kernels.raster import shade_rows
+
+    p = scene.params
+    (width, height), ssaa = p.size, p.ssaa
+    every = []  # the distinct light objects, in order of first use
+    for lights, _ in light_sets:
+        every.extend(l for l in lights if not any(l is e for e in every))
+    dir_l, dir_c, pt_pos, pt_c, pt_att, order = _light_arrays(every)
+    member = np.zeros((len(light_sets), len(every)), np.bool_)
+    for s, (lights, _) in enumerate(light_sets):
+        for light in lights:
+            member[s, order[next(k for k, e in enumerate(every) if e is light)]] = True
+    ambient = np.array([np.broadcast_to(np.asarray(a, np.float64), (3,)) for _, a in light_sets]).reshape(-1, 3)
+    images = np.empty((len(light_sets), height, width, 3), np.uint8)
+    depth = np.empty((height, width) if return_depth else (1, 1))
+    _in_parallel(shade_rows, height, visibility.ids, ssaa, visibility.plane, visibility.n_faces,
+                 visibility.clip_face, visibility.clip_bary, scene.vertices, scene.faces, scene.uvs, scene.face_n,
+                 scene.normals, scene.normal_index, p.shading == "smooth", scene.texture, p.sampling == "bilinear",
+                 p.wrap == "repeat", dir_l, dir_c, pt_pos, pt_c, pt_att, p.specular, p.shininess, scene.camera.eye,
+                 np.array(p.background), ambient, member, images, depth, bool(return_depth))
+    return list(images), (depth if return_depth else None)
+
+
+def _visible(scene: Scene, progress) -> Visibility:
+    """Rasterise a prepared scene at its sample size; warn when the object covers no pixel."""
+    (width, height), ssaa = scene.params.size, scene.params.ssaa
+    with progress.stage("render: rasterise"):
+        vis = rasterise(scene.vertices, scene.faces, scene.face_ok, scene.camera, width * ssaa, height * ssaa,
+                        scene.params.cull_backfaces)
+    if vis.covered() == 0:
+        log.warning("render: the object covers no pixel of the %dx%d image (it is outside the view, behind "
+                    "the camera, beyond `far`, culled or has no drawable face)", width, height)
+    return vis
 
 
 def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smooth", sampling="bilinear",
            wrap="clamp", ambient=0.1, specular=0.0, shininess=32, background=(0, 0, 0),
-           cull_backfaces=False, ssaa=1, return_depth=False, progress=None):
+           cull_backfaces=False, ssaa=1, return_depth=False, progress=None, crease_angle=30.0):
     """Render a textured mesh under lights, on the CPU.
 
     Every pixel centre inside a face (edge functions, top-left fill rule) takes
@@ -189,9 +367,12 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     ----------
     textured_mesh : TexturedMesh
         Vertices (V, 3), faces (F, 3) counter-clockwise from the front, per-corner
-        UVs (F, 3, 2) with origin bottom-left, texture (h, w, 3) uint8. It must
-        have at least one face. Faces with non-finite vertices or UVs are
-        skipped (with a log note); faces with zero area draw nothing.
+        UVs (F, 3, 2) with origin bottom-left, texture (h, w, 3) uint8, optional
+        per-corner normals (F, 3, 3). It must have at least one face and is
+        checked at every call (a mesh changed after it was made is a
+        TexfuseError). Faces with non-finite vertices or UVs are skipped
+        (with a log note); faces with zero area draw nothing. Coordinates
+        must be at most 1e150 in size.
     camera : Camera or None
         ``None`` frames the whole mesh (:meth:`Camera.frame`). A camera inside
         the mesh is allowed: it sees the inside, faces crossing the near plane
@@ -203,8 +384,10 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
         Output size; each side 1..16384 (supersampling included).
     shading : {"smooth", "flat"}
         ``flat`` uses each face's normal (paper Fig. 10a); ``smooth`` the
-        welded, area-weighted vertex normals interpolated and renormalised per
-        pixel (Fig. 10b). No two-sided lighting: back faces keep their normal.
+        mesh's own corner normals when it has them, else the welded,
+        area-weighted corner normals with ``crease_angle`` (Fig. 10b),
+        interpolated and renormalised per pixel. No two-sided lighting: back
+        faces keep their normal.
     sampling : {"bilinear", "nearest"}
     wrap : {"clamp", "repeat"}
     ambient : float or (3,) float, >= 0
@@ -218,8 +401,13 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     ssaa : int, 1..16
         Supersampling: render ``ssaa`` x the size, average ``ssaa^2`` samples per pixel.
     return_depth : bool
-        Also return the depth image.
+        Also return the depth image (``np.isfinite(depth).sum()`` counts the covered pixels).
     progress : progress object or None
+    crease_angle : float, degrees in 0..180, default 30
+        Smooth shading averages a corner's normal only over the faces whose
+        normals are less than this angle from its face's own (SPEC section 12):
+        a cube keeps flat faces, a sphere stays smooth. 180 is the plain
+        average over the welded vertex (SPEC section 7).
 
     Returns
     -------
@@ -233,7 +421,8 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     The passes run on ``numba.get_num_threads()`` threads (``NUMBA_NUM_THREADS``);
     the image does not depend on the thread count. Working memory is about
     220 bytes per face, 120 per vertex and 4 per sample (``ssaa^2`` per
-    pixel), besides the mesh and the output.
+    pixel), besides the mesh and the output. A render in which the object
+    covers no pixel logs a warning.
 
     References
     ----------
@@ -251,62 +440,49 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     >>> int(img[4, 4, 0])
     200
     """
-    from ._kernels.raster import shade_rows
-
-    # validate
     p = RenderParams(size=size, shading=shading, sampling=sampling, wrap=wrap, ambient=ambient, specular=specular,
-                     shininess=shininess, background=background, cull_backfaces=cull_backfaces, ssaa=ssaa)
-    vertices, faces, uvs, texture = _check_mesh(textured_mesh)
-    (width, height), ssaa = p.size, p.ssaa
-    if camera is None:
-        camera = Camera.frame(vertices, aspect=width / height)
-    elif not isinstance(camera, Camera):
-        raise TexfuseError(f"`camera` must be a texfuse.Camera, got {type(camera).__name__}")
-    dir_l, dir_c, pt_pos, pt_c, pt_att = _check_lights(lights)
-    smooth, bilinear, repeat = p.shading == "smooth", p.sampling == "bilinear", p.wrap == "repeat"
-    ambient, background = np.array(p.ambient), np.array(p.background)
-    specular, shininess, cull_backfaces = p.specular, p.shininess, p.cull_backfaces
+                     shininess=shininess, background=background, cull_backfaces=cull_backfaces, ssaa=ssaa,
+                     crease_angle=crease_angle)
+    lights = _as_lights(lights)
     progress = ensure(progress)
-
-    # coerce: normals, faces that can be drawn
-    with progress.stage("render: normals"):
-        face_n, vert_n, face_ok, n_bad = mesh_normals(vertices, faces, uvs)
-        if n_bad:
-            log.warning("render: skipped %d faces with non-finite vertices or UVs", n_bad)
-
-    # allocate + kernels
-    ws, hs = width * ssaa, height * ssaa
-    with progress.stage("render: rasterise"):
-        r = _rasterise(vertices, faces, face_ok, camera, ws, hs, cull_backfaces)
+    scene = prepare(textured_mesh, camera, p, progress)
+    vis = _visible(scene, progress)
     with progress.stage("render: shade"):
-        image = np.empty((height, width, 3), np.uint8)
-        depth = np.empty((height, width) if return_depth else (1, 1))
-        _in_parallel(shade_rows, height, r.ids, ssaa, r.plane, r.n_faces, r.clip_face, r.clip_bary, vertices,
-                     faces, uvs, face_n, vert_n, smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos,
-                     pt_c, pt_att, specular, shininess, camera.eye, background, image, depth, bool(return_depth))
+        (image,), depth = shade(scene, vis, [(lights, p.ambient)], return_depth)
     return (image, depth) if return_depth else image
 
 
-def render_per_light(textured_mesh, camera=None, lights=(), **kwargs) -> dict:
-    """One render per light and one with all lights together (paper Fig. 11-13 e, f).
+def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, **kwargs) -> dict:
+    """One render per light and one with all lights together (paper Fig. 11-13 e, f), rasterised once.
 
     Parameters
     ----------
     textured_mesh, camera, lights
         As for :func:`render`; ``camera=None`` frames the mesh once for all renders.
+    unlit : bool
+        Also make ``"unlit"``: the texture as it is (ambient 1, no lights).
     **kwargs
-        Passed to :func:`render` (``size``, ``shading``, ``ambient``, ...).
+        Passed to :func:`render` (``size``, ``shading``, ``ambient``, ...;
+        not ``return_depth``).
 
     Returns
     -------
     dict of str -> (H, W, 3) uint8
-        ``"light1"``, ``"light2"``, ... in the order of ``lights``, then ``"all"``.
+        ``"unlit"`` (when asked), ``"light1"``, ``"light2"``, ... in the order
+        of ``lights``, then ``"all"``; each equal to its own :func:`render`.
     """
+    progress = ensure(kwargs.pop("progress", None))
+    if "return_depth" in kwargs:
+        raise TexfuseError("render_per_light: `return_depth` is not available here (use render)")
+    try:
+        p = RenderParams.from_kwargs("render_per_light", **kwargs)
+    except TypeError as exc:
+        raise TexfuseError(f"render_per_light: {exc}") from None
     lights = _as_lights(lights)
-    if camera is None:
-        vertices, _, _, _ = _check_mesh(textured_mesh)
-        w, h = parse_size(kwargs.get("size", (512, 512)))
-        camera = Camera.frame(vertices, aspect=w / h)
-    out = {f"light{k + 1}": render(textured_mesh, camera, [light], **kwargs) for k, light in enumerate(lights)}
-    out["all"] = render(textured_mesh, camera, lights, **kwargs)
-    return out
+    scene = prepare(textured_mesh, camera, p, progress)
+    vis = _visible(scene, progress)
+    names = (["unlit"] if unlit else []) + [f"light{k + 1}" for k in range(len(lights))] + ["all"]
+    sets = ([([], (1.0, 1.0, 1.0))] if unlit else []) + [([l], p.ambient) for l in lights] + [(lights, p.ambient)]
+    with progress.stage("render: shade"):
+        images, _ = shade(scene, vis, sets)
+    return dict(zip(names, images))

@@ -42,3 +42,172 @@ def weld_kernel(bits, group):
                 break
             slot = (slot + 1) & (size - 1)
     return count
+
+
+@ngjit
+def face_normals_range(lo, hi, vertices, faces, uvs, cross, face_n, face_ok, finite):
+    """Cross products, unit normals (right-hand rule) and drawability of faces lo..hi-1.
+
+    Parameters
+    ----------
+    lo, hi : int
+        The faces to do (faces are independent: run ranges in parallel).
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+    uvs : (F, 3, 2) float64 or (0, 3, 2)
+        Corner UVs to check for finiteness; an empty array skips that check.
+    cross : (F, 3) float64, output
+        (b - a) x (c - a), twice the area times the unit normal; 0 for faces
+        that are not drawable.
+    face_n : (F, 3) float64, output
+        cross / |cross|; 0 for faces that are not drawable.
+    face_ok : (F,) bool, output
+        Finite vertices and UVs and a non-zero, finite cross product.
+    finite : (F,) bool, output
+        Finite vertices and UVs.
+    """
+    check_uv = uvs.shape[0] > 0
+    for f in range(lo, hi):
+        face_ok[f] = False
+        ok = True
+        if check_uv:
+            for k in range(3):
+                for c in range(2):
+                    ok = ok and np.isfinite(uvs[f, k, c])
+        for k in range(3):
+            for c in range(3):
+                ok = ok and np.isfinite(vertices[faces[f, k], c])
+        finite[f] = ok
+        cross[f, 0] = cross[f, 1] = cross[f, 2] = 0.0
+        face_n[f, 0] = face_n[f, 1] = face_n[f, 2] = 0.0
+        if not ok:
+            continue
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        e1x = vertices[b, 0] - vertices[a, 0]
+        e1y = vertices[b, 1] - vertices[a, 1]
+        e1z = vertices[b, 2] - vertices[a, 2]
+        e2x = vertices[c, 0] - vertices[a, 0]
+        e2y = vertices[c, 1] - vertices[a, 1]
+        e2z = vertices[c, 2] - vertices[a, 2]
+        # cross(e1, e2): its length is twice the face area
+        nx = e1y * e2z - e1z * e2y
+        ny = e1z * e2x - e1x * e2z
+        nz = e1x * e2y - e1y * e2x
+        length = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if not (length > 0.0 and length < np.inf):
+            continue
+        cross[f, 0], cross[f, 1], cross[f, 2] = nx, ny, nz
+        face_n[f, 0], face_n[f, 1], face_n[f, 2] = nx / length, ny / length, nz / length
+        face_ok[f] = True
+
+
+@ngjit
+def accumulate_kernel(faces, group, cross, face_ok, acc):
+    """acc[g] = sum of ``cross`` over the drawable faces with a corner in group g, in face order.
+
+    Parameters
+    ----------
+    faces : (F, 3) int64
+    group : (V,) int64
+    cross : (F, 3) float64
+    face_ok : (F,) bool
+    acc : (G, 3) float64, output, zeroed by the caller
+    """
+    for f in range(faces.shape[0]):
+        if face_ok[f]:
+            for k in range(3):
+                g = group[faces[f, k]]
+                acc[g, 0] += cross[f, 0]
+                acc[g, 1] += cross[f, 1]
+                acc[g, 2] += cross[f, 2]
+
+
+@ngjit
+def unit_rows_range(lo, hi, group, acc, out):
+    """out[i] = acc[group[i]] / |acc[group[i]]| for rows lo..hi-1; 0 where that sum is 0."""
+    for i in range(lo, hi):
+        g = group[i]
+        length = np.sqrt(acc[g, 0] ** 2 + acc[g, 1] ** 2 + acc[g, 2] ** 2)
+        if length > 0.0:
+            out[i, 0], out[i, 1], out[i, 2] = acc[g, 0] / length, acc[g, 1] / length, acc[g, 2] / length
+        else:
+            out[i, 0] = out[i, 1] = out[i, 2] = 0.0
+
+
+@ngjit
+def corner_lists_kernel(faces, group, face_ok, start, items):
+    """The corners of drawable faces at each welded position, in face order (a counting sort).
+
+    Parameters
+    ----------
+    faces : (F, 3) int64
+    group : (V,) int64
+    face_ok : (F,) bool
+    start : (G + 1,) int64, output
+        Corners of group g are ``items[start[g]:start[g + 1]]``.
+    items : (3 F,) int64, output
+        Corner ids ``3 f + k``; only the first ``start[G]`` are written.
+    """
+    start[:] = 0
+    for f in range(faces.shape[0]):
+        if face_ok[f]:
+            for k in range(3):
+                start[group[faces[f, k]] + 1] += 1
+    for g in range(start.shape[0] - 1):
+        start[g + 1] += start[g]
+    fill = start[:-1].copy()
+    for f in range(faces.shape[0]):
+        if face_ok[f]:
+            for k in range(3):
+                g = group[faces[f, k]]
+                items[fill[g]] = 3 * f + k
+                fill[g] += 1
+
+
+@ngjit
+def crease_range(g0, g1, start, items, cross, face_n, cos_limit, normals, index):
+    """Corner normals with a crease angle, for the welded positions g0..g1-1 (SPEC section 12).
+
+    The normal at corner (f, k) is the normalised sum of ``cross`` (area-weighted
+    normals) over the faces f' at the same position whose unit normal is within
+    the crease angle of f's own (``face_n[f] . face_n[f'] > cos_limit``), f
+    itself always included, summed in face order. Corners of one position
+    with bit-identical normals share one row of ``normals``.
+
+    Parameters
+    ----------
+    g0, g1 : int
+        The positions to do (independent: run ranges in parallel).
+    start, items : from ``corner_lists_kernel``
+    cross, face_n : (F, 3) float64
+    cos_limit : float
+    normals : (3 F, 3) float64, output
+        Row ``start[g] + j`` holds the j-th corner normal of position g.
+    index : (3 F,) int64, output
+        The row of ``normals`` of corner ``3 f + k``.
+    """
+    for g in range(g0, g1):
+        s, e = start[g], start[g + 1]
+        for a in range(s, e):
+            fa = items[a] // 3
+            sx = sy = sz = 0.0
+            for b in range(s, e):
+                fb = items[b] // 3
+                if fb == fa or (face_n[fa, 0] * face_n[fb, 0] + face_n[fa, 1] * face_n[fb, 1]
+                                + face_n[fa, 2] * face_n[fb, 2]) > cos_limit:
+                    sx += cross[fb, 0]
+                    sy += cross[fb, 1]
+                    sz += cross[fb, 2]
+            length = np.sqrt(sx * sx + sy * sy + sz * sz)
+            if length > 0.0:
+                sx, sy, sz = sx / length, sy / length, sz / length
+            else:
+                sx = sy = sz = 0.0
+            row = a
+            for b in range(s, a):  # an earlier corner of this position with the same normal
+                r = index[items[b]]
+                if r == b and normals[b, 0] == sx and normals[b, 1] == sy and normals[b, 2] == sz:
+                    row = b
+                    break
+            normals[a, 0], normals[a, 1], normals[a, 2] = sx, sy, sz
+            index[items[a]] = row

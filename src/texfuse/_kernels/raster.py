@@ -29,78 +29,6 @@ INV255 = 1.0 / 255.0
 
 
 @ngjit
-def normals_kernel(vertices, faces, uvs, group, n_groups, face_n, vert_n, face_ok):
-    """Unit face normals (right-hand rule), area-weighted vertex normals, drawable faces.
-
-    Parameters
-    ----------
-    vertices : (V, 3) float64
-    faces : (F, 3) int64
-    uvs : (F, 3, 2) float64
-    group : (V,) int64
-        Welded position of each vertex (see ``texfuse.geometry.weld``): vertices in one
-        group share one normal.
-    n_groups : int
-    face_n : (F, 3) float64, output
-        0 for faces with zero area or non-finite vertices.
-    vert_n : (V, 3) float64, output
-        Normalised sum of the (area-weighted) face normals around the welded
-        vertex; 0 when that sum is 0.
-    face_ok : (F,) bool, output
-        Faces with finite vertices and UVs and a non-zero area.
-
-    Returns
-    -------
-    int
-        The number of faces with non-finite vertices or UVs.
-    """
-    acc = np.zeros((n_groups, 3))
-    n_bad = 0
-    for f in range(faces.shape[0]):
-        face_ok[f] = False
-        finite = True
-        for k in range(3):
-            for c in range(2):
-                finite = finite and np.isfinite(uvs[f, k, c])
-            for c in range(3):
-                finite = finite and np.isfinite(vertices[faces[f, k], c])
-        if not finite:
-            n_bad += 1
-            face_n[f, 0] = face_n[f, 1] = face_n[f, 2] = 0.0
-            continue
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        e1x = vertices[b, 0] - vertices[a, 0]
-        e1y = vertices[b, 1] - vertices[a, 1]
-        e1z = vertices[b, 2] - vertices[a, 2]
-        e2x = vertices[c, 0] - vertices[a, 0]
-        e2y = vertices[c, 1] - vertices[a, 1]
-        e2z = vertices[c, 2] - vertices[a, 2]
-        # cross(e1, e2): its length is twice the face area
-        nx = e1y * e2z - e1z * e2y
-        ny = e1z * e2x - e1x * e2z
-        nz = e1x * e2y - e1y * e2x
-        length = np.sqrt(nx * nx + ny * ny + nz * nz)
-        if not (length > 0.0 and length < np.inf):
-            face_n[f, 0] = face_n[f, 1] = face_n[f, 2] = 0.0
-            continue
-        face_n[f, 0], face_n[f, 1], face_n[f, 2] = nx / length, ny / length, nz / length
-        face_ok[f] = True
-        for k in range(3):
-            g = group[faces[f, k]]
-            acc[g, 0] += nx
-            acc[g, 1] += ny
-            acc[g, 2] += nz
-    for i in range(vertices.shape[0]):
-        g = group[i]
-        length = np.sqrt(acc[g, 0] ** 2 + acc[g, 1] ** 2 + acc[g, 2] ** 2)
-        if length > 0.0:
-            vert_n[i, 0], vert_n[i, 1], vert_n[i, 2] = acc[g, 0] / length, acc[g, 1] / length, acc[g, 2] / length
-        else:
-            vert_n[i, 0] = vert_n[i, 1] = vert_n[i, 2] = 0.0
-    return n_bad
-
-
-@ngjit
 def _plane_distance(x, y, w, plane, near, gx, gy):
     """Signed distance of the clip-space point (x, y, ., w) to clip plane ``plane``; >= 0 inside.
 
@@ -359,26 +287,45 @@ def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, 
 
 
 @ngjit
-def bin_count_kernel(bbox, ok, band_h, starts):
-    """Count the triangles touching each band of ``band_h`` rows; fill ``starts`` (B + 1,)."""
-    starts[:] = 0
-    for t in range(ok.shape[0]):
-        if ok[t]:
-            for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
-                starts[b + 1] += 1
-    for b in range(starts.shape[0] - 1):
-        starts[b + 1] += starts[b]
+def bin_count_range(c0, c1, chunk, bbox, ok, band_h, counts):
+    """Count, for triangle chunks c0..c1-1 (``chunk`` triangles each), the triangles touching each band.
+
+    Parameters
+    ----------
+    c0, c1, chunk : int
+    bbox : (T, 4) int64
+    ok : (T,) bool
+    band_h : int
+        Rows per band.
+    counts : (C, B) int64, output
+        Row c: how many triangles of chunk c touch each of the B bands.
+    """
+    n = ok.shape[0]
+    for c in range(c0, c1):
+        counts[c, :] = 0
+        for t in range(c * chunk, min(n, (c + 1) * chunk)):
+            if ok[t]:
+                for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
+                    counts[c, b] += 1
 
 
 @ngjit
-def bin_fill_kernel(bbox, ok, band_h, starts, items):
-    """List the triangles of each band, in triangle order, into ``items[starts[b]:starts[b + 1]]``."""
-    fill = starts[:-1].copy()
-    for t in range(ok.shape[0]):
-        if ok[t]:
-            for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
-                items[fill[b]] = t
-                fill[b] += 1
+def bin_fill_range(c0, c1, chunk, bbox, ok, band_h, offsets, items):
+    """List the triangles of chunks c0..c1-1 in their bands, in triangle order.
+
+    ``offsets[c, b]`` is where chunk c's triangles of band b start in ``items``
+    (the band's start plus the counts of the earlier chunks), so every band's
+    list ends up in triangle order whatever order the chunks run in.
+    """
+    n = ok.shape[0]
+    fill = np.empty(offsets.shape[1], np.int64)
+    for c in range(c0, c1):
+        fill[:] = offsets[c]
+        for t in range(c * chunk, min(n, (c + 1) * chunk)):
+            if ok[t]:
+                for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
+                    items[fill[b]] = t
+                    fill[b] += 1
 
 
 @ngjit
@@ -449,10 +396,141 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
 
 
 @ngjit
-def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, vert_n,
-               smooth, texture, bilinear, repeat, ambient, dir_l, dir_c, pt_pos, pt_c, pt_att,
-               specular, shininess, eye, background, image, depth, want_depth):
+def _face_weights(t, px, py, plane, n_faces, clip_face, clip_bary):
+    """The mesh face drawn by triangle t, its perspective-correct weights at (px, py) and the depth there.
+
+    Returns
+    -------
+    f : int
+        The mesh face.
+    u0, u1, u2 : float
+        Barycentric weights of f's corners (paper eq. 5), perspective correct.
+    d : float
+        View-space depth.
+    """
+    # screen-space barycentric weights (paper eq. 6) over w, per corner
+    q0 = plane[t, 0, 0] * px + plane[t, 0, 1] * py + plane[t, 0, 2]
+    q1 = plane[t, 1, 0] * px + plane[t, 1, 1] * py + plane[t, 1, 2]
+    q2 = plane[t, 2, 0] * px + plane[t, 2, 1] * py + plane[t, 2, 2]
+    qs = q0 + q1 + q2  # 1 / w at the pixel
+    d = 1.0 / qs  # view-space depth
+    # perspective-correct weights
+    q0, q1, q2 = q0 * d, q1 * d, q2 * d
+    # weights u, v, w with respect to the mesh face (paper eq. 5)
+    if t < n_faces:
+        return t, q0, q1, q2, d
+    k = t - n_faces
+    u0 = q0 * clip_bary[k, 0, 0] + q1 * clip_bary[k, 1, 0] + q2 * clip_bary[k, 2, 0]
+    u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
+    u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
+    return clip_face[k], u0, u1, u2, d
+
+
+@ngjit
+def _sample_texture(texture, u, v, bilinear, repeat):
+    """Texel colour (0..1) at texture coordinates (u, v): origin bottom-left, texel centres at half-integers."""
+    th, tw = texture.shape[0], texture.shape[1]
+    if repeat:
+        u -= np.floor(u)
+        v -= np.floor(v)
+    else:
+        u = min(max(u, -1.0), 2.0)
+        v = min(max(v, -1.0), 2.0)
+    if not bilinear:
+        ca, ra = int(np.floor(u * tw)), int(np.floor((1.0 - v) * th))
+        if repeat:
+            ca, ra = ca % tw, ra % th
+        else:
+            ca, ra = min(max(ca, 0), tw - 1), min(max(ra, 0), th - 1)
+        return texture[ra, ca, 0] * INV255, texture[ra, ca, 1] * INV255, texture[ra, ca, 2] * INV255
+    x = u * tw - 0.5
+    y = (1.0 - v) * th - 0.5
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    fx, fy = x - x0, y - y0
+    ca, ra = int(x0), int(y0)
+    cb, rb = ca + 1, ra + 1
+    if repeat:
+        ca, cb, ra, rb = ca % tw, cb % tw, ra % th, rb % th
+    else:  # clamp to edge
+        ca, cb = min(max(ca, 0), tw - 1), min(max(cb, 0), tw - 1)
+        ra, rb = min(max(ra, 0), th - 1), min(max(rb, 0), th - 1)
+    w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
+    w10, w11 = (1 - fx) * fy, fx * fy
+    tr = (w00 * texture[ra, ca, 0] + w01 * texture[ra, cb, 0]
+          + w10 * texture[rb, ca, 0] + w11 * texture[rb, cb, 0]) * INV255
+    tg = (w00 * texture[ra, ca, 1] + w01 * texture[ra, cb, 1]
+          + w10 * texture[rb, ca, 1] + w11 * texture[rb, cb, 1]) * INV255
+    tb = (w00 * texture[ra, ca, 2] + w01 * texture[ra, cb, 2]
+          + w10 * texture[rb, ca, 2] + w11 * texture[rb, cb, 2]) * INV255
+    return tr, tg, tb
+
+
+@ngjit
+def _surface_normal(f, u0, u1, u2, face_n, normals, normal_index, smooth):
+    """The unit normal N at a point of face f: the face's own (flat), or the corner normals
+    ``normals[normal_index[f, k]]`` interpolated and renormalised (smooth; the face's own where
+    they cancel)."""
+    if smooth:
+        na, nb, nc = normal_index[f, 0], normal_index[f, 1], normal_index[f, 2]
+        nx = u0 * normals[na, 0] + u1 * normals[nb, 0] + u2 * normals[nc, 0]
+        ny = u0 * normals[na, 1] + u1 * normals[nb, 1] + u2 * normals[nc, 1]
+        nz = u0 * normals[na, 2] + u1 * normals[nb, 2] + u2 * normals[nc, 2]
+        nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if nl > 0.0:
+            nl = 1.0 / nl
+            return nx * nl, ny * nl, nz * nl
+    return face_n[f, 0], face_n[f, 1], face_n[f, 2]
+
+
+@ngjit
+def _light_terms(nx, ny, nz, wx, wy, wz, ex, ey, ez, dir_l, dir_c, pt_pos, pt_c, pt_att, specular, shininess,
+                 terms):
+    """Each light's diffuse and specular contribution at a point (paper eq. 7, Blinn-Phong).
+
+    ``terms[m]`` gets ``(c x N.L, specular x N.H^shininess x c)`` (6 numbers) for
+    light m (directional lights first, then point lights), or zeros where the
+    light does not reach the point (N . L <= 0).
+    """
+    n_dir = dir_l.shape[0]
+    for m in range(n_dir + pt_pos.shape[0]):
+        for c in range(6):
+            terms[m, c] = 0.0
+        if m < n_dir:
+            lx, ly, lz = dir_l[m, 0], dir_l[m, 1], dir_l[m, 2]
+            cr, cg, cb = dir_c[m, 0], dir_c[m, 1], dir_c[m, 2]
+        else:
+            p = m - n_dir
+            lx, ly, lz = pt_pos[p, 0] - wx, pt_pos[p, 1] - wy, pt_pos[p, 2] - wz
+            dist = np.sqrt(lx * lx + ly * ly + lz * lz)
+            if dist == 0.0:
+                continue  # this light does not reach P
+            lx, ly, lz = lx / dist, ly / dist, lz / dist
+            att = 1.0 / (pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist)
+            cr, cg, cb = pt_c[p, 0] * att, pt_c[p, 1] * att, pt_c[p, 2] * att
+        ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L (paper eq. 7)
+        if ndl <= 0.0:
+            continue  # this light does not reach P
+        terms[m, 0], terms[m, 1], terms[m, 2] = cr * ndl, cg * ndl, cb * ndl
+        if specular > 0.0:  # Blinn-Phong with the half vector H
+            hx, hy, hz = lx + ex, ly + ey, lz + ez
+            hl = np.sqrt(hx * hx + hy * hy + hz * hz)
+            if hl > 0.0:
+                ndh = (nx * hx + ny * hy + nz * hz) / hl
+                if ndh > 0.0:
+                    s = specular * ndh ** shininess
+                    terms[m, 3], terms[m, 4], terms[m, 5] = s * cr, s * cg, s * cb
+
+
+@ngjit
+def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, normals,
+               normal_index, smooth, texture, bilinear, repeat, dir_l, dir_c, pt_pos, pt_c, pt_att, specular,
+               shininess, eye, background, ambient, member, image, depth, want_depth):
     """Deferred shading of every pixel (paper eq. 5-7), averaging ``ssaa`` x ``ssaa`` samples.
+
+    One pass makes S images of the same view, each under its own set of the
+    lights (``member``) and its own ambient light: the interpolation, the
+    texture lookups and each light's term are computed once per sample.
 
     Parameters
     ----------
@@ -471,12 +549,13 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     faces : (F, 3) int64
     uvs : (F, 3, 2) float64, origin bottom-left
     face_n : (F, 3) float64
-    vert_n : (V, 3) float64
+    normals : (N, 3) float64
+    normal_index : (F, 3) int64
+        Smooth shading interpolates ``normals[normal_index[f, k]]`` (renormalised per pixel).
     smooth : bool
-        Interpolate ``vert_n`` (renormalised per pixel) instead of using ``face_n``.
+        Interpolated corner normals instead of ``face_n``.
     texture : (h, w, 3) uint8
     bilinear, repeat : bool
-    ambient : (3,) float64
     dir_l, dir_c : (D, 3) float64
         Unit vectors toward directional lights; their colour x intensity.
     pt_pos, pt_c, pt_att : (P, 3) float64
@@ -484,21 +563,28 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     specular, shininess : float
     eye : (3,) float64
     background : (3,) float64, 0..255
-    image : (H, W, 3) uint8, output
+    ambient : (S, 3) float64
+        The ambient light of each image.
+    member : (S, D + P) bool
+        The lights of each image (directional lights first).
+    image : (S, H, W, 3) uint8, output
         Mean of the samples on the 0..255 scale, rounded half up.
     depth : (H, W) float64, output (ignored unless ``want_depth``)
         View-space distance along the camera axis of the nearest sample, inf
         where nothing is drawn.
     want_depth : bool
     """
-    width = image.shape[1]
-    th, tw = texture.shape[0], texture.shape[1]
+    n_sets = image.shape[0]
+    width = image.shape[2]
+    n_lights = dir_l.shape[0] + pt_pos.shape[0]
     scale = 255.0 / (ssaa * ssaa)
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
+    terms = np.zeros((n_lights, 6))
+    acc = np.zeros((n_sets, 3))
     ex = ey = ez = 0.0
     for i in range(r0, r1):
         for j in range(width):
-            acc_r = acc_g = acc_b = 0.0
+            acc[:] = 0.0
             dmin = np.inf
             for si in range(ssaa):
                 py = i * ssaa + si + 0.5
@@ -506,79 +592,19 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                     px = j * ssaa + sj + 0.5
                     t = ids[i * ssaa + si, j * ssaa + sj]
                     if t < 0:
-                        acc_r += background[0] / 255.0
-                        acc_g += background[1] / 255.0
-                        acc_b += background[2] / 255.0
+                        for s in range(n_sets):
+                            acc[s, 0] += background[0] / 255.0
+                            acc[s, 1] += background[1] / 255.0
+                            acc[s, 2] += background[2] / 255.0
                         continue
-                    # screen-space barycentric weights (paper eq. 6) over w, per corner
-                    q0 = plane[t, 0, 0] * px + plane[t, 0, 1] * py + plane[t, 0, 2]
-                    q1 = plane[t, 1, 0] * px + plane[t, 1, 1] * py + plane[t, 1, 2]
-                    q2 = plane[t, 2, 0] * px + plane[t, 2, 1] * py + plane[t, 2, 2]
-                    qs = q0 + q1 + q2  # 1 / w at the pixel
-                    d = 1.0 / qs  # view-space depth
-                    # perspective-correct weights
-                    q0, q1, q2 = q0 * d, q1 * d, q2 * d
-                    # weights u, v, w with respect to the mesh face (paper eq. 5)
-                    if t < n_faces:
-                        f = t
-                        u0, u1, u2 = q0, q1, q2
-                    else:
-                        k = t - n_faces
-                        f = clip_face[k]
-                        u0 = q0 * clip_bary[k, 0, 0] + q1 * clip_bary[k, 1, 0] + q2 * clip_bary[k, 2, 0]
-                        u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
-                        u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
+                    f, u0, u1, u2, d = _face_weights(t, px, py, plane, n_faces, clip_face, clip_bary)
                     va, vb, vc = faces[f, 0], faces[f, 1], faces[f, 2]
-                    # texture coordinates -> texel coordinates (texel centres at half-integers, v up)
+                    # texture coordinates -> texel colour
                     u = u0 * uvs[f, 0, 0] + u1 * uvs[f, 1, 0] + u2 * uvs[f, 2, 0]
                     v = u0 * uvs[f, 0, 1] + u1 * uvs[f, 1, 1] + u2 * uvs[f, 2, 1]
-                    if repeat:
-                        u -= np.floor(u)
-                        v -= np.floor(v)
-                    else:
-                        u = min(max(u, -1.0), 2.0)
-                        v = min(max(v, -1.0), 2.0)
-                    if bilinear:
-                        x = u * tw - 0.5
-                        y = (1.0 - v) * th - 0.5
-                        x0 = np.floor(x)
-                        y0 = np.floor(y)
-                        fx, fy = x - x0, y - y0
-                        ca, ra = int(x0), int(y0)
-                        cb, rb = ca + 1, ra + 1
-                        if repeat:
-                            ca, cb, ra, rb = ca % tw, cb % tw, ra % th, rb % th
-                        else:  # clamp to edge
-                            ca, cb = min(max(ca, 0), tw - 1), min(max(cb, 0), tw - 1)
-                            ra, rb = min(max(ra, 0), th - 1), min(max(rb, 0), th - 1)
-                        w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
-                        w10, w11 = (1 - fx) * fy, fx * fy
-                        tr = (w00 * texture[ra, ca, 0] + w01 * texture[ra, cb, 0]
-                              + w10 * texture[rb, ca, 0] + w11 * texture[rb, cb, 0]) * INV255
-                        tg = (w00 * texture[ra, ca, 1] + w01 * texture[ra, cb, 1]
-                              + w10 * texture[rb, ca, 1] + w11 * texture[rb, cb, 1]) * INV255
-                        tb = (w00 * texture[ra, ca, 2] + w01 * texture[ra, cb, 2]
-                              + w10 * texture[rb, ca, 2] + w11 * texture[rb, cb, 2]) * INV255
-                    else:
-                        ca, ra = int(np.floor(u * tw)), int(np.floor((1.0 - v) * th))
-                        if repeat:
-                            ca, ra = ca % tw, ra % th
-                        else:
-                            ca, ra = min(max(ca, 0), tw - 1), min(max(ra, 0), th - 1)
-                        tr, tg, tb = texture[ra, ca, 0] * INV255, texture[ra, ca, 1] * INV255, texture[ra, ca, 2] * INV255
+                    tr, tg, tb = _sample_texture(texture, u, v, bilinear, repeat)
                     # surface normal N
-                    if smooth:
-                        nx = u0 * vert_n[va, 0] + u1 * vert_n[vb, 0] + u2 * vert_n[vc, 0]
-                        ny = u0 * vert_n[va, 1] + u1 * vert_n[vb, 1] + u2 * vert_n[vc, 1]
-                        nz = u0 * vert_n[va, 2] + u1 * vert_n[vb, 2] + u2 * vert_n[vc, 2]
-                        nl = np.sqrt(nx * nx + ny * ny + nz * nz)
-                        if nl > 0.0:
-                            nl = 1.0 / nl
-                            nx, ny, nz = nx * nl, ny * nl, nz * nl
-                        else:
-                            nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
-                    else:
-                        nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+                    nx, ny, nz = _surface_normal(f, u0, u1, u2, face_n, normals, normal_index, smooth)
                     # world position P (point lights, specular)
                     wx = wy = wz = 0.0
                     if need_position:
@@ -590,43 +616,27 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                         el = np.sqrt(ex * ex + ey * ey + ez * ez)
                         if el > 0.0:
                             ex, ey, ez = ex / el, ey / el, ez / el
-                    dr, dg, db = ambient[0], ambient[1], ambient[2]  # diffuse light
-                    spec_r = spec_g = spec_b = 0.0  # specular light
-                    for m in range(dir_l.shape[0] + pt_pos.shape[0]):
-                        if m < dir_l.shape[0]:
-                            lx, ly, lz = dir_l[m, 0], dir_l[m, 1], dir_l[m, 2]
-                            cr, cg, cb = dir_c[m, 0], dir_c[m, 1], dir_c[m, 2]
-                        else:
-                            p = m - dir_l.shape[0]
-                            lx, ly, lz = pt_pos[p, 0] - wx, pt_pos[p, 1] - wy, pt_pos[p, 2] - wz
-                            dist = np.sqrt(lx * lx + ly * ly + lz * lz)
-                            if dist == 0.0:
-                                continue  # this light does not reach P
-                            lx, ly, lz = lx / dist, ly / dist, lz / dist
-                            att = 1.0 / (pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist)
-                            cr, cg, cb = pt_c[p, 0] * att, pt_c[p, 1] * att, pt_c[p, 2] * att
-                        ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L (paper eq. 7)
-                        if ndl <= 0.0:
-                            continue  # this light does not reach P
-                        dr += cr * ndl
-                        dg += cg * ndl
-                        db += cb * ndl
-                        if specular > 0.0:  # Blinn-Phong with the half vector H
-                            hx, hy, hz = lx + ex, ly + ey, lz + ez
-                            hl = np.sqrt(hx * hx + hy * hy + hz * hz)
-                            if hl > 0.0:
-                                ndh = (nx * hx + ny * hy + nz * hz) / hl
-                                if ndh > 0.0:
-                                    s = specular * ndh ** shininess
-                                    spec_r += s * cr
-                                    spec_g += s * cg
-                                    spec_b += s * cb
-                    acc_r += min(max(tr * dr + spec_r, 0.0), 1.0)
-                    acc_g += min(max(tg * dg + spec_g, 0.0), 1.0)
-                    acc_b += min(max(tb * db + spec_b, 0.0), 1.0)
+                    _light_terms(nx, ny, nz, wx, wy, wz, ex, ey, ez, dir_l, dir_c, pt_pos, pt_c, pt_att, specular,
+                                 shininess, terms)
+                    # the light sum of each image: ambient + its lights' terms, in light order
+                    for s in range(n_sets):
+                        dr, dg, db = ambient[s, 0], ambient[s, 1], ambient[s, 2]  # diffuse light
+                        spec_r = spec_g = spec_b = 0.0  # specular light
+                        for m in range(n_lights):
+                            if member[s, m]:
+                                dr += terms[m, 0]
+                                dg += terms[m, 1]
+                                db += terms[m, 2]
+                                spec_r += terms[m, 3]
+                                spec_g += terms[m, 4]
+                                spec_b += terms[m, 5]
+                        acc[s, 0] += min(max(tr * dr + spec_r, 0.0), 1.0)
+                        acc[s, 1] += min(max(tg * dg + spec_g, 0.0), 1.0)
+                        acc[s, 2] += min(max(tb * db + spec_b, 0.0), 1.0)
                     dmin = min(dmin, d)
-            image[i, j, 0] = np.uint8(min(np.floor(acc_r * scale + 0.5), 255.0))
-            image[i, j, 1] = np.uint8(min(np.floor(acc_g * scale + 0.5), 255.0))
-            image[i, j, 2] = np.uint8(min(np.floor(acc_b * scale + 0.5), 255.0))
+            for s in range(n_sets):
+                image[s, i, j, 0] = np.uint8(min(np.floor(acc[s, 0] * scale + 0.5), 255.0))
+                image[s, i, j, 1] = np.uint8(min(np.floor(acc[s, 1] * scale + 0.5), 255.0))
+                image[s, i, j, 2] = np.uint8(min(np.floor(acc[s, 2] * scale + 0.5), 255.0))
             if want_depth:
                 depth[i, j] = dmin
