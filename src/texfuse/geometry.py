@@ -168,12 +168,12 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
         in_parallel(unit_rows_range, len(vertices), group, acc, vert_n, min_chunk=8192)
         return vert_n, faces
     start = np.empty(n_groups + 1, np.int64)
-    items = np.empty(3 * len(faces), np.int64)
-    corner_lists_kernel(faces, group, face_ok, start, items)
+    items, corner = np.empty(3 * len(faces), np.int64), np.empty(3 * len(faces), np.int64)
+    corner_lists_kernel(faces, group, face_ok, start, items, corner)
     normals = np.zeros((max(3 * len(faces), 1), 3))
     index = np.zeros(3 * len(faces), np.int64)  # corners of faces that are not drawable: row 0
     cos_limit = float(np.cos(np.radians(crease_angle)))
-    in_parallel(crease_range, n_groups, start, items, cross, face_n, cos_limit, normals, index, min_chunk=4096)
+    in_parallel(crease_range, n_groups, start, items, corner, cross, face_n, cos_limit, normals, index, min_chunk=4096)
     return normals, index.reshape(-1, 3)
 
 

@@ -135,7 +135,7 @@ def unit_rows_range(lo, hi, group, acc, out):
 
 
 @ngjit
-def corner_lists_kernel(faces, group, face_ok, start, items):
+def corner_lists_kernel(faces, group, face_ok, start, items, corner):
     """The corners of drawable faces at each welded position, in face order (a counting sort).
 
     Parameters
@@ -146,7 +146,9 @@ def corner_lists_kernel(faces, group, face_ok, start, items):
     start : (G + 1,) int64, output
         Corners of group g are ``items[start[g]:start[g + 1]]``.
     items : (3 F,) int64, output
-        Corner ids ``3 f + k``; only the first ``start[G]`` are written.
+        The face f of each corner; only the first ``start[G]`` are written.
+    corner : (3 F,) int64, output
+        The corner id ``3 f + k`` of each.
     """
     start[:] = 0
     for f in range(faces.shape[0]):
@@ -160,12 +162,13 @@ def corner_lists_kernel(faces, group, face_ok, start, items):
         if face_ok[f]:
             for k in range(3):
                 g = group[faces[f, k]]
-                items[fill[g]] = 3 * f + k
+                items[fill[g]] = f
+                corner[fill[g]] = 3 * f + k
                 fill[g] += 1
 
 
 @ngjit
-def crease_range(g0, g1, start, items, cross, face_n, cos_limit, normals, index):
+def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, normals, index):
     """Corner normals with a crease angle, for the welded positions g0..g1-1 (SPEC section 12).
 
     The normal at corner (f, k) is the normalised sum of ``cross`` (area-weighted
@@ -178,7 +181,7 @@ def crease_range(g0, g1, start, items, cross, face_n, cos_limit, normals, index)
     ----------
     g0, g1 : int
         The positions to do (independent: run ranges in parallel).
-    start, items : from ``corner_lists_kernel``
+    start, items, corner : from ``corner_lists_kernel``
     cross, face_n : (F, 3) float64
     cos_limit : float
     normals : (3 F, 3) float64, output
@@ -188,11 +191,40 @@ def crease_range(g0, g1, start, items, cross, face_n, cos_limit, normals, index)
     """
     for g in range(g0, g1):
         s, e = start[g], start[g + 1]
+        # the usual case: every pair of faces here within the angle, one normal for all corners
+        smooth = True
         for a in range(s, e):
-            fa = items[a] // 3
+            fa = items[a]
+            for b in range(a + 1, e):
+                fb = items[b]
+                if not (face_n[fa, 0] * face_n[fb, 0] + face_n[fa, 1] * face_n[fb, 1]
+                        + face_n[fa, 2] * face_n[fb, 2]) > cos_limit:
+                    smooth = False
+                    break
+            if not smooth:
+                break
+        if smooth:
+            sx = sy = sz = 0.0
+            for a in range(s, e):
+                fa = items[a]
+                sx += cross[fa, 0]
+                sy += cross[fa, 1]
+                sz += cross[fa, 2]
+            length = np.sqrt(sx * sx + sy * sy + sz * sz)
+            if length > 0.0:
+                sx, sy, sz = sx / length, sy / length, sz / length
+            else:
+                sx = sy = sz = 0.0
+            if e > s:
+                normals[s, 0], normals[s, 1], normals[s, 2] = sx, sy, sz
+            for a in range(s, e):
+                index[corner[a]] = s
+            continue
+        for a in range(s, e):
+            fa = items[a]
             sx = sy = sz = 0.0
             for b in range(s, e):
-                fb = items[b] // 3
+                fb = items[b]
                 if fb == fa or (face_n[fa, 0] * face_n[fb, 0] + face_n[fa, 1] * face_n[fb, 1]
                                 + face_n[fa, 2] * face_n[fb, 2]) > cos_limit:
                     sx += cross[fb, 0]
@@ -205,9 +237,9 @@ def crease_range(g0, g1, start, items, cross, face_n, cos_limit, normals, index)
                 sx = sy = sz = 0.0
             row = a
             for b in range(s, a):  # an earlier corner of this position with the same normal
-                r = index[items[b]]
+                r = index[corner[b]]
                 if r == b and normals[b, 0] == sx and normals[b, 1] == sy and normals[b, 2] == sz:
                     row = b
                     break
             normals[a, 0], normals[a, 1], normals[a, 2] = sx, sy, sz
-            index[items[a]] = row
+            index[corner[a]] = row

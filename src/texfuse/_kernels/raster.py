@@ -16,9 +16,14 @@ Vertex positions are snapped to 1/256 pixel, so edge functions are exact in
 float64 and the top-left fill rule draws a shared edge once.
 """
 
+import numba
 import numpy as np
 
 from . import ngjit
+
+#: the per-sample helpers of ``shade_rows``: without reference counting, so that passing them
+#: arrays costs no atomic increments per call (they allocate nothing)
+leafjit = numba.njit(nogil=True, cache=True, _nrt=False)
 
 #: sub-pixel precision of the snapped vertex positions (8 bits, as GL rasterisers)
 SUBPIXEL = 256.0
@@ -395,7 +400,7 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
                     e2 += by - ay
 
 
-@ngjit
+@leafjit
 def _face_weights(t, px, py, plane, n_faces, clip_face, clip_bary):
     """The mesh face drawn by triangle t, its perspective-correct weights at (px, py) and the depth there.
 
@@ -426,7 +431,7 @@ def _face_weights(t, px, py, plane, n_faces, clip_face, clip_bary):
     return clip_face[k], u0, u1, u2, d
 
 
-@ngjit
+@leafjit
 def _sample_texture(texture, u, v, bilinear, repeat):
     """Texel colour (0..1) at texture coordinates (u, v): origin bottom-left, texel centres at half-integers."""
     th, tw = texture.shape[0], texture.shape[1]
@@ -466,7 +471,7 @@ def _sample_texture(texture, u, v, bilinear, repeat):
     return tr, tg, tb
 
 
-@ngjit
+@leafjit
 def _surface_normal(f, u0, u1, u2, face_n, normals, normal_index, smooth):
     """The unit normal N at a point of face f: the face's own (flat), or the corner normals
     ``normals[normal_index[f, k]]`` interpolated and renormalised (smooth; the face's own where
@@ -483,19 +488,25 @@ def _surface_normal(f, u0, u1, u2, face_n, normals, normal_index, smooth):
     return face_n[f, 0], face_n[f, 1], face_n[f, 2]
 
 
-@ngjit
-def _light_terms(nx, ny, nz, wx, wy, wz, ex, ey, ez, dir_l, dir_c, pt_pos, pt_c, pt_att, specular, shininess,
-                 terms):
-    """Each light's diffuse and specular contribution at a point (paper eq. 7, Blinn-Phong).
+@leafjit
+def _light_sum(nx, ny, nz, wx, wy, wz, ex, ey, ez, dir_l, dir_c, pt_pos, pt_c, pt_att, specular, shininess,
+               member, s, ar, ag, ab):
+    """The light at a point with normal N: ambient + the diffuse and specular terms of the lights where
+    ``member[s]`` (paper eq. 7, Blinn-Phong), summed in light order (directional lights first).
 
-    ``terms[m]`` gets ``(c x N.L, specular x N.H^shininess x c)`` (6 numbers) for
-    light m (directional lights first, then point lights), or zeros where the
-    light does not reach the point (N . L <= 0).
+    Returns
+    -------
+    dr, dg, db : float
+        Diffuse light: ambient + sum of intensity x colour x N . L over the lights with N . L > 0.
+    sr, sg, sb : float
+        Specular light: sum of specular x intensity x colour x (N . H)^shininess there.
     """
     n_dir = dir_l.shape[0]
+    dr, dg, db = ar, ag, ab  # diffuse light
+    sr = sg = sb = 0.0  # specular light
     for m in range(n_dir + pt_pos.shape[0]):
-        for c in range(6):
-            terms[m, c] = 0.0
+        if not member[s, m]:
+            continue
         if m < n_dir:
             lx, ly, lz = dir_l[m, 0], dir_l[m, 1], dir_l[m, 2]
             cr, cg, cb = dir_c[m, 0], dir_c[m, 1], dir_c[m, 2]
@@ -511,15 +522,20 @@ def _light_terms(nx, ny, nz, wx, wy, wz, ex, ey, ez, dir_l, dir_c, pt_pos, pt_c,
         ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L (paper eq. 7)
         if ndl <= 0.0:
             continue  # this light does not reach P
-        terms[m, 0], terms[m, 1], terms[m, 2] = cr * ndl, cg * ndl, cb * ndl
+        dr += cr * ndl
+        dg += cg * ndl
+        db += cb * ndl
         if specular > 0.0:  # Blinn-Phong with the half vector H
             hx, hy, hz = lx + ex, ly + ey, lz + ez
             hl = np.sqrt(hx * hx + hy * hy + hz * hz)
             if hl > 0.0:
                 ndh = (nx * hx + ny * hy + nz * hz) / hl
                 if ndh > 0.0:
-                    s = specular * ndh ** shininess
-                    terms[m, 3], terms[m, 4], terms[m, 5] = s * cr, s * cg, s * cb
+                    w = specular * ndh ** shininess
+                    sr += w * cr
+                    sg += w * cg
+                    sb += w * cb
+    return dr, dg, db, sr, sg, sb
 
 
 @ngjit
@@ -529,8 +545,8 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     """Deferred shading of every pixel (paper eq. 5-7), averaging ``ssaa`` x ``ssaa`` samples.
 
     One pass makes S images of the same view, each under its own set of the
-    lights (``member``) and its own ambient light: the interpolation, the
-    texture lookups and each light's term are computed once per sample.
+    lights (``member``) and its own ambient light: the interpolation and the
+    texture lookup are done once per sample, the light sum once per image.
 
     Parameters
     ----------
@@ -576,15 +592,15 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     """
     n_sets = image.shape[0]
     width = image.shape[2]
-    n_lights = dir_l.shape[0] + pt_pos.shape[0]
     scale = 255.0 / (ssaa * ssaa)
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
-    terms = np.zeros((n_lights, 6))
-    acc = np.zeros((n_sets, 3))
+    acc = np.zeros((n_sets, 3))  # sums over the samples of a pixel, images 1.. (image 0 sums in scalars)
     ex = ey = ez = 0.0
     for i in range(r0, r1):
         for j in range(width):
-            acc[:] = 0.0
+            a0r = a0g = a0b = 0.0
+            for s in range(1, n_sets):  # (element-wise: a slice would be a view, with its reference counting)
+                acc[s, 0] = acc[s, 1] = acc[s, 2] = 0.0
             dmin = np.inf
             for si in range(ssaa):
                 py = i * ssaa + si + 0.5
@@ -592,7 +608,10 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                     px = j * ssaa + sj + 0.5
                     t = ids[i * ssaa + si, j * ssaa + sj]
                     if t < 0:
-                        for s in range(n_sets):
+                        a0r += background[0] / 255.0
+                        a0g += background[1] / 255.0
+                        a0b += background[2] / 255.0
+                        for s in range(1, n_sets):
                             acc[s, 0] += background[0] / 255.0
                             acc[s, 1] += background[1] / 255.0
                             acc[s, 2] += background[2] / 255.0
@@ -616,25 +635,26 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                         el = np.sqrt(ex * ex + ey * ey + ez * ez)
                         if el > 0.0:
                             ex, ey, ez = ex / el, ey / el, ez / el
-                    _light_terms(nx, ny, nz, wx, wy, wz, ex, ey, ez, dir_l, dir_c, pt_pos, pt_c, pt_att, specular,
-                                 shininess, terms)
-                    # the light sum of each image: ambient + its lights' terms, in light order
-                    for s in range(n_sets):
-                        dr, dg, db = ambient[s, 0], ambient[s, 1], ambient[s, 2]  # diffuse light
-                        spec_r = spec_g = spec_b = 0.0  # specular light
-                        for m in range(n_lights):
-                            if member[s, m]:
-                                dr += terms[m, 0]
-                                dg += terms[m, 1]
-                                db += terms[m, 2]
-                                spec_r += terms[m, 3]
-                                spec_g += terms[m, 4]
-                                spec_b += terms[m, 5]
-                        acc[s, 0] += min(max(tr * dr + spec_r, 0.0), 1.0)
-                        acc[s, 1] += min(max(tg * dg + spec_g, 0.0), 1.0)
-                        acc[s, 2] += min(max(tb * db + spec_b, 0.0), 1.0)
+                    for s in range(n_sets):  # the light sum of each image
+                        dr, dg, db, spec_r, spec_g, spec_b = _light_sum(
+                            nx, ny, nz, wx, wy, wz, ex, ey, ez, dir_l, dir_c, pt_pos, pt_c, pt_att, specular,
+                            shininess, member, s, ambient[s, 0], ambient[s, 1], ambient[s, 2])
+                        cr = min(max(tr * dr + spec_r, 0.0), 1.0)
+                        cg = min(max(tg * dg + spec_g, 0.0), 1.0)
+                        cb = min(max(tb * db + spec_b, 0.0), 1.0)
+                        if s == 0:
+                            a0r += cr
+                            a0g += cg
+                            a0b += cb
+                        else:
+                            acc[s, 0] += cr
+                            acc[s, 1] += cg
+                            acc[s, 2] += cb
                     dmin = min(dmin, d)
-            for s in range(n_sets):
+            image[0, i, j, 0] = np.uint8(min(np.floor(a0r * scale + 0.5), 255.0))
+            image[0, i, j, 1] = np.uint8(min(np.floor(a0g * scale + 0.5), 255.0))
+            image[0, i, j, 2] = np.uint8(min(np.floor(a0b * scale + 0.5), 255.0))
+            for s in range(1, n_sets):
                 image[s, i, j, 0] = np.uint8(min(np.floor(acc[s, 0] * scale + 0.5), 255.0))
                 image[s, i, j, 1] = np.uint8(min(np.floor(acc[s, 1] * scale + 0.5), 255.0))
                 image[s, i, j, 2] = np.uint8(min(np.floor(acc[s, 2] * scale + 0.5), 255.0))
