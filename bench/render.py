@@ -77,7 +77,7 @@ def bench(name, mesh, size, repeat):
         from _gl_peer import GLPeer
 
         peer = GLPeer()
-        scene = peer.upload(mesh, "smooth")
+        scene = peer.upload(mesh, "smooth", crease_angle=180)  # these scenes have no crease: the plain average
         peer.set_state(scene, camera, lights, size, sampling="bilinear")
         theirs, covered = peer.draw(scene, size)
     except Exception as exc:

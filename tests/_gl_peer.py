@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from naive_raster import naive_normals  # the reference normals, one definition for both
+from naive_raster import naive_corner_normals, naive_normals  # the reference normals, one definition for both
 
 VERTEX = """
 #version 330
@@ -108,11 +108,17 @@ class GLPeer:
                 vertex_shader=VERTEX, fragment_shader=FRAGMENT.format(n_dir=n_dir, n_pt=n_pt, specular=int(key[2])))
         return self._programs[key]
 
-    def upload(self, mesh, shading):
-        """Vertex buffer (one vertex per face corner) and texture of a TexturedMesh."""
+    def upload(self, mesh, shading, normals=None, crease_angle=30.0):
+        """Vertex buffer (one vertex per face corner) and texture of a TexturedMesh.
+
+        ``normals`` (F, 3, 3): the corner normals to draw with (a file's own);
+        else the reference normals of ``shading`` with ``crease_angle``.
+        """
         v, f = np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces)
-        face_n, vert_n = naive_normals(v, f)
-        normals = np.repeat(face_n[:, None, :], 3, axis=1) if shading == "flat" else vert_n[f]
+        if normals is None:
+            face_n, _ = naive_normals(v, f)
+            normals = (np.repeat(face_n[:, None, :], 3, axis=1) if shading == "flat"
+                       else naive_corner_normals(v, f, crease_angle))
         data = np.concatenate([v[f], normals, mesh.uvs], axis=2).astype(np.float32)
         vbo = self.ctx.buffer(data.tobytes())
         tex = np.ascontiguousarray(np.flipud(mesh.texture))  # GL row 0 is the bottom: v = 0
@@ -188,9 +194,10 @@ class GLPeer:
         raw = raw[::-1]  # GL rows are bottom-up
         return raw[:, :, :3].copy(), raw[:, :, 3] > 0
 
-    def render(self, mesh, camera, lights, size, shading="smooth", background=(0, 0, 0), **state):
+    def render(self, mesh, camera, lights, size, shading="smooth", background=(0, 0, 0), normals=None,
+               crease_angle=30.0, **state):
         """Upload, set the state, draw and release: one image and its coverage."""
-        scene = self.upload(mesh, shading)
+        scene = self.upload(mesh, shading, normals, crease_angle)
         try:
             self.set_state(scene, camera, lights, size, **state)
             return self.draw(scene, size, background)

@@ -93,6 +93,9 @@ def naive_corner_normals(vertices, faces, crease_angle=180.0):
     position (welded with np.unique) whose unit normal is less than
     ``crease_angle`` degrees from f's (f itself always; every face at 180).
     """
+    if crease_angle >= 180:
+        face_n, vert_n = naive_normals(vertices, faces)
+        return np.where(np.any(face_n != 0, axis=1)[:, None, None], vert_n[faces], 0.0)
     cross = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
     length = np.linalg.norm(cross, axis=1)
     good = length > 0
@@ -226,3 +229,46 @@ def naive_render(mesh, camera, lights, size, shading="smooth", sampling="bilinea
     image[hit] = np.clip(tex * diffuse + spec, 0, 1) * 255
     image = np.floor(image + 0.5).astype(np.uint8).reshape(height, width, 3)
     return image, best_t.reshape(height, width), best_f.reshape(height, width)
+
+
+# ------------------------------------------------------------------- files
+def read_glb(path):
+    """The first primitive of a GLB, read with struct and numpy only (no texfuse, no trimesh).
+
+    Returns
+    -------
+    dict
+        ``json``, ``position (N, 3)``, ``normal (N, 3)`` or None, ``texcoord (N, 2)`` (glTF's v down)
+        or None, ``indices (F, 3)``, ``png`` (bytes of the first image) or None.
+    """
+    import json
+    import struct
+
+    data = open(path, "rb").read()
+    magic, version, total = struct.unpack_from("<4sII", data, 0)
+    assert magic == b"glTF" and version == 2 and total == len(data)
+    n_json, _ = struct.unpack_from("<I4s", data, 12)
+    doc = json.loads(data[20:20 + n_json])
+    n_bin, _ = struct.unpack_from("<I4s", data, 20 + n_json)
+    binary = data[28 + n_json:28 + n_json + n_bin]
+    kinds = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}
+    sizes = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+
+    def accessor(i):
+        a = doc["accessors"][i]
+        view = doc["bufferViews"][a["bufferView"]]
+        start = view.get("byteOffset", 0) + a.get("byteOffset", 0)
+        dtype = kinds[a["componentType"]]
+        n = a["count"] * sizes[a["type"]]
+        return np.frombuffer(binary, dtype, n, start).reshape(a["count"], -1).astype(np.float64)
+
+    prim = doc["meshes"][0]["primitives"][0]
+    attrs = prim["attributes"]
+    png = None
+    if doc.get("images"):
+        view = doc["bufferViews"][doc["images"][0]["bufferView"]]
+        png = binary[view.get("byteOffset", 0):view.get("byteOffset", 0) + view["byteLength"]]
+    return {"json": doc, "position": accessor(attrs["POSITION"]),
+            "normal": accessor(attrs["NORMAL"]) if "NORMAL" in attrs else None,
+            "texcoord": accessor(attrs["TEXCOORD_0"]) if "TEXCOORD_0" in attrs else None,
+            "indices": accessor(prim["indices"]).astype(np.int64).reshape(-1, 3), "png": png}

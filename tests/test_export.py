@@ -118,3 +118,98 @@ def test_bad_input(tmp_path, textured):
     with pytest.raises(TexfuseError, match="non-finite"):
         export_glb(nan, tmp_path / "a.glb")
     assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+# ------------------------------------------------------------------ normals
+import naive_raster as nr  # noqa: E402
+from texfuse.geometry import corner_normals  # noqa: E402
+
+
+def _cube():
+    m = primitive("cube")
+    corners = m.vertices[m.faces]
+    return TexturedMesh(m.vertices, m.faces, corners[:, :, :2] * 0.25 + 0.5, np.full((4, 4, 3), 200, np.uint8))
+
+
+def _obj_normals(path):
+    """(F, 3, 3) corner normals of an OBJ written as f v/vt/vn, read with plain text parsing."""
+    vn, corners = [], []
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("vn "):
+            vn.append([float(x) for x in line.split()[1:]])
+        elif line.startswith("f "):
+            corners.append([int(c.split("/")[2]) - 1 for c in line.split()[1:]])
+    return np.array(vn)[np.array(corners)]
+
+
+@pytest.mark.parametrize("shading, crease", [("smooth", 30.0), ("smooth", 180.0), ("flat", 30.0)])
+def test_exports_carry_the_render_normals(tmp_path, textured, shading, crease):
+    expected = nr.naive_corner_normals(textured.vertices, textured.faces, 180.0 if shading == "flat" else crease)
+    if shading == "flat":
+        face_n, _ = nr.naive_normals(textured.vertices, textured.faces)
+        expected = np.repeat(face_n[:, None], 3, axis=1)
+    glb = nr.read_glb(export_glb(textured, tmp_path / "m.glb", shading=shading, crease_angle=crease))
+    got = glb["normal"][glb["indices"]]
+    assert np.allclose(got, expected, atol=1e-6)
+    assert np.allclose(glb["position"][glb["indices"]], textured.vertices[textured.faces], atol=1e-6)
+    obj = export_obj(textured, tmp_path / "m.obj", shading=shading, crease_angle=crease)
+    assert np.allclose(_obj_normals(obj), expected, atol=1e-8)
+
+
+def test_cube_exports_flat_faces_and_sphere_smooth_ones(tmp_path):
+    glb = nr.read_glb(export_glb(_cube(), tmp_path / "cube.glb"))  # smooth, crease 30
+    n, idx, pos = glb["normal"], glb["indices"], glb["position"]
+    assert len(pos) == 24  # 8 corners, each split into its 3 faces' normals
+    face_n = np.cross(pos[idx[:, 1]] - pos[idx[:, 0]], pos[idx[:, 2]] - pos[idx[:, 0]])
+    face_n /= np.linalg.norm(face_n, axis=1, keepdims=True)
+    assert np.allclose(n[idx], face_n[:, None, :], atol=1e-6)
+    # the same cube with crease_angle 180: 8 vertices, each normal the sum over its 4 or 5 triangles,
+    # pointing out of its corner
+    glb = nr.read_glb(export_glb(_cube(), tmp_path / "cube180.glb", crease_angle=180))
+    assert len(glb["position"]) == 8
+    assert np.all(np.sum(glb["normal"] * glb["position"], axis=1) / np.sqrt(3) > 0.9)
+    # a sphere stays smooth at 30 degrees: one normal per vertex, close to radial
+    s = primitive("sphere", subdivisions=2)
+    ts = TexturedMesh(s.vertices, s.faces, np.zeros((len(s.faces), 3, 2)), np.zeros((1, 1, 3), np.uint8))
+    glb = nr.read_glb(export_glb(ts, tmp_path / "ball.glb"))
+    assert len(glb["position"]) == len(s.vertices)
+    assert np.all(np.sum(glb["normal"] * glb["position"], axis=1) > 0.99)
+
+
+def test_flat_glb_validates_and_splits_every_face(tmp_path):
+    node, folder = _validator()
+    path = export_glb(_cube(), tmp_path / "flat.glb", shading="flat")
+    assert len(nr.read_glb(path)["position"]) == 24
+    out = subprocess.run([node, str(VALIDATOR_JS), str(folder), str(path)], capture_output=True, text=True,
+                         timeout=120)
+    issues = json.loads(out.stdout)["issues"]
+    assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+
+
+def test_own_normals_are_written(tmp_path):
+    cube = _cube()
+    own = np.zeros((12, 3, 3))
+    own[..., 1] = 2.0  # every corner +y, not unit: written unit
+    with_own = TexturedMesh(cube.vertices, cube.faces, cube.uvs, cube.texture, normals=own)
+    glb = nr.read_glb(export_glb(with_own, tmp_path / "own.glb"))
+    assert np.allclose(glb["normal"], [0, 1, 0])
+    assert np.allclose(_obj_normals(export_obj(with_own, tmp_path / "own.obj")), [0, 1, 0])
+    # flat shading ignores them, as render does
+    glb = nr.read_glb(export_glb(with_own, tmp_path / "flat.glb", shading="flat"))
+    assert not np.allclose(glb["normal"], [0, 1, 0])
+    normals, ok = corner_normals(cube.vertices, cube.faces, "smooth", 30.0, own)
+    assert ok.all() and np.allclose(normals, [0, 1, 0])
+
+
+def test_mutated_mesh_is_refused(tmp_path, textured):
+    broken = TexturedMesh(textured.vertices, textured.faces.copy(), textured.uvs, textured.texture)
+    broken.faces[0, 0] = 10**9
+    with pytest.raises(TexfuseError, match="out of range"):
+        export_glb(broken, tmp_path / "a.glb")
+    broken = TexturedMesh(textured.vertices, textured.faces, textured.uvs, textured.texture)
+    broken.vertices = broken.vertices[:, :2]
+    with pytest.raises(TexfuseError, match=r"vertices.*\(V, 3\)"):
+        export_obj(broken, tmp_path / "a.obj")
+    with pytest.raises(TexfuseError, match="crease_angle"):
+        export_glb(textured, tmp_path / "a.glb", crease_angle=200)
+    assert not any(tmp_path.iterdir())

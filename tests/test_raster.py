@@ -355,3 +355,51 @@ def test_read_only_inputs_are_accepted():
     for a in (m.vertices, m.faces, m.uvs, m.texture):
         a.flags.writeable = False
     assert render(m, None, LIGHTS, size=(8, 8)).shape == (8, 8, 3)
+
+
+# ----------------------------------------------------------------- crease angle
+def _cube_mesh(texture):
+    from texfuse.mesh import primitive
+
+    c = primitive("cube")
+    return TexturedMesh(c.vertices, c.faces, c.vertices[c.faces][:, :, :2] * 0.5 + 0.5, texture)
+
+
+def test_crease_angle_keeps_a_cube_flat_and_a_sphere_smooth():
+    grey = np.full((2, 2, 3), 180, np.uint8)
+    cube = _cube_mesh(grey)
+    cam = Camera.frame(cube, direction=(0.7, 1.0, 1.3))
+    light = DirectionalLight((1, -1, -1))
+    smooth = render(cube, cam, light, size=(64, 64))  # default crease 30
+    flat = render(cube, cam, light, size=(64, 64), shading="flat")
+    assert np.array_equal(smooth, flat)
+    averaged = render(cube, cam, light, size=(64, 64), crease_angle=180)
+    ids = face_ids(cube, cam, (64, 64))
+    shades = [len(np.unique(averaged[ids == f], axis=0)) for f in np.unique(ids[ids >= 0])]
+    assert max(shades) > 5  # the plain average puts a gradient across every face
+    sphere = nr.icosphere(3, grey)
+    cam = Camera.frame(sphere)
+    # every pair of faces at a vertex is within 30 degrees: the same sums in the same order
+    assert np.array_equal(render(sphere, cam, light, size=(48, 48)),
+                          render(sphere, cam, light, size=(48, 48), crease_angle=180))
+    assert not np.array_equal(render(sphere, cam, light, size=(48, 48), crease_angle=5),
+                              render(sphere, cam, light, size=(48, 48)))
+
+
+def test_crease_normals_hand_worked():
+    from texfuse.geometry import corner_normals
+
+    # a hinge: faces 0 and 1 flat in z = 0 (normal +z), face 2 folded up by 90 degrees (normal +y)
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1.0]])
+    f = np.array([[0, 1, 2], [1, 3, 2], [0, 4, 1]])
+    n30, ok = corner_normals(v, f, "smooth", 30.0)
+    assert ok.all()
+    assert np.allclose(n30[0], [0, 0, 1]) and np.allclose(n30[1], [0, 0, 1])
+    assert np.allclose(n30[2], [0, 1, 0])
+    n180, _ = corner_normals(v, f, "smooth", 180.0)
+    # vertex 0 at 180: faces 0 (cross (0, 0, 1)) and 2 (cross (0, 1, 0)), equal areas
+    assert np.allclose(n180[0, 0], np.array([0, 1, 1]) / np.sqrt(2))
+    assert np.allclose(n180[1, 1], [0, 0, 1])  # vertex 3 has face 1 only
+    n0, _ = corner_normals(v, f, "smooth", 0.0)
+    assert np.allclose(n0, corner_normals(v, f, "flat")[0])
+    assert np.allclose(n30, nr.naive_corner_normals(v, f, 30.0))

@@ -157,7 +157,8 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
     index : (F, 3) int64
         The row of ``normals`` of every corner.
     """
-    from ._kernels.geometry import accumulate_kernel, corner_lists_kernel, crease_range, unit_rows_range
+    from ._kernels.geometry import (accumulate_kernel, compact_rows_kernel, corner_lists_kernel, crease_range,
+                                    unit_rows_range)
     from ._threads import in_parallel
 
     group, n_groups = weld(vertices)
@@ -174,33 +175,53 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
     index = np.zeros(3 * len(faces), np.int64)  # corners of faces that are not drawable: row 0
     cos_limit = float(np.cos(np.radians(crease_angle)))
     in_parallel(crease_range, n_groups, start, items, corner, cross, face_n, cos_limit, normals, index, min_chunk=4096)
-    return normals, index.reshape(-1, 3)
+    packed = np.empty_like(normals)  # the used rows together, in order of first use (fewer cache lines)
+    n = compact_rows_kernel(index, normals, packed)
+    return packed[:n], index.reshape(-1, 3)
 
 
-def corner_normals(vertices, faces, shading: str = "smooth", crease_angle: float = 30.0) -> np.ndarray:
-    """The normal of every face corner as ``texfuse.render`` shades with it.
+def corner_normals(vertices, faces, shading: str = "smooth", crease_angle: float = 30.0, own=None) -> np.ndarray:
+    """The normal of every face corner as ``texfuse.render`` shades with it (and the exports write).
 
     Parameters
     ----------
     vertices : (V, 3) float64
-    faces : (F, 3) int64
+    faces : (F, 3) int64, indices in range
     shading : {"smooth", "flat"}
         ``flat``: every corner takes its face's normal.
     crease_angle : float, degrees in 0..180
         For ``smooth`` (see :func:`smooth_normals`).
+    own : (F, 3, 3) float or None
+        The mesh's own corner normals: ``smooth`` uses them (made unit).
 
     Returns
     -------
-    (F, 3, 3) float64
-        Unit vectors; 0 on faces with no area or non-finite corners.
+    normals : (F, 3, 3) float64
+        Unit vectors; 0 on corners of faces that are not drawn (no area,
+        non-finite corners) and where the mesh's own normal is 0 or not finite.
+    face_ok : (F,) bool
+        The faces that are drawn.
     """
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     cross, face_n, face_ok, _ = face_normals(vertices, faces)
     if shading == "flat":
-        return np.repeat(face_n[:, None, :], 3, axis=1)
-    normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle)
-    return normals[index]
+        out = np.repeat(face_n[:, None, :], 3, axis=1)
+    elif own is not None:
+        out = unit_rows(own)
+    else:
+        normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle)
+        out = normals[index]
+    out[~face_ok] = 0.0
+    return out, face_ok
+
+
+def unit_rows(vectors) -> np.ndarray:
+    """``vectors (..., 3)`` divided by their length; 0 where the length is 0 or not finite."""
+    v = np.asarray(vectors, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        length = np.linalg.norm(v, axis=-1, keepdims=True)
+        return np.where((length > 0) & np.isfinite(length), v / length, 0.0)
 
 
 # ---------------------------------------------------------------------------

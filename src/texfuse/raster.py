@@ -28,7 +28,7 @@ from ._threads import in_parallel as _in_parallel
 from ._threads import thread_count as _thread_count
 from .camera import Camera, check_extent
 from .errors import TexfuseError
-from .geometry import face_normals, smooth_normals
+from .geometry import face_normals, smooth_normals, unit_rows
 from .lights import DirectionalLight, PointLight, parse_light
 from .mesh import checked_arrays
 from .params import RenderParams, check_value
@@ -189,9 +189,7 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
         if p.shading == "flat":
             normals, index = face_n, np.zeros((len(faces), 3), np.int64)  # not read
         elif own is not None:  # the mesh's own corner normals, made unit (0 where they cannot be)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                length = np.linalg.norm(own, axis=2, keepdims=True)
-                normals = np.where((length > 0) & np.isfinite(length), own / length, 0.0).reshape(-1, 3)
+            normals = unit_rows(own).reshape(-1, 3)
             index = np.arange(3 * len(faces), dtype=np.int64).reshape(-1, 3)
         else:
             normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, p.crease_angle)

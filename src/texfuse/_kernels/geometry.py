@@ -243,3 +243,32 @@ def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, normals
                     break
             normals[a, 0], normals[a, 1], normals[a, 2] = sx, sy, sz
             index[corner[a]] = row
+
+
+@ngjit
+def compact_rows_kernel(index, normals, out):
+    """Renumber the rows of ``normals`` that ``index`` uses, in order, copying them to ``out``.
+
+    Parameters
+    ----------
+    index : (C,) int64, input and output
+        Row of every corner; rewritten to the row in ``out``.
+    normals : (R, 3) float64
+    out : (R, 3) float64, output
+        The used rows, packed at the front.
+
+    Returns
+    -------
+    int
+        The number of rows used.
+    """
+    new = np.full(normals.shape[0], -1, np.int64)
+    n = 0
+    for c in range(index.shape[0]):
+        r = index[c]
+        if new[r] < 0:
+            new[r] = n
+            out[n, 0], out[n, 1], out[n, 2] = normals[r, 0], normals[r, 1], normals[r, 2]
+            n += 1
+        index[c] = new[r]
+    return n
