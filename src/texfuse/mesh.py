@@ -225,6 +225,8 @@ def load_mesh(path) -> Mesh:
     suffix = path.suffix.lower()
     if suffix not in MESH_FORMATS:
         raise TexfuseError(f"mesh '{path}': unknown format '{path.suffix}' (use {', '.join(MESH_FORMATS)})")
+    if suffix in (".glb", ".gltf"):
+        return _load_gltf(path)
     try:
         loaded = trimesh.load(str(path), process=False)
     except Exception as exc:  # trimesh raises many types for unreadable files
@@ -243,7 +245,12 @@ def load_mesh(path) -> Mesh:
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise TexfuseError(f"mesh '{path}': face index out of range (0..{len(vertices) - 1})")
     uvs, texture = _trimesh_uvs_texture(loaded, faces)
-    return Mesh(vertices, faces, uvs=uvs, texture=texture, name=path.stem)
+    normals = None
+    if "vertex_normals" in loaded._cache:  # the file's own normals (OBJ vn); trimesh split vertices by them
+        vn = np.asarray(loaded._cache["vertex_normals"], dtype=np.float64)
+        if vn.shape == vertices.shape:
+            normals = vn[faces]
+    return Mesh(vertices, faces, uvs=uvs, texture=texture, name=path.stem, normals=normals)
 
 
 def _trimesh_uvs_texture(tm, faces):
@@ -261,6 +268,259 @@ def _trimesh_uvs_texture(tm, faces):
     if image is not None:
         texture = np.asarray(image.convert("RGB"))
     return uvs, texture
+
+
+# ---------------------------------------------------------------------------
+# glTF 2.0 (.gltf, .glb): read here, so that UVs of primitives without a material,
+# the normals and the base-colour texture are kept, and compression is named
+
+#: compression extensions texfuse cannot decode -> the decoder that can
+COMPRESSIONS = {
+    "KHR_draco_mesh_compression": "Draco (the DracoPy package, or gltf-transform's "
+                                  "`gltf-transform copy IN OUT` from @gltf-transform/cli)",
+    "EXT_meshopt_compression": "meshoptimizer (the meshoptimizer package / gltfpack, or "
+                               "`gltf-transform copy IN OUT` from @gltf-transform/cli)",
+    "KHR_meshopt_compression": "meshoptimizer (the meshoptimizer package / gltfpack, or "
+                               "`gltf-transform copy IN OUT` from @gltf-transform/cli)",
+}
+_COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+
+
+def _gltf_parts(path):
+    """The JSON document and a function giving buffer i's bytes, from a .glb or a .gltf."""
+    import base64
+    import json
+    import struct
+
+    data = path.read_bytes()
+    chunks = {}
+    if data[:4] == b"glTF":
+        if len(data) < 20:
+            raise TexfuseError(f"mesh '{path}': a truncated GLB file")
+        offset = 12
+        while offset + 8 <= len(data):
+            length, kind = struct.unpack_from("<I4s", data, offset)
+            chunks.setdefault(kind, data[offset + 8:offset + 8 + length])
+            offset += 8 + length
+        text = chunks.get(b"JSON", b"")
+    else:
+        text = data
+    try:
+        doc = json.loads(text)
+        if not isinstance(doc, dict):
+            raise ValueError("not a JSON object")
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise TexfuseError(f"mesh '{path}': not a readable glTF file ({exc})".splitlines()[0]) from None
+
+    def buffer(i):
+        spec = doc["buffers"][i]
+        uri = spec.get("uri")
+        if uri is None:  # the GLB's own binary chunk
+            return chunks.get(b"BIN\0", b"")
+        if uri.startswith("data:"):
+            return base64.b64decode(uri.split(",", 1)[1])
+        from urllib.parse import unquote
+
+        target = (path.parent / unquote(uri)).resolve()
+        if path.parent.resolve() not in target.parents:  # no reading outside the model's folder
+            raise TexfuseError(f"mesh '{path}': buffer '{uri}' is outside the model's folder")
+        if not target.is_file():
+            raise TexfuseError(f"mesh '{path}': its buffer file '{uri}' does not exist")
+        return target.read_bytes()
+
+    return doc, buffer
+
+
+def _gltf_accessor(doc, buffer, index, cache):
+    """Accessor ``index`` as a (count, width) float64 array (normalised integers scaled, sparse applied)."""
+    a = doc["accessors"][index]
+    dtype = np.dtype(_COMPONENTS[a["componentType"]])
+    width, count = _WIDTH[a["type"]], int(a["count"])
+    if "bufferView" in a:
+        view = doc["bufferViews"][a["bufferView"]]
+        raw = cache.setdefault(view["buffer"], buffer(view["buffer"]))
+        start = int(view.get("byteOffset", 0)) + int(a.get("byteOffset", 0))
+        elem = dtype.itemsize * width
+        stride = int(view.get("byteStride", 0)) or elem
+        end = start + stride * (count - 1) + elem if count else start
+        if end > len(raw) or end > int(view.get("byteOffset", 0)) + int(view["byteLength"]):
+            raise ValueError(f"accessor {index} runs past its buffer")
+        rows = np.lib.stride_tricks.as_strided(np.frombuffer(raw, np.uint8, end - start, start), (count, elem),
+                                               (stride, 1), writeable=False)
+        out = np.ascontiguousarray(rows).view(dtype).reshape(count, width).astype(np.float64)
+    else:
+        out = np.zeros((count, width))
+    if a.get("normalized") and dtype.kind in "iu":
+        info = np.iinfo(dtype)
+        out = np.maximum(out / info.max, -1.0)
+    sparse = a.get("sparse")
+    if sparse:
+        n = int(sparse["count"])
+        iv = doc["bufferViews"][sparse["indices"]["bufferView"]]
+        ib = cache.setdefault(iv["buffer"], buffer(iv["buffer"]))
+        idt = np.dtype(_COMPONENTS[sparse["indices"]["componentType"]])
+        istart = int(iv.get("byteOffset", 0)) + int(sparse["indices"].get("byteOffset", 0))
+        idx = np.frombuffer(ib, idt, n, istart).astype(np.int64)
+        vv = doc["bufferViews"][sparse["values"]["bufferView"]]
+        vb = cache.setdefault(vv["buffer"], buffer(vv["buffer"]))
+        vstart = int(vv.get("byteOffset", 0)) + int(sparse["values"].get("byteOffset", 0))
+        values = np.frombuffer(vb, dtype, n * width, vstart).reshape(n, width).astype(np.float64)
+        if a.get("normalized") and dtype.kind in "iu":
+            values = np.maximum(values / np.iinfo(dtype).max, -1.0)
+        out[idx] = values
+    return out
+
+
+def _node_matrix(node) -> np.ndarray:
+    """The local transform of a glTF node: ``matrix`` (column-major) or translation x rotation x scale."""
+    if "matrix" in node:
+        return np.array(node["matrix"], dtype=np.float64).reshape(4, 4).T
+    x, y, z, w = node.get("rotation", (0.0, 0.0, 0.0, 1.0))
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    m = np.eye(4)
+    m[:3, :3] = r * np.array(node.get("scale", (1.0, 1.0, 1.0)), dtype=np.float64)
+    m[:3, 3] = node.get("translation", (0.0, 0.0, 0.0))
+    return m
+
+
+def _gltf_image(doc, buffer, cache, material_index, path):
+    """The base-colour image of a material as (h, w, 3) uint8, or None."""
+    import io
+
+    from PIL import Image
+
+    try:
+        info = doc["materials"][material_index]["pbrMetallicRoughness"]["baseColorTexture"]
+        image = doc["images"][doc["textures"][info["index"]]["source"]]
+    except (KeyError, IndexError, TypeError):
+        return None
+    if "bufferView" in image:
+        view = doc["bufferViews"][image["bufferView"]]
+        raw = cache.setdefault(view["buffer"], buffer(view["buffer"]))
+        start = int(view.get("byteOffset", 0))
+        data = raw[start:start + int(view["byteLength"])]
+    elif "uri" in image:
+        uri = image["uri"]
+        if uri.startswith("data:"):
+            import base64
+
+            data = base64.b64decode(uri.split(",", 1)[1])
+        else:
+            from urllib.parse import unquote
+
+            target = (path.parent / unquote(uri)).resolve()
+            if path.parent.resolve() not in target.parents or not target.is_file():
+                return None
+            data = target.read_bytes()
+    else:
+        return None
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            return _as_texture(np.asarray(im.convert("RGB")))
+    except Exception:  # an unreadable image: the mesh loads without it
+        return None
+
+
+def _load_gltf(path) -> "Mesh":
+    """A glTF 2.0 scene as one Mesh: every triangle primitive, node transforms applied (see ``load_mesh``)."""
+    import logging
+
+    log = logging.getLogger("texfuse")
+    doc, buffer = _gltf_parts(path)
+    used = set(doc.get("extensionsUsed", [])) | set(doc.get("extensionsRequired", []))
+    for mesh in doc.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            used |= set(prim.get("extensions", {}))
+    for view in doc.get("bufferViews", []):
+        used |= set(view.get("extensions", {}))
+    for ext, decoder in COMPRESSIONS.items():
+        if ext in used:
+            raise TexfuseError(f"mesh '{path}' is compressed with {ext}, which texfuse cannot decode: "
+                               f"decompress it with {decoder}")
+    # the meshes to read, with their world transforms
+    todo = []
+    scenes = doc.get("scenes") or []
+    if scenes:
+        stack = [(n, np.eye(4)) for n in scenes[int(doc.get("scene", 0))].get("nodes", [])]
+        seen = set()
+        while stack:
+            n, parent = stack.pop(0)
+            if n in seen:  # a node graph must be a tree; ignore cycles
+                continue
+            seen.add(n)
+            node = doc["nodes"][n]
+            world = parent @ _node_matrix(node)
+            if "mesh" in node:
+                todo.append((node["mesh"], world))
+            stack.extend((c, world) for c in node.get("children", []))
+    else:
+        todo = [(i, np.eye(4)) for i in range(len(doc.get("meshes", [])))]
+    cache, parts = {}, []
+    try:
+        for mesh_index, world in todo:
+            for prim in doc["meshes"][mesh_index].get("primitives", []):
+                mode = prim.get("mode", 4)
+                attrs = prim.get("attributes", {})
+                if mode not in (4, 5, 6) or "POSITION" not in attrs:
+                    continue  # points and lines have no faces
+                pos = _gltf_accessor(doc, buffer, attrs["POSITION"], cache)[:, :3]
+                if "indices" in prim:
+                    idx = _gltf_accessor(doc, buffer, prim["indices"], cache)[:, 0].astype(np.int64)
+                else:
+                    idx = np.arange(len(pos), dtype=np.int64)
+                if mode == 4:
+                    tri = idx[:len(idx) // 3 * 3].reshape(-1, 3)
+                elif mode == 5:  # strip: every other triangle turned round
+                    k = np.arange(max(len(idx) - 2, 0))
+                    tri = np.stack([idx[k], idx[k + 1 + k % 2], idx[k + 2 - k % 2]], axis=1)
+                else:  # fan
+                    k = np.arange(1, max(len(idx) - 1, 1))
+                    tri = np.stack([np.full(len(k), idx[0]), idx[k], idx[k + 1]], axis=1) if len(idx) >= 3 \
+                        else np.zeros((0, 3), np.int64)
+                if tri.size and (tri.min() < 0 or tri.max() >= len(pos)):
+                    raise TexfuseError(f"mesh '{path}': face index out of range (0..{len(pos) - 1})")
+                linear = world[:3, :3]
+                pos = pos @ linear.T + world[:3, 3]
+                if np.linalg.det(linear) < 0:  # a mirroring transform turns the faces' winding round
+                    tri = tri[:, ::-1]
+                normal = uv = None
+                if "NORMAL" in attrs:
+                    with np.errstate(all="ignore"):
+                        normal = _gltf_accessor(doc, buffer, attrs["NORMAL"], cache)[:, :3] @ np.linalg.inv(linear)
+                if "TEXCOORD_0" in attrs:
+                    t = _gltf_accessor(doc, buffer, attrs["TEXCOORD_0"], cache)[:, :2]
+                    uv = np.column_stack([t[:, 0], 1.0 - t[:, 1]])  # glTF's v runs down; ours up
+                texture = _gltf_image(doc, buffer, cache, prim["material"], path) if "material" in prim else None
+                parts.append((pos, tri, normal, uv, texture))
+    except TexfuseError:
+        raise
+    except (KeyError, IndexError, TypeError, ValueError) as exc:
+        raise TexfuseError(f"mesh '{path}': a broken glTF file ({type(exc).__name__}: {exc})".splitlines()[0]) \
+            from None
+    parts = [p for p in parts if len(p[1])]
+    if not parts:
+        raise TexfuseError(f"mesh '{path}': no triangle faces in the file")
+    offsets = np.cumsum([0] + [len(p[0]) for p in parts])
+    vertices = np.concatenate([p[0] for p in parts])
+    faces = np.concatenate([p[1] + o for p, o in zip(parts, offsets)])
+    uvs = normals = texture = None
+    if all(p[3] is not None for p in parts):
+        uvs = np.concatenate([p[3][p[1]] for p in parts])
+        if not np.all(np.isfinite(uvs)):
+            uvs = None
+    elif any(p[3] is not None for p in parts):
+        log.warning("mesh %s: some primitives have no TEXCOORD_0; its UVs are not used", path)
+    if all(p[2] is not None for p in parts):
+        normals = np.concatenate([p[2][p[1]] for p in parts])
+    textures = [p[4] for p in parts if p[4] is not None]
+    if textures:
+        texture = textures[0]
+        if any(t.shape != texture.shape or not np.array_equal(t, texture) for t in textures[1:]):
+            log.warning("mesh %s: several base-colour textures; only the first is used", path)
+    return Mesh(vertices, faces, uvs=uvs, texture=texture, name=path.stem, normals=normals)
 
 
 # ---------------------------------------------------------------------------
