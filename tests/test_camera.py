@@ -84,3 +84,23 @@ def test_inputs_not_modified():
     cam.eye[0] = 1.0  # the camera holds its own copy
     Camera.frame(v)
     assert eye[0] == 0.0 and np.array_equal(v, v0)
+
+
+@pytest.mark.parametrize("offset, scale", [(1e8, 1.0), (0.0, 1e-8), (0.0, 1e-10), (-4e6, 3e-4)])
+def test_frame_is_relative_to_the_mesh(offset, scale):
+    v = np.asarray(trimesh.creation.icosphere(subdivisions=1).vertices) * scale + [offset, 0, 0]
+    cam = Camera.frame(v)
+    unit = Camera.frame(np.asarray(trimesh.creation.icosphere(subdivisions=1).vertices))
+    assert np.linalg.norm(cam.eye - cam.target) == pytest.approx(scale * np.linalg.norm(unit.eye - unit.target),
+                                                                   rel=1e-6)
+    assert cam.near == pytest.approx(scale * unit.near, rel=1e-6) and cam.far == pytest.approx(scale * unit.far,
+                                                                                                rel=1e-6)
+
+
+def test_messages_print_numbers_as_numbers():
+    with pytest.raises(TexfuseError, match=r"got 0\.0$"):
+        Camera((0, 0, 1), (0, 0, 0), fov_y_deg=np.float64(0.0))
+    with pytest.raises(TexfuseError, match=r"got \[1\.0, 2\.0\]$"):
+        Camera(np.array([1.0, 2.0]), (0, 0, 0))
+    with pytest.raises(TexfuseError, match="too far out"):
+        Camera((0, 0, 1e200), (0, 0, 0))

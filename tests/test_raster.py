@@ -403,3 +403,127 @@ def test_crease_normals_hand_worked():
     n0, _ = corner_normals(v, f, "smooth", 0.0)
     assert np.allclose(n0, corner_normals(v, f, "flat")[0])
     assert np.allclose(n30, nr.naive_corner_normals(v, f, 30.0))
+
+
+# ------------------------------------------------------------- faults (issue 8)
+def test_mesh_changed_after_it_was_made_is_an_error_not_a_crash():
+    m = nr.icosphere(1, TEX)
+    broken = TexturedMesh(m.vertices, m.faces.copy(), m.uvs, m.texture)
+    broken.faces[0, 0] = 10**9
+    with pytest.raises(TexfuseError, match="out of range"):
+        render(broken, None, LIGHTS, size=(8, 8))
+    broken = TexturedMesh(m.vertices, m.faces, m.uvs, m.texture)
+    broken.vertices = broken.vertices[:, :2]
+    with pytest.raises(TexfuseError, match=r"vertices.*\(V, 3\)"):
+        render(broken, None, LIGHTS, size=(8, 8))
+    for field, value, match in (("uvs", np.zeros((3, 3, 2)), "uvs"), ("texture", np.zeros((2, 2, 5)), "texture"),
+                                ("faces", np.zeros((4, 2), int), "faces"), ("normals", np.zeros(3), "normals"),
+                                ("faces", m.faces - 1, "out of range"), ("texture", "red", "texture")):
+        broken = TexturedMesh(m.vertices, m.faces, m.uvs, m.texture)
+        setattr(broken, field, value)
+        with pytest.raises(TexfuseError, match=match):
+            render(broken, None, [], size=(8, 8))
+        with pytest.raises(TexfuseError, match=match):
+            render_per_light(broken, None, LIGHTS, size=(8, 8))
+    # a texture changed to uint16 is read as 16-bit, as at construction
+    changed = TexturedMesh(m.vertices, m.faces, m.uvs, m.texture)
+    changed.texture = m.texture.astype(np.uint16) * 257
+    assert np.array_equal(render(changed, None, LIGHTS, size=(16, 16)), render(m, None, LIGHTS, size=(16, 16)))
+
+
+@pytest.mark.parametrize("offset, scale", [(1e8, 1.0), (0.0, 1e-8), (0.0, 1e-10), (1e-9, 1e-10), (3e5, 1e-6)])
+def test_far_away_and_tiny_meshes_render_like_a_unit_one(offset, scale):
+    unit = nr.icosphere(2, TEX)
+    moved = TexturedMesh(unit.vertices * scale + [offset, 0, 0], unit.faces, unit.uvs, TEX)
+    img, depth = render(moved, None, LIGHTS[:2], size=(48, 48), return_depth=True)
+    ref, ref_depth = render(unit, None, LIGHTS[:2], size=(48, 48), return_depth=True)
+    assert np.isfinite(depth).sum() == pytest.approx(np.isfinite(ref_depth).sum(), rel=0.02)
+    same = np.isfinite(depth) & np.isfinite(ref_depth)
+    assert np.mean(np.abs(img.astype(int) - ref.astype(int))[same].max(axis=1) <= 2) > 0.97
+
+
+def test_huge_coordinates_are_named():
+    m = nr.icosphere(1, TEX)
+    huge = TexturedMesh(m.vertices * 1e300, m.faces, m.uvs, TEX)
+    with pytest.raises(TexfuseError, match=r"`textured_mesh`'s coordinates are too large to render.*1e\+300"):
+        render(huge, None, LIGHTS, size=(8, 8))
+    with pytest.raises(TexfuseError, match="too large to render"):
+        render(huge, FULL, LIGHTS, size=(8, 8))
+    with pytest.raises(TexfuseError, match="too large to render"):
+        Camera.frame(huge)
+
+
+def test_a_render_that_covers_no_pixel_warns(caplog):
+    behind = quad(TEX, z=5.0)  # behind the camera at z = 1 looking down -z
+    with caplog.at_level("WARNING", logger="texfuse"):
+        img, depth = render(behind, FULL, [], size=(8, 8), return_depth=True)
+    assert not np.isfinite(depth).any()
+    assert any("covers no pixel" in r.getMessage() for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="texfuse"):
+        render(quad(TEX), FULL, [], size=(8, 8))
+    assert not caplog.records
+
+
+def test_render_in_a_forked_child_after_the_parent_rendered():
+    import multiprocessing as mp
+
+    m = nr.icosphere(2, TEX)
+    parent = render(m, None, LIGHTS, size=(64, 64))  # the parent's thread pool now exists
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+
+    def child():
+        queue.put(render(m, None, LIGHTS, size=(64, 64)).tobytes())
+
+    proc = ctx.Process(target=child)
+    proc.start()
+    proc.join(timeout=120)
+    if proc.is_alive():
+        proc.kill()
+        pytest.fail("the forked child hung rendering")
+    assert proc.exitcode == 0
+    assert queue.get(timeout=10) == parent.tobytes()
+
+
+# ----------------------------------------------------------- the three steps
+def test_render_per_light_rasterises_once_and_matches_render(monkeypatch):
+    import texfuse.raster as raster
+
+    m = nr.icosphere(2, TEX)
+    calls = []
+    real = raster.rasterise
+    monkeypatch.setattr(raster, "rasterise", lambda *a, **k: calls.append(1) or real(*a, **k))
+    kw = dict(size=(40, 32), specular=0.3, ssaa=2, ambient=(0.1, 0.2, 0.05))
+    out = render_per_light(m, None, LIGHTS, unlit=True, **kw)
+    assert len(calls) == 1
+    assert list(out) == ["unlit", "light1", "light2", "light3", "all"]
+    cam = Camera.frame(m, aspect=40 / 32)
+    for k, light in enumerate(LIGHTS):
+        assert np.array_equal(out[f"light{k + 1}"], render(m, cam, [light], **kw))
+    assert np.array_equal(out["all"], render(m, cam, LIGHTS, **kw))
+    assert np.array_equal(out["unlit"], render(m, cam, [], **dict(kw, ambient=1.0, specular=0.0)))
+
+
+def test_the_steps_by_hand():
+    from texfuse.params import RenderParams
+    from texfuse.raster import prepare, shade
+
+    m = nr.icosphere(2, TEX)
+    p = RenderParams(size=(32, 24), shading="flat")
+    scene = prepare(m, None, p)
+    vis = rasterise(scene.vertices, scene.faces, scene.face_ok, scene.camera, 32, 24)
+    assert vis.ids.shape == (24, 32) and vis.covered() == np.count_nonzero(vis.ids >= 0) > 0
+    (img,), depth = shade(scene, vis, [(LIGHTS, p.ambient)], return_depth=True)
+    assert np.array_equal(img, render(m, scene.camera, LIGHTS, size=(32, 24), shading="flat"))
+    assert np.array_equal(np.isfinite(depth), vis.ids >= 0)
+
+
+def test_own_normals_shade_smooth():
+    m = quad(np.full((2, 2, 3), 200, np.uint8))
+    tilted = np.zeros((2, 3, 3))
+    tilted[...] = [0, np.sqrt(3) / 2, 0.5]  # every corner's normal 60 degrees from +z, toward +y
+    own = TexturedMesh(m.vertices, m.faces, m.uvs, m.texture, normals=tilted * 3.0)
+    light = DirectionalLight((0, 0, -1))  # L = +z: N . L = 0.5
+    assert np.all(render(own, FULL, light, size=(4, 4), ambient=0.0) == 100)
+    assert np.all(render(own, FULL, light, size=(4, 4), ambient=0.0, shading="flat") == 200)
