@@ -81,6 +81,10 @@ class Camera:
         self.eye = _vec3(self.eye, "eye")
         self.target = _vec3(self.target, "target")
         self.up = _vec3(self.up, "up")
+        for name in ("eye", "target"):
+            if np.abs(getattr(self, name)).max() > MAX_COORDINATE:
+                raise TexfuseError(f"camera `{name}` {show(getattr(self, name))} is too far out to render "
+                                   f"(coordinates at most {MAX_COORDINATE:.0e})")
         forward = self.target - self.eye
         # relative to where they are: a camera 1e-10 from a target at 1e-9 is fine
         if np.linalg.norm(forward) <= 1e-14 * max(np.abs(self.eye).max(), np.abs(self.target).max()):
@@ -95,10 +99,6 @@ class Camera:
         self.near, self.far = _number(self.near, "near"), _number(self.far, "far")
         if not (np.isfinite(self.near) and np.isfinite(self.far) and 0.0 < self.near < self.far):
             raise TexfuseError(f"camera needs 0 < near < far, got near={show(self.near)}, far={show(self.far)}")
-        for name in ("eye", "target"):
-            if np.abs(getattr(self, name)).max() > MAX_COORDINATE:
-                raise TexfuseError(f"camera `{name}` {show(getattr(self, name))} is too far out to render "
-                                   f"(coordinates at most {MAX_COORDINATE:.0e})")
 
     @property
     def forward(self) -> np.ndarray:
