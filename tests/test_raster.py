@@ -527,3 +527,16 @@ def test_own_normals_shade_smooth():
     light = DirectionalLight((0, 0, -1))  # L = +z: N . L = 0.5
     assert np.all(render(own, FULL, light, size=(4, 4), ambient=0.0) == 100)
     assert np.all(render(own, FULL, light, size=(4, 4), ambient=0.0, shading="flat") == 200)
+
+
+def test_kept_buffers_do_not_leak_between_calls():
+    from texfuse.raster import release_buffers
+
+    big, small = nr.torus(TEX, sections=40, tube=20), nr.icosphere(1, TEX)
+    first = render(big, None, LIGHTS, size=(64, 48), return_depth=True)
+    render(small, None, LIGHTS, size=(96, 80), ssaa=2)
+    again = render(big, None, LIGHTS, size=(64, 48), return_depth=True)
+    release_buffers()
+    fresh = render(big, None, LIGHTS, size=(64, 48), return_depth=True)
+    for a, b, c in zip(first, again, fresh):
+        assert np.array_equal(a, b) and np.array_equal(a, c)

@@ -91,13 +91,52 @@ def face_geometry(vertices: np.ndarray, faces: np.ndarray):
 
 
 # ---------------------------------------------------------------------------
+# scratch buffers
+
+class Workspace:
+    """Scratch arrays kept from one call to the next, so large per-face buffers are not faulted in anew.
+
+    ``array(name, shape, dtype)`` returns an uninitialised array backed by the
+    buffer kept under ``name``, grown when too small. Arrays taken from a
+    workspace are valid until the next call that takes the same name: a
+    function that uses one must not return them.
+    """
+
+    #: buffers beyond this many bytes in total are not kept (freed after the call)
+    LIMIT = 1 << 30
+
+    def __init__(self):
+        self._buffers = {}
+
+    def array(self, name: str, shape, dtype=np.float64) -> np.ndarray:
+        dtype = np.dtype(dtype)
+        shape = tuple(int(x) for x in np.atleast_1d(shape)) if not isinstance(shape, tuple) else shape
+        size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        buf = self._buffers.get(name)
+        if buf is None or buf.nbytes < size:
+            buf = np.empty(max(size, 1), np.uint8)
+            if sum(b.nbytes for k, b in self._buffers.items() if k != name) + buf.nbytes <= self.LIMIT:
+                self._buffers[name] = buf
+        return buf[:size].view(dtype).reshape(shape)
+
+    def clear(self) -> None:
+        """Free every buffer."""
+        self._buffers.clear()
+
+
+def scratch_array(workspace, name, shape, dtype=np.float64) -> np.ndarray:
+    """``np.empty(shape, dtype)``, from ``workspace`` when one is given."""
+    return np.empty(shape, dtype) if workspace is None else workspace.array(name, shape, dtype)
+
+
+# ---------------------------------------------------------------------------
 # normals
 
 #: largest |coordinate| texfuse renders: squares of differences must stay finite in float64
 MAX_COORDINATE = 1e150
 
 
-def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None = None):
+def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None = None, workspace=None):
     """Cross products, unit face normals and the faces that can be drawn (SPEC section 9).
 
     Parameters
@@ -106,6 +145,8 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None
     faces : (F, 3) int64, indices in range (not checked here)
     uvs : (F, 3, 2) float64 or None
         When given, faces with a non-finite UV are not drawable either.
+    workspace : Workspace or None
+        Where the outputs live (valid until its next use), else new arrays.
 
     Returns
     -------
@@ -123,13 +164,13 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None
 
     n = len(faces)
     uvs = np.zeros((0, 3, 2)) if uvs is None else uvs
-    cross, face_n = np.empty((n, 3)), np.empty((n, 3))
-    face_ok, finite = np.empty(n, np.bool_), np.empty(n, np.bool_)
+    cross, face_n = scratch_array(workspace, "cross", (n, 3)), scratch_array(workspace, "face_n", (n, 3))
+    face_ok, finite = scratch_array(workspace, "face_ok", n, np.bool_), scratch_array(workspace, "finite", n, np.bool_)
     in_parallel(face_normals_range, n, vertices, faces, uvs, cross, face_n, face_ok, finite, min_chunk=8192)
     return cross, face_n, face_ok, int(n - np.count_nonzero(finite))
 
 
-def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float = 180.0):
+def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float = 180.0, workspace=None):
     """Smooth-shading normals: one row per distinct corner normal and the row of every corner.
 
     Vertices are welded by exact position (:func:`weld`), so UV seams do not
@@ -149,6 +190,8 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
     face_ok : (F,) bool
         From :func:`face_normals`; other faces add nothing.
     crease_angle : float, degrees in 0..180
+    workspace : Workspace or None
+        Where the outputs live (valid until its next use), else new arrays.
 
     Returns
     -------
@@ -163,19 +206,23 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
 
     group, n_groups = weld(vertices)
     if crease_angle >= 180.0:
-        acc = np.zeros((n_groups, 3))
+        acc = scratch_array(workspace, "acc", (n_groups, 3))
+        acc[:] = 0.0
         accumulate_kernel(faces, group, cross, face_ok, acc)
-        vert_n = np.empty((len(vertices), 3))
+        vert_n = scratch_array(workspace, "vert_n", (len(vertices), 3))
         in_parallel(unit_rows_range, len(vertices), group, acc, vert_n, min_chunk=8192)
         return vert_n, faces
-    start = np.empty(n_groups + 1, np.int64)
-    items, corner = np.empty(3 * len(faces), np.int64), np.empty(3 * len(faces), np.int64)
+    start = scratch_array(workspace, "start", n_groups + 1, np.int64)
+    items = scratch_array(workspace, "items", 3 * len(faces), np.int64)
+    corner = scratch_array(workspace, "corner", 3 * len(faces), np.int64)
     corner_lists_kernel(faces, group, face_ok, start, items, corner)
-    normals = np.zeros((max(3 * len(faces), 1), 3))
-    index = np.zeros(3 * len(faces), np.int64)  # corners of faces that are not drawable: row 0
+    normals = scratch_array(workspace, "normals", (max(3 * len(faces), 1), 3))
+    normals[0] = 0.0  # the row of corners of faces that are not drawn
+    index = scratch_array(workspace, "index", 3 * len(faces), np.int64)
+    index[:] = 0
     cos_limit = float(np.cos(np.radians(crease_angle)))
     in_parallel(crease_range, n_groups, start, items, corner, cross, face_n, cos_limit, normals, index, min_chunk=4096)
-    packed = np.empty_like(normals)  # the used rows together, in order of first use (fewer cache lines)
+    packed = scratch_array(workspace, "packed", normals.shape)  # the used rows together (fewer cache lines)
     n = compact_rows_kernel(index, normals, packed)
     return packed[:n], index.reshape(-1, 3)
 

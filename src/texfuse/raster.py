@@ -19,7 +19,10 @@ Kernels live in ``texfuse._kernels.raster``; conventions are SPEC section 9.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +31,7 @@ from ._threads import in_parallel as _in_parallel
 from ._threads import thread_count as _thread_count
 from .camera import Camera, check_extent
 from .errors import TexfuseError
-from .geometry import face_normals, smooth_normals, unit_rows
+from .geometry import Workspace, scratch_array, face_normals, smooth_normals, unit_rows
 from .lights import DirectionalLight, PointLight, parse_light
 from .mesh import checked_arrays
 from .params import RenderParams, check_value
@@ -40,6 +43,41 @@ log = logging.getLogger("texfuse")
 BAND_ROWS = 16
 #: faces reaching further than this outside the image are clipped (exact edge functions)
 GUARD_PIXELS = 32768
+
+# The scratch buffers of render / render_per_light, kept across calls (issue 14: faulting in
+# ~200 bytes per face anew each call cost a fifth of a 1M-face render). One call at a time
+# uses them; a concurrent call makes its own. Forgotten in a forked child.
+_SHARED = Workspace()
+_SHARED_LOCK = threading.Lock()
+
+
+def _forget_buffers_in_child() -> None:
+    global _SHARED, _SHARED_LOCK
+    _SHARED, _SHARED_LOCK = Workspace(), threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_buffers_in_child)
+
+
+@contextlib.contextmanager
+def _shared_buffers():
+    """The shared Workspace when no other call holds it, else None (new arrays)."""
+    lock = _SHARED_LOCK
+    if not lock.acquire(blocking=False):
+        yield None
+        return
+    try:
+        yield _SHARED
+    finally:
+        lock.release()
+
+
+def release_buffers() -> None:
+    """Free the scratch buffers ``render`` keeps between calls (up to 1 GiB after a large mesh)."""
+    with _SHARED_LOCK:
+        _SHARED.clear()
+
 
 def parse_size(size) -> tuple[int, int]:
     """``(W, H)`` from an int (square), a pair or text ``"WxH"``; each side 1..16384 (``RenderParams.size``)."""
@@ -152,7 +190,8 @@ def _writeable(a, dtype):
     return np.require(a, dtype, ("C", "W"))
 
 
-def prepare(textured_mesh, camera=None, params: RenderParams | None = None, progress=None) -> Scene:
+def prepare(textured_mesh, camera=None, params: RenderParams | None = None, progress=None,
+            workspace=None) -> Scene:
     """Check the mesh and the camera, and compute the normals that shading uses (step 1 of :func:`render`).
 
     Parameters
@@ -164,6 +203,8 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
     params : RenderParams or None
         ``shading`` and ``crease_angle`` choose the normals.
     progress : progress object or None
+    workspace : texfuse.geometry.Workspace or None
+        Scratch buffers for the normals (the Scene is then valid until its next use).
 
     Returns
     -------
@@ -182,17 +223,17 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
     elif not isinstance(camera, Camera):
         raise TexfuseError(f"`camera` must be a texfuse.Camera, got {type(camera).__name__}")
     with ensure(progress).stage("render: normals"):
-        cross, face_n, face_ok, n_bad = face_normals(vertices, faces, uvs)
+        cross, face_n, face_ok, n_bad = face_normals(vertices, faces, uvs, workspace)
         if n_bad:
             log.warning("render: skipped %d faces with non-finite vertices or UVs", n_bad)
         own = arrays["normals"]
         if p.shading == "flat":
-            normals, index = face_n, np.zeros((len(faces), 3), np.int64)  # not read
+            normals, index = face_n, faces  # not read
         elif own is not None:  # the mesh's own corner normals, made unit (0 where they cannot be)
             normals = unit_rows(own).reshape(-1, 3)
             index = np.arange(3 * len(faces), dtype=np.int64).reshape(-1, 3)
         else:
-            normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, p.crease_angle)
+            normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, p.crease_angle, workspace)
     return Scene(vertices, faces, uvs, texture, face_n, _writeable(normals, np.float64),
                  _writeable(index, np.int64), face_ok, camera, p)
 
@@ -232,7 +273,7 @@ class Visibility:
         return int(np.count_nonzero(self.ids >= 0))
 
 
-def rasterise(vertices, faces, face_ok, camera, width, height, cull=False) -> Visibility:
+def rasterise(vertices, faces, face_ok, camera, width, height, cull=False, workspace=None) -> Visibility:
     """Project, clip (near plane, guard band) and z-buffer the faces where ``face_ok`` (step 2 of :func:`render`).
 
     Parameters
@@ -245,6 +286,8 @@ def rasterise(vertices, faces, face_ok, camera, width, height, cull=False) -> Vi
         Samples (pixels x ``ssaa``).
     cull : bool
         Drop faces that are clockwise on screen.
+    workspace : texfuse.geometry.Workspace or None
+        Scratch buffers (the Visibility is then valid until its next use).
 
     Returns
     -------
@@ -257,9 +300,10 @@ def rasterise(vertices, faces, face_ok, camera, width, height, cull=False) -> Vi
     mvp = camera.projection_matrix(width / height) @ camera.view_matrix()
     # guard band: NDC bounds that keep screen positions within GUARD_PIXELS of the image
     gx, gy = 1.0 + 2.0 * GUARD_PIXELS / width, 1.0 + 2.0 * GUARD_PIXELS / height
-    clip_v = np.empty((len(vertices), 4))
-    outcode = np.empty(len(vertices), np.int64)
-    state = np.empty(len(faces), np.int8)
+    ws = workspace
+    clip_v = scratch_array(ws, "clip_v", (len(vertices), 4))
+    outcode = scratch_array(ws, "outcode", len(vertices), np.int64)
+    state = scratch_array(ws, "state", len(faces), np.int8)
     _in_parallel(project_range, len(vertices), vertices, mvp, camera.near, gx, gy, clip_v, outcode, min_chunk=4096)
     _in_parallel(classify_range, len(faces), faces, face_ok, outcode, state, min_chunk=4096)
     cross = np.flatnonzero(state == 1)
@@ -270,11 +314,11 @@ def rasterise(vertices, faces, face_ok, camera, width, height, cull=False) -> Vi
     clip_c, clip_bary, clip_face = clip_c[:n_clip], clip_bary[:n_clip], clip_face[:n_clip]
 
     n_tri = len(faces) + n_clip
-    sxy = np.empty((n_tri, 3, 2))
-    inv_w = np.empty((n_tri, 3))
-    plane = np.empty((n_tri, 3, 3))
-    bbox = np.empty((n_tri, 4), np.int64)
-    ok = np.empty(n_tri, np.bool_)
+    sxy = scratch_array(ws, "sxy", (n_tri, 3, 2))
+    inv_w = scratch_array(ws, "inv_w", (n_tri, 3))
+    plane = scratch_array(ws, "plane", (n_tri, 3, 3))
+    bbox = scratch_array(ws, "bbox", (n_tri, 4), np.int64)
+    ok = scratch_array(ws, "ok", n_tri, np.bool_)
     _in_parallel(setup_range, n_tri, clip_v, faces, state, clip_c, width, height, bool(cull), sxy, inv_w, plane,
                  bbox, ok, min_chunk=4096)
 
@@ -288,9 +332,10 @@ def rasterise(vertices, faces, face_ok, camera, width, height, cull=False) -> Vi
     starts = np.zeros(n_bands + 1, np.int64)
     np.cumsum(per_band, out=starts[1:])
     offsets = np.ascontiguousarray(starts[:-1] + np.cumsum(counts, axis=0) - counts)
-    items = np.empty(starts[-1], np.int64)
+    items = scratch_array(ws, "bin_items", starts[-1], np.int64)
     _in_parallel(bin_fill_range, n_chunks, chunk, bbox, ok, BAND_ROWS, offsets, items)
-    ids = np.full((height, width), -1, np.int32)
+    ids = scratch_array(ws, "ids", (height, width), np.int32)
+    ids.fill(-1)
     _in_parallel(raster_bands, n_bands, sxy, inv_w, bbox, starts, items, BAND_ROWS, 1.0 / camera.far, ids)
     return Visibility(ids, plane, len(faces), clip_face, clip_bary)
 
@@ -339,12 +384,12 @@ def shade(scene: Scene, visibility: Visibility, light_sets, return_depth=False):
     return list(images), (depth if return_depth else None)
 
 
-def _visible(scene: Scene, progress) -> Visibility:
+def _visible(scene: Scene, progress, workspace=None) -> Visibility:
     """Rasterise a prepared scene at its sample size; warn when the object covers no pixel."""
     (width, height), ssaa = scene.params.size, scene.params.ssaa
     with progress.stage("render: rasterise"):
         vis = rasterise(scene.vertices, scene.faces, scene.face_ok, scene.camera, width * ssaa, height * ssaa,
-                        scene.params.cull_backfaces)
+                        scene.params.cull_backfaces, workspace)
     if vis.covered() == 0:
         log.warning("render: the object covers no pixel of the %dx%d image (it is outside the view, behind "
                     "the camera, beyond `far`, culled or has no drawable face)", width, height)
@@ -443,10 +488,11 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
                      crease_angle=crease_angle)
     lights = _as_lights(lights)
     progress = ensure(progress)
-    scene = prepare(textured_mesh, camera, p, progress)
-    vis = _visible(scene, progress)
-    with progress.stage("render: shade"):
-        (image,), depth = shade(scene, vis, [(lights, p.ambient)], return_depth)
+    with _shared_buffers() as ws:
+        scene = prepare(textured_mesh, camera, p, progress, ws)
+        vis = _visible(scene, progress, ws)
+        with progress.stage("render: shade"):
+            (image,), depth = shade(scene, vis, [(lights, p.ambient)], return_depth)
     return (image, depth) if return_depth else image
 
 
@@ -477,10 +523,11 @@ def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, **kw
     except TypeError as exc:
         raise TexfuseError(f"render_per_light: {exc}") from None
     lights = _as_lights(lights)
-    scene = prepare(textured_mesh, camera, p, progress)
-    vis = _visible(scene, progress)
     names = (["unlit"] if unlit else []) + [f"light{k + 1}" for k in range(len(lights))] + ["all"]
     sets = ([([], (1.0, 1.0, 1.0))] if unlit else []) + [([l], p.ambient) for l in lights] + [(lights, p.ambient)]
-    with progress.stage("render: shade"):
-        images, _ = shade(scene, vis, sets)
+    with _shared_buffers() as ws:
+        scene = prepare(textured_mesh, camera, p, progress, ws)
+        vis = _visible(scene, progress, ws)
+        with progress.stage("render: shade"):
+            images, _ = shade(scene, vis, sets)
     return dict(zip(names, images))
