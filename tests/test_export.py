@@ -213,3 +213,11 @@ def test_mutated_mesh_is_refused(tmp_path, textured):
     with pytest.raises(TexfuseError, match="crease_angle"):
         export_glb(textured, tmp_path / "a.glb", crease_angle=200)
     assert not any(tmp_path.iterdir())
+
+
+def test_coordinates_beyond_float32_are_refused(tmp_path):
+    m = _cube()
+    m.vertices = m.vertices * 1e300
+    with pytest.raises(TexfuseError, match="too large for glTF's float32"):
+        export_glb(m, tmp_path / "a.glb")
+    assert not any(tmp_path.iterdir())

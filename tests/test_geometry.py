@@ -46,11 +46,13 @@ def test_corner_normals_match_the_reference(crease):
     assert np.all(got[~ok] == 0)
     if crease >= 180:
         return  # rows are then the vertices (test_crease_180_is_the_plain_average_exactly)
-    # corners at one position share a row exactly where their normals are equal
+    # corners at a crease (rows after the vertex rows) share a row exactly where their normals are equal
     cross, face_n, face_ok, _ = face_normals(v, f)
     normals, index = smooth_normals(v, f, cross, face_n, face_ok, crease)
     position = weld(v)[0][f][face_ok].ravel()
     rows = index[face_ok].ravel()
+    position, rows = position[rows >= len(v)], rows[rows >= len(v)]
+    assert len(rows) > 0
     for g in np.unique(position):
         here = rows[position == g]
         assert len(np.unique(here)) == len(np.unique(normals[here], axis=0))
@@ -75,3 +77,19 @@ def test_check_vector():
         check_vector(np.array([1.0, np.nan, 0.0]), "camera `eye`")
     with pytest.raises(TexfuseError, match="must be 2 numbers, got 'ab'"):
         check_vector("ab", "`p`", 2)
+
+
+def test_a_mesh_without_creases_keeps_the_vertex_rows():
+    import trimesh
+
+    s = trimesh.creation.icosphere(subdivisions=3)
+    v, f = np.asarray(s.vertices), np.asarray(s.faces, dtype=np.int64)
+    cross, face_n, ok, _ = face_normals(v, f)
+    normals, index = smooth_normals(v, f, cross, face_n, ok, 30.0)
+    plain, _ = smooth_normals(v, f, cross, face_n, ok, 180.0)
+    assert index is f and np.array_equal(normals, plain)
+    box = trimesh.creation.box()
+    v, f = np.asarray(box.vertices), np.asarray(box.faces, dtype=np.int64)
+    cross, face_n, ok, _ = face_normals(v, f)
+    normals, index = smooth_normals(v, f, cross, face_n, ok, 30.0)
+    assert len(normals) == 8 + 24 and np.all(index >= 8)  # every corner at a crease: 3 normals per corner

@@ -34,8 +34,11 @@ def check_extent(vertices, what: str = "the mesh") -> None:
     v = np.asarray(vertices)
     if v.size == 0:
         return
-    with np.errstate(invalid="ignore"):
-        largest = float(np.max(np.abs(np.where(np.isfinite(v), v, 0.0))))
+    lo, hi = float(v.min()), float(v.max())  # two passes, no temporaries
+    if not (np.isfinite(lo) and np.isfinite(hi)):  # NaN or infinities: the largest finite coordinate
+        with np.errstate(invalid="ignore"):
+            lo = hi = float(np.max(np.abs(np.where(np.isfinite(v), v, 0.0))))
+    largest = max(abs(lo), abs(hi))
     if largest > MAX_COORDINATE:
         raise TexfuseError(f"{what}'s coordinates are too large to render: the largest is {largest:.3g} "
                            f"(at most {MAX_COORDINATE:.0e}; scale the mesh down)")

@@ -174,6 +174,11 @@ def export_glb(textured_mesh, path, shading="smooth", crease_angle=30.0) -> Path
     textured = _check(textured_mesh, shading, crease_angle)
     path = check_output_path(path, "GLB file")
     vid, uv, nrm, indices = _corner_table(textured)
+    for what, a in (("coordinates", textured.vertices), ("UVs", uv)):
+        largest = float(np.abs(a).max())
+        if largest > float(np.finfo(np.float32).max):
+            raise TexfuseError(f"`textured_mesh`'s {what} are too large for glTF's float32: the largest is "
+                               f"{largest:.3g}")
     position = textured.vertices[vid].astype(np.float32)
     normal = nrm.astype(np.float32)
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)  # unit in float32 too

@@ -179,8 +179,12 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
     drawable faces there (SPEC section 9): ``normals`` is then (V, 3), one
     row per vertex, and ``index`` is ``faces``. With a smaller angle, corner
     (f, k) sums only the faces whose normal is less than ``crease_angle``
-    degrees from f's own, f always included (SPEC section 12): 0 gives flat
-    normals, 30 keeps a cube's faces flat and a sphere smooth.
+    degrees from f's own, f always included, in face order (SPEC section 12):
+    0 gives flat normals, 30 keeps a cube's faces flat and a sphere smooth.
+    Where every pair of faces at a position is within the angle, that sum is
+    the plain one, bit for bit: a mesh without creases gets exactly the
+    normals of 180 (V rows, ``index`` is ``faces``); corners at a crease get
+    rows of their own after the V vertex rows, shared where bit-identical.
 
     Parameters
     ----------
@@ -201,30 +205,43 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
         The row of ``normals`` of every corner.
     """
     from ._kernels.geometry import (accumulate_kernel, compact_rows_kernel, corner_lists_kernel, crease_range,
-                                    unit_rows_range)
+                                    flag_creases_range, unit_rows_range)
     from ._threads import in_parallel
 
     group, n_groups = weld(vertices)
+    # the plain sums over every welded position (SPEC section 7)
+    acc = scratch_array(workspace, "acc", (n_groups, 3))
+    acc[:] = 0.0
+    accumulate_kernel(faces, group, cross, face_ok, acc)
+    vert_n = scratch_array(workspace, "vert_n", (len(vertices), 3))
+    in_parallel(unit_rows_range, len(vertices), group, acc, vert_n, min_chunk=8192)
     if crease_angle >= 180.0:
-        acc = scratch_array(workspace, "acc", (n_groups, 3))
-        acc[:] = 0.0
-        accumulate_kernel(faces, group, cross, face_ok, acc)
-        vert_n = scratch_array(workspace, "vert_n", (len(vertices), 3))
-        in_parallel(unit_rows_range, len(vertices), group, acc, vert_n, min_chunk=8192)
         return vert_n, faces
+    # the positions where faces may be more than the angle apart (all of a cube's, none of a sphere's)
+    flag = scratch_array(workspace, "flag", n_groups, np.bool_)
+    flag[:] = False
+    cos_half = float(np.cos(np.radians(crease_angle) / 2.0))
+    in_parallel(flag_creases_range, len(faces), faces, group, face_n, face_ok, acc, cos_half, flag, min_chunk=8192)
+    if not flag.any():
+        return vert_n, faces
+    # there, each corner sums the faces within the angle of its own (rows from V on)
     start = scratch_array(workspace, "start", n_groups + 1, np.int64)
     items = scratch_array(workspace, "items", 3 * len(faces), np.int64)
     corner = scratch_array(workspace, "corner", 3 * len(faces), np.int64)
-    corner_lists_kernel(faces, group, face_ok, start, items, corner)
-    normals = scratch_array(workspace, "normals", (max(3 * len(faces), 1), 3))
-    normals[0] = 0.0  # the row of corners of faces that are not drawn
-    index = scratch_array(workspace, "index", 3 * len(faces), np.int64)
-    index[:] = 0
+    corner_lists_kernel(faces, group, face_ok, flag, start, items, corner)
+    n_listed = int(start[-1])
+    base = len(vertices)
+    normals = scratch_array(workspace, "normals", (base + n_listed, 3))
+    normals[:base] = vert_n
+    index = scratch_array(workspace, "index", (len(faces), 3), np.int64)
+    index[:] = faces
     cos_limit = float(np.cos(np.radians(crease_angle)))
-    in_parallel(crease_range, n_groups, start, items, corner, cross, face_n, cos_limit, normals, index, min_chunk=4096)
-    packed = scratch_array(workspace, "packed", normals.shape)  # the used rows together (fewer cache lines)
-    n = compact_rows_kernel(index, normals, packed)
-    return packed[:n], index.reshape(-1, 3)
+    in_parallel(crease_range, n_groups, start, items, corner, cross, face_n, cos_limit, base, normals,
+                index.reshape(-1), min_chunk=4096)
+    packed = scratch_array(workspace, "packed", (n_listed, 3))
+    n = compact_rows_kernel(index.reshape(-1), base, normals, packed)  # the rows in use together
+    normals[base:n] = packed[:n - base]
+    return normals[:n], index
 
 
 def corner_normals(vertices, faces, shading: str = "smooth", crease_angle: float = 30.0, own=None) -> np.ndarray:

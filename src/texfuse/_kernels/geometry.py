@@ -135,14 +135,16 @@ def unit_rows_range(lo, hi, group, acc, out):
 
 
 @ngjit
-def corner_lists_kernel(faces, group, face_ok, start, items, corner):
-    """The corners of drawable faces at each welded position, in face order (a counting sort).
+def corner_lists_kernel(faces, group, face_ok, flag, start, items, corner):
+    """The corners of drawable faces at each flagged welded position, in face order (a counting sort).
 
     Parameters
     ----------
     faces : (F, 3) int64
     group : (V,) int64
     face_ok : (F,) bool
+    flag : (G,) bool
+        The positions to list (the others get no corners).
     start : (G + 1,) int64, output
         Corners of group g are ``items[start[g]:start[g + 1]]``.
     items : (3 F,) int64, output
@@ -154,7 +156,9 @@ def corner_lists_kernel(faces, group, face_ok, start, items, corner):
     for f in range(faces.shape[0]):
         if face_ok[f]:
             for k in range(3):
-                start[group[faces[f, k]] + 1] += 1
+                g = group[faces[f, k]]
+                if flag[g]:
+                    start[g + 1] += 1
     for g in range(start.shape[0] - 1):
         start[g + 1] += start[g]
     fill = start[:-1].copy()
@@ -162,13 +166,15 @@ def corner_lists_kernel(faces, group, face_ok, start, items, corner):
         if face_ok[f]:
             for k in range(3):
                 g = group[faces[f, k]]
+                if not flag[g]:
+                    continue
                 items[fill[g]] = f
                 corner[fill[g]] = 3 * f + k
                 fill[g] += 1
 
 
 @ngjit
-def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, normals, index):
+def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, base, normals, index):
     """Corner normals with a crease angle, for the welded positions g0..g1-1 (SPEC section 12).
 
     The normal at corner (f, k) is the normalised sum of ``cross`` (area-weighted
@@ -184,10 +190,12 @@ def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, normals
     start, items, corner : from ``corner_lists_kernel``
     cross, face_n : (F, 3) float64
     cos_limit : float
-    normals : (3 F, 3) float64, output
-        Row ``start[g] + j`` holds the j-th corner normal of position g.
+    base : int
+        Rows are written from ``base`` on.
+    normals : (base + N, 3) float64, output
+        Row ``base + start[g] + j`` holds the j-th corner normal of position g.
     index : (3 F,) int64, output
-        The row of ``normals`` of corner ``3 f + k``.
+        The row of ``normals`` of corner ``3 f + k`` (listed corners only).
     """
     for g in range(g0, g1):
         s, e = start[g], start[g + 1]
@@ -216,9 +224,9 @@ def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, normals
             else:
                 sx = sy = sz = 0.0
             if e > s:
-                normals[s, 0], normals[s, 1], normals[s, 2] = sx, sy, sz
+                normals[base + s, 0], normals[base + s, 1], normals[base + s, 2] = sx, sy, sz
             for a in range(s, e):
-                index[corner[a]] = s
+                index[corner[a]] = base + s
             continue
         for a in range(s, e):
             fa = items[a]
@@ -235,40 +243,66 @@ def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, normals
                 sx, sy, sz = sx / length, sy / length, sz / length
             else:
                 sx = sy = sz = 0.0
-            row = a
+            row = base + a
             for b in range(s, a):  # an earlier corner of this position with the same normal
                 r = index[corner[b]]
-                if r == b and normals[b, 0] == sx and normals[b, 1] == sy and normals[b, 2] == sz:
-                    row = b
+                if (r == base + b and normals[r, 0] == sx and normals[r, 1] == sy and normals[r, 2] == sz):
+                    row = r
                     break
-            normals[a, 0], normals[a, 1], normals[a, 2] = sx, sy, sz
+            normals[base + a, 0], normals[base + a, 1], normals[base + a, 2] = sx, sy, sz
             index[corner[a]] = row
 
 
 @ngjit
-def compact_rows_kernel(index, normals, out):
-    """Renumber the rows of ``normals`` that ``index`` uses, in order, copying them to ``out``.
+def compact_rows_kernel(index, base, normals, out):
+    """Pack the rows from ``base`` on of ``normals`` that ``index`` uses, in order of first use, into ``out``.
 
     Parameters
     ----------
     index : (C,) int64, input and output
-        Row of every corner; rewritten to the row in ``out``.
+        Row of every corner; rows from ``base`` on are renumbered (to ``base + j``).
+    base : int
+        Rows below it stay where they are.
     normals : (R, 3) float64
-    out : (R, 3) float64, output
-        The used rows, packed at the front.
+    out : (R - base, 3) float64, output
+        Row j holds the row that is now ``base + j``.
 
     Returns
     -------
     int
-        The number of rows used.
+        The number of rows in use after packing.
     """
     new = np.full(normals.shape[0], -1, np.int64)
-    n = 0
+    n = base
     for c in range(index.shape[0]):
         r = index[c]
+        if r < base:
+            continue
         if new[r] < 0:
             new[r] = n
-            out[n, 0], out[n, 1], out[n, 2] = normals[r, 0], normals[r, 1], normals[r, 2]
+            out[n - base, 0], out[n - base, 1], out[n - base, 2] = normals[r, 0], normals[r, 1], normals[r, 2]
             n += 1
         index[c] = new[r]
     return n
+
+
+@ngjit
+def flag_creases_range(lo, hi, faces, group, face_n, face_ok, acc, cos_half, flag):
+    """Flag the welded positions where a face of lo..hi-1 is not within half the crease angle of the mean.
+
+    A position none of whose faces is flagged has every pair of its faces
+    within the crease angle (angle(f, m) + angle(m, f') bounds angle(f, f')),
+    so its corner normals are the plain sum ``acc``: only flagged positions
+    need the pairwise test. ``flag`` is written True only (races are benign).
+    """
+    for f in range(lo, hi):
+        if not face_ok[f]:
+            continue
+        for k in range(3):
+            g = group[faces[f, k]]
+            if flag[g]:
+                continue
+            length = np.sqrt(acc[g, 0] * acc[g, 0] + acc[g, 1] * acc[g, 1] + acc[g, 2] * acc[g, 2])
+            if not (face_n[f, 0] * acc[g, 0] + face_n[f, 1] * acc[g, 1] + face_n[f, 2] * acc[g, 2]
+                    > (cos_half + 1e-12) * length):
+                flag[g] = True
