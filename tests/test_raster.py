@@ -503,6 +503,9 @@ def test_render_per_light_rasterises_once_and_matches_render(monkeypatch):
         assert np.array_equal(out[f"light{k + 1}"], render(m, cam, [light], **kw))
     assert np.array_equal(out["all"], render(m, cam, LIGHTS, **kw))
     assert np.array_equal(out["unlit"], render(m, cam, [], **dict(kw, ambient=1.0, specular=0.0)))
+    images, depth = render_per_light(m, None, LIGHTS, return_depth=True, **kw)
+    assert np.array_equal(depth, render(m, cam, LIGHTS, return_depth=True, **kw)[1])
+    assert np.array_equal(images["all"], out["all"])
 
 
 def test_the_steps_by_hand():

@@ -204,17 +204,16 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
     index : (F, 3) int64
         The row of ``normals`` of every corner.
     """
-    from ._kernels.geometry import (accumulate_kernel, compact_rows_kernel, corner_lists_kernel, crease_range,
-                                    flag_creases_range, unit_rows_range)
+    from ._kernels.geometry import (compact_rows_kernel, corner_lists_kernel, crease_range, flag_creases_range,
+                                    plain_normals_kernel)
     from ._threads import in_parallel
 
     group, n_groups = weld(vertices)
     # the plain sums over every welded position (SPEC section 7)
     acc = scratch_array(workspace, "acc", (n_groups, 3))
     acc[:] = 0.0
-    accumulate_kernel(faces, group, cross, face_ok, acc)
     vert_n = scratch_array(workspace, "vert_n", (len(vertices), 3))
-    in_parallel(unit_rows_range, len(vertices), group, acc, vert_n, min_chunk=8192)
+    plain_normals_kernel(faces, group, cross, face_ok, acc, vert_n)
     if crease_angle >= 180.0:
         return vert_n, faces
     # the positions where faces may be more than the angle apart (all of a cube's, none of a sphere's)

@@ -496,7 +496,7 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     return (image, depth) if return_depth else image
 
 
-def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, **kwargs) -> dict:
+def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, return_depth=False, **kwargs):
     """One render per light and one with all lights together (paper Fig. 11-13 e, f), rasterised once.
 
     Parameters
@@ -505,19 +505,20 @@ def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, **kw
         As for :func:`render`; ``camera=None`` frames the mesh once for all renders.
     unlit : bool
         Also make ``"unlit"``: the texture as it is (ambient 1, no lights).
+    return_depth : bool
+        Also return the depth image, as :func:`render` does
+        (``np.isfinite(depth).sum()`` is the number of covered pixels).
     **kwargs
-        Passed to :func:`render` (``size``, ``shading``, ``ambient``, ...;
-        not ``return_depth``).
+        Passed to :func:`render` (``size``, ``shading``, ``ambient``, ...).
 
     Returns
     -------
-    dict of str -> (H, W, 3) uint8
+    images : dict of str -> (H, W, 3) uint8
         ``"unlit"`` (when asked), ``"light1"``, ``"light2"``, ... in the order
         of ``lights``, then ``"all"``; each equal to its own :func:`render`.
+    depth : (H, W) float64, only with ``return_depth``
     """
     progress = ensure(kwargs.pop("progress", None))
-    if "return_depth" in kwargs:
-        raise TexfuseError("render_per_light: `return_depth` is not available here (use render)")
     try:
         p = RenderParams.from_kwargs("render_per_light", **kwargs)
     except TypeError as exc:
@@ -529,5 +530,6 @@ def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, **kw
         scene = prepare(textured_mesh, camera, p, progress, ws)
         vis = _visible(scene, progress, ws)
         with progress.stage("render: shade"):
-            images, _ = shade(scene, vis, sets)
-    return dict(zip(names, images))
+            images, depth = shade(scene, vis, sets, return_depth)
+    images = dict(zip(names, images))
+    return (images, depth) if return_depth else images

@@ -102,8 +102,8 @@ def face_normals_range(lo, hi, vertices, faces, uvs, cross, face_n, face_ok, fin
 
 
 @ngjit
-def accumulate_kernel(faces, group, cross, face_ok, acc):
-    """acc[g] = sum of ``cross`` over the drawable faces with a corner in group g, in face order.
+def plain_normals_kernel(faces, group, cross, face_ok, acc, out):
+    """Area-weighted vertex normals over welded positions (SPEC section 9).
 
     Parameters
     ----------
@@ -112,6 +112,10 @@ def accumulate_kernel(faces, group, cross, face_ok, acc):
     cross : (F, 3) float64
     face_ok : (F,) bool
     acc : (G, 3) float64, output, zeroed by the caller
+        The sum of ``cross`` over the drawable faces with a corner at each
+        position, in face order.
+    out : (V, 3) float64, output
+        ``acc[group[i]]`` normalised; 0 where that sum is 0.
     """
     for f in range(faces.shape[0]):
         if face_ok[f]:
@@ -120,12 +124,7 @@ def accumulate_kernel(faces, group, cross, face_ok, acc):
                 acc[g, 0] += cross[f, 0]
                 acc[g, 1] += cross[f, 1]
                 acc[g, 2] += cross[f, 2]
-
-
-@ngjit
-def unit_rows_range(lo, hi, group, acc, out):
-    """out[i] = acc[group[i]] / |acc[group[i]]| for rows lo..hi-1; 0 where that sum is 0."""
-    for i in range(lo, hi):
+    for i in range(out.shape[0]):
         g = group[i]
         length = np.sqrt(acc[g, 0] ** 2 + acc[g, 1] ** 2 + acc[g, 2] ** 2)
         if length > 0.0:

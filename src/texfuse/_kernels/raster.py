@@ -307,7 +307,8 @@ def bin_count_range(c0, c1, chunk, bbox, ok, band_h, counts):
     """
     n = ok.shape[0]
     for c in range(c0, c1):
-        counts[c, :] = 0
+        for b in range(counts.shape[1]):  # (loops, not slices: slices compile several times slower)
+            counts[c, b] = 0
         for t in range(c * chunk, min(n, (c + 1) * chunk)):
             if ok[t]:
                 for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
@@ -325,7 +326,8 @@ def bin_fill_range(c0, c1, chunk, bbox, ok, band_h, offsets, items):
     n = ok.shape[0]
     fill = np.empty(offsets.shape[1], np.int64)
     for c in range(c0, c1):
-        fill[:] = offsets[c]
+        for b in range(offsets.shape[1]):
+            fill[b] = offsets[c, b]
         for t in range(c * chunk, min(n, (c + 1) * chunk)):
             if ok[t]:
                 for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
@@ -398,37 +400,6 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
                     e0 += cy - by
                     e1 += ay - cy
                     e2 += by - ay
-
-
-@leafjit
-def _face_weights(t, px, py, plane, n_faces, clip_face, clip_bary):
-    """The mesh face drawn by triangle t, its perspective-correct weights at (px, py) and the depth there.
-
-    Returns
-    -------
-    f : int
-        The mesh face.
-    u0, u1, u2 : float
-        Barycentric weights of f's corners (paper eq. 5), perspective correct.
-    d : float
-        View-space depth.
-    """
-    # screen-space barycentric weights (paper eq. 6) over w, per corner
-    q0 = plane[t, 0, 0] * px + plane[t, 0, 1] * py + plane[t, 0, 2]
-    q1 = plane[t, 1, 0] * px + plane[t, 1, 1] * py + plane[t, 1, 2]
-    q2 = plane[t, 2, 0] * px + plane[t, 2, 1] * py + plane[t, 2, 2]
-    qs = q0 + q1 + q2  # 1 / w at the pixel
-    d = 1.0 / qs  # view-space depth
-    # perspective-correct weights
-    q0, q1, q2 = q0 * d, q1 * d, q2 * d
-    # weights u, v, w with respect to the mesh face (paper eq. 5)
-    if t < n_faces:
-        return t, q0, q1, q2, d
-    k = t - n_faces
-    u0 = q0 * clip_bary[k, 0, 0] + q1 * clip_bary[k, 1, 0] + q2 * clip_bary[k, 2, 0]
-    u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
-    u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
-    return clip_face[k], u0, u1, u2, d
 
 
 @leafjit
@@ -616,7 +587,23 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                             acc[s, 1] += background[1] / 255.0
                             acc[s, 2] += background[2] / 255.0
                         continue
-                    f, u0, u1, u2, d = _face_weights(t, px, py, plane, n_faces, clip_face, clip_bary)
+                    # screen-space barycentric weights (paper eq. 6) over w, per corner
+                    q0 = plane[t, 0, 0] * px + plane[t, 0, 1] * py + plane[t, 0, 2]
+                    q1 = plane[t, 1, 0] * px + plane[t, 1, 1] * py + plane[t, 1, 2]
+                    q2 = plane[t, 2, 0] * px + plane[t, 2, 1] * py + plane[t, 2, 2]
+                    qs = q0 + q1 + q2  # 1 / w at the pixel
+                    d = 1.0 / qs  # view-space depth
+                    # perspective-correct weights u, v, w with respect to the mesh face (paper eq. 5)
+                    q0, q1, q2 = q0 * d, q1 * d, q2 * d
+                    if t < n_faces:
+                        f = t
+                        u0, u1, u2 = q0, q1, q2
+                    else:  # a clipped piece of face f: its corners are weighted corners of f
+                        k = t - n_faces
+                        f = clip_face[k]
+                        u0 = q0 * clip_bary[k, 0, 0] + q1 * clip_bary[k, 1, 0] + q2 * clip_bary[k, 2, 0]
+                        u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
+                        u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
                     va, vb, vc = faces[f, 0], faces[f, 1], faces[f, 2]
                     # texture coordinates -> texel colour
                     u = u0 * uvs[f, 0, 0] + u1 * uvs[f, 1, 0] + u2 * uvs[f, 2, 0]
