@@ -93,3 +93,20 @@ def test_a_mesh_without_creases_keeps_the_vertex_rows():
     cross, face_n, ok, _ = face_normals(v, f)
     normals, index = smooth_normals(v, f, cross, face_n, ok, 30.0)
     assert len(normals) == 8 + 24 and np.all(index >= 8)  # every corner at a crease: 3 normals per corner
+
+
+def test_the_geometry_functions_check_their_input():
+    v = np.eye(3)
+    with pytest.raises(TexfuseError, match="out of range"):
+        face_normals(v, [[0, 1, 5]])
+    with pytest.raises(TexfuseError, match="uvs"):
+        face_normals(v, [[0, 1, 2]], np.zeros((2, 3, 2)))
+    cross, face_n, ok, _ = face_normals(v, [[0, 1, 2]])
+    with pytest.raises(TexfuseError, match="face_ok"):
+        smooth_normals(v, [[0, 1, 2]], cross, face_n, ok[:0], 30.0)
+    with pytest.raises(TexfuseError, match="crease_angle"):
+        smooth_normals(v, [[0, 1, 2]], cross, face_n, ok, -1.0)
+    with pytest.raises(TexfuseError, match="shading"):
+        corner_normals(v, [[0, 1, 2]], "phong")
+    with pytest.raises(TexfuseError, match=r"\(V, 3\)"):
+        weld(np.zeros((4, 2)))

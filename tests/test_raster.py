@@ -492,8 +492,8 @@ def test_render_per_light_rasterises_once_and_matches_render(monkeypatch):
 
     m = nr.icosphere(2, TEX)
     calls = []
-    real = raster.rasterise
-    monkeypatch.setattr(raster, "rasterise", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = raster._rasterise
+    monkeypatch.setattr(raster, "_rasterise", lambda *a, **k: calls.append(1) or real(*a, **k))
     kw = dict(size=(40, 32), specular=0.3, ssaa=2, ambient=(0.1, 0.2, 0.05))
     out = render_per_light(m, None, LIGHTS, unlit=True, **kw)
     assert len(calls) == 1
@@ -520,6 +520,17 @@ def test_the_steps_by_hand():
     (img,), depth = shade(scene, vis, [(LIGHTS, p.ambient)], return_depth=True)
     assert np.array_equal(img, render(m, scene.camera, LIGHTS, size=(32, 24), shading="flat"))
     assert np.array_equal(np.isfinite(depth), vis.ids >= 0)
+    # the steps check what they are given, so a changed scene is an error, not a crash
+    vis.ids[0, 0] = 10**6
+    with pytest.raises(TexfuseError, match="ids"):
+        shade(scene, vis, [(LIGHTS, p.ambient)])
+    scene.faces = scene.faces[:, :2]
+    with pytest.raises(TexfuseError, match="faces"):
+        shade(scene, vis, [(LIGHTS, p.ambient)])
+    with pytest.raises(TexfuseError, match="out of range"):
+        rasterise(m.vertices, m.faces + 1000, np.ones(len(m.faces), bool), scene.camera, 32, 24)
+    with pytest.raises(TexfuseError, match="face_ok"):
+        rasterise(m.vertices, m.faces, np.ones(3, bool), scene.camera, 32, 24)
 
 
 def test_own_normals_shade_smooth():

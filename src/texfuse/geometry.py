@@ -26,8 +26,9 @@ def weld(vertices: np.ndarray) -> tuple[np.ndarray, int]:
         G, the number of distinct positions.
     """
     from ._kernels.geometry import weld_kernel
+    from .mesh import _as_vertices
 
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    v = _as_vertices(vertices)
     bits = (v + 0.0).view(np.int64)  # + 0.0 turns -0.0 into 0.0
     group = np.empty(len(v), np.int64)
     count = weld_kernel(bits, group)
@@ -124,6 +125,26 @@ class Workspace:
         self._buffers.clear()
 
 
+def _mesh_arrays(vertices, faces, uvs=None):
+    """``vertices (V, 3) float64``, ``faces (F, 3) int64`` in range and ``uvs (F, 3, 2)``, C-contiguous,
+    or a TexfuseError naming the bad one (what every function here checks before a kernel sees them)."""
+    from .mesh import _as_faces, _as_uvs, _as_vertices
+
+    vertices = _as_vertices(vertices)
+    faces = _as_faces(faces, len(vertices))
+    return vertices, faces, (None if uvs is None else _as_uvs(uvs, len(faces)))
+
+
+def _rows_of(array, n, width, name):
+    """``array`` as C-contiguous (n, width) float64, or a TexfuseError."""
+    from .errors import TexfuseError
+
+    a = np.ascontiguousarray(array, dtype=np.bool_ if width == 0 else np.float64)
+    if a.shape != ((n,) if width == 0 else (n, width)):
+        raise TexfuseError(f"`{name}` (shape {a.shape}) must have shape ({n}{'' if width == 0 else f', {width}'})")
+    return a
+
+
 def scratch_array(workspace, name, shape, dtype=np.float64) -> np.ndarray:
     """``np.empty(shape, dtype)``, from ``workspace`` when one is given."""
     return np.empty(shape, dtype) if workspace is None else workspace.array(name, shape, dtype)
@@ -136,7 +157,8 @@ def scratch_array(workspace, name, shape, dtype=np.float64) -> np.ndarray:
 MAX_COORDINATE = 1e150
 
 
-def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None = None, workspace=None):
+def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None = None, workspace=None,
+                 check: bool = True):
     """Cross products, unit face normals and the faces that can be drawn (SPEC section 9).
 
     Parameters
@@ -147,6 +169,8 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None
         When given, faces with a non-finite UV are not drawable either.
     workspace : Workspace or None
         Where the outputs live (valid until its next use), else new arrays.
+    check : bool
+        Check shapes and index ranges (False only for arrays just checked).
 
     Returns
     -------
@@ -162,6 +186,8 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None
     from ._kernels.geometry import face_normals_range
     from ._threads import in_parallel
 
+    if check:
+        vertices, faces, uvs = _mesh_arrays(vertices, faces, uvs)
     n = len(faces)
     uvs = np.zeros((0, 3, 2)) if uvs is None else uvs
     cross, face_n = scratch_array(workspace, "cross", (n, 3)), scratch_array(workspace, "face_n", (n, 3))
@@ -170,7 +196,8 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None
     return cross, face_n, face_ok, int(n - np.count_nonzero(finite))
 
 
-def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float = 180.0, workspace=None):
+def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float = 180.0, workspace=None,
+                   check: bool = True):
     """Smooth-shading normals: one row per distinct corner normal and the row of every corner.
 
     Vertices are welded by exact position (:func:`weld`), so UV seams do not
@@ -196,6 +223,8 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
     crease_angle : float, degrees in 0..180
     workspace : Workspace or None
         Where the outputs live (valid until its next use), else new arrays.
+    check : bool
+        Check shapes and index ranges (False only for arrays just checked).
 
     Returns
     -------
@@ -208,6 +237,13 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
                                     plain_normals_kernel)
     from ._threads import in_parallel
 
+    if check:
+        from .params import RenderParams, check_value
+
+        vertices, faces, _ = _mesh_arrays(vertices, faces)
+        cross, face_n = (_rows_of(a, len(faces), 3, k) for a, k in ((cross, "cross"), (face_n, "face_n")))
+        face_ok = _rows_of(face_ok, len(faces), 0, "face_ok")
+        crease_angle = check_value(RenderParams, "crease_angle", crease_angle)
     group, n_groups = weld(vertices)
     # the plain sums over every welded position (SPEC section 7)
     acc = scratch_array(workspace, "acc", (n_groups, 3))
@@ -265,15 +301,20 @@ def corner_normals(vertices, faces, shading: str = "smooth", crease_angle: float
     face_ok : (F,) bool
         The faces that are drawn.
     """
-    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-    faces = np.ascontiguousarray(faces, dtype=np.int64)
-    cross, face_n, face_ok, _ = face_normals(vertices, faces)
+    from .mesh import _as_normals
+    from .params import RenderParams
+
+    vertices, faces, _ = _mesh_arrays(vertices, faces)
+    p = RenderParams(shading=shading, crease_angle=crease_angle)
+    own = None if own is None else _as_normals(own, len(faces))
+    cross, face_n, face_ok, _ = face_normals(vertices, faces, check=False)
+    shading, crease_angle = p.shading, p.crease_angle
     if shading == "flat":
         out = np.repeat(face_n[:, None, :], 3, axis=1)
     elif own is not None:
         out = unit_rows(own)
     else:
-        normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle)
+        normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle, check=False)
         out = normals[index]
     out[~face_ok] = 0.0
     return out, face_ok
@@ -315,10 +356,7 @@ def usable_faces(vertices, faces) -> tuple[np.ndarray, dict]:
     TexfuseError
         Shapes that are not (V, 3) and (F, 3), or indices out of range.
     """
-    from .mesh import _as_faces, _as_vertices
-
-    vertices = _as_vertices(vertices)
-    faces = _as_faces(faces, len(vertices))
+    vertices, faces, _ = _mesh_arrays(vertices, faces)
     _, _, _, non_finite, zero_area = face_geometry(vertices, faces)
     ok = ~(non_finite | zero_area)
     duplicate = np.zeros(len(faces), dtype=bool)

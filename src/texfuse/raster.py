@@ -223,7 +223,7 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
     elif not isinstance(camera, Camera):
         raise TexfuseError(f"`camera` must be a texfuse.Camera, got {type(camera).__name__}")
     with ensure(progress).stage("render: normals"):
-        cross, face_n, face_ok, n_bad = face_normals(vertices, faces, uvs, workspace)
+        cross, face_n, face_ok, n_bad = face_normals(vertices, faces, uvs, workspace, check=False)
         if n_bad:
             log.warning("render: skipped %d faces with non-finite vertices or UVs", n_bad)
         own = arrays["normals"]
@@ -233,7 +233,8 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
             normals = unit_rows(own).reshape(-1, 3)
             index = np.arange(3 * len(faces), dtype=np.int64).reshape(-1, 3)
         else:
-            normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, p.crease_angle, workspace)
+            normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, p.crease_angle, workspace,
+                                            check=False)
     return Scene(vertices, faces, uvs, texture, face_n, _writeable(normals, np.float64),
                  _writeable(index, np.int64), face_ok, camera, p)
 
@@ -278,9 +279,10 @@ def rasterise(vertices, faces, face_ok, camera, width, height, cull=False, works
 
     Parameters
     ----------
-    vertices : (V, 3) float64, C-contiguous
-    faces : (F, 3) int64, C-contiguous, indices in range
+    vertices : (V, 3) float
+    faces : (F, 3) int, indices in range
     face_ok : (F,) bool
+        The faces to draw (they must have finite corners).
     camera : Camera
     width, height : int
         Samples (pixels x ``ssaa``).
@@ -293,6 +295,21 @@ def rasterise(vertices, faces, face_ok, camera, width, height, cull=False, works
     -------
     Visibility
     """
+    from .geometry import _mesh_arrays, _rows_of
+
+    vertices, faces, _ = _mesh_arrays(vertices, faces)
+    face_ok = _rows_of(face_ok, len(faces), 0, "face_ok")
+    if not isinstance(camera, Camera):
+        raise TexfuseError(f"`camera` must be a texfuse.Camera, got {type(camera).__name__}")
+    width, height = parse_size((width, height))
+    check_extent(vertices, "`vertices`")
+    finite = np.isfinite(vertices[faces]).all(axis=(1, 2))
+    return _rasterise(_writeable(vertices, np.float64), _writeable(faces, np.int64), face_ok & finite, camera,
+                      width, height, bool(cull), workspace)
+
+
+def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace) -> Visibility:
+    """:func:`rasterise` of checked arrays (C-contiguous, writeable, indices in range, face_ok faces finite)."""
     from ._kernels.raster import (bin_count_range, bin_fill_range, classify_range, clip_kernel, project_range,
                                   raster_bands, setup_range)
 
@@ -361,6 +378,45 @@ def shade(scene: Scene, visibility: Visibility, light_sets, return_depth=False):
     images : list of (H, W, 3) uint8
     depth : (H, W) float64 or None
     """
+    _check_scene(scene, visibility)
+    return _shade(scene, visibility, light_sets, return_depth)
+
+
+def _check_scene(scene, vis) -> None:
+    """A Scene and Visibility that fit together (they may have been changed since they were made)."""
+    if not isinstance(scene, Scene) or not isinstance(vis, Visibility):
+        raise TexfuseError("shade needs a Scene from prepare() and a Visibility from rasterise()")
+    p = scene.params
+    n_faces = len(scene.faces)
+    checks = [
+        (isinstance(p, RenderParams), "`scene.params` must be a RenderParams"),
+        (scene.vertices.ndim == 2 and scene.vertices.shape[1] == 3, "`scene.vertices` must be (V, 3)"),
+        (scene.faces.shape == (n_faces, 3) and (n_faces == 0 or (scene.faces.min() >= 0 and
+                                                                 scene.faces.max() < len(scene.vertices))),
+         "`scene.faces` must be (F, 3) indices of vertices"),
+        (scene.uvs.shape == (n_faces, 3, 2) and scene.face_n.shape == (n_faces, 3), "`scene` arrays must match F"),
+        (scene.texture.ndim == 3 and scene.texture.shape[2] == 3 and scene.texture.dtype == np.uint8
+         and scene.texture.size > 0, "`scene.texture` must be (h, w, 3) uint8"),
+        (scene.normal_index.shape == (n_faces, 3) and scene.normals.ndim == 2 and scene.normals.shape[1] == 3
+         and (n_faces == 0 or p.shading == "flat" or (scene.normal_index.min() >= 0
+                                                      and scene.normal_index.max() < len(scene.normals))),
+         "`scene.normal_index` must index `scene.normals`"),
+        (vis.n_faces == n_faces, "`visibility` was made for another mesh"),
+        (vis.ids.shape == (p.size[1] * p.ssaa, p.size[0] * p.ssaa), "`visibility` was made for another size"),
+        (vis.clip_face.shape == (len(vis.clip_bary),) and vis.clip_bary.shape[1:] == (3, 3)
+         and (len(vis.clip_face) == 0 or (vis.clip_face.min() >= 0 and vis.clip_face.max() < n_faces)),
+         "`visibility.clip_face` must index the faces"),
+        (vis.plane.shape == (n_faces + len(vis.clip_face), 3, 3) and vis.ids.dtype == np.int32
+         and (vis.ids.size == 0 or (vis.ids.min() >= -1 and vis.ids.max() < len(vis.plane))),
+         "`visibility.ids` must index its triangles"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise TexfuseError(message)
+
+
+def _shade(scene: Scene, visibility: Visibility, light_sets, return_depth=False):
+    """:func:`shade` of a Scene and Visibility that fit together."""
     from ._kernels.raster import shade_rows
 
     p = scene.params
@@ -388,8 +444,8 @@ def _visible(scene: Scene, progress, workspace=None) -> Visibility:
     """Rasterise a prepared scene at its sample size; warn when the object covers no pixel."""
     (width, height), ssaa = scene.params.size, scene.params.ssaa
     with progress.stage("render: rasterise"):
-        vis = rasterise(scene.vertices, scene.faces, scene.face_ok, scene.camera, width * ssaa, height * ssaa,
-                        scene.params.cull_backfaces, workspace)
+        vis = _rasterise(scene.vertices, scene.faces, scene.face_ok, scene.camera, width * ssaa, height * ssaa,
+                         scene.params.cull_backfaces, workspace)
     if vis.covered() == 0:
         log.warning("render: the object covers no pixel of the %dx%d image (it is outside the view, behind "
                     "the camera, beyond `far`, culled or has no drawable face)", width, height)
@@ -492,7 +548,7 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
         scene = prepare(textured_mesh, camera, p, progress, ws)
         vis = _visible(scene, progress, ws)
         with progress.stage("render: shade"):
-            (image,), depth = shade(scene, vis, [(lights, p.ambient)], return_depth)
+            (image,), depth = _shade(scene, vis, [(lights, p.ambient)], return_depth)
     return (image, depth) if return_depth else image
 
 
@@ -530,6 +586,6 @@ def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, retu
         scene = prepare(textured_mesh, camera, p, progress, ws)
         vis = _visible(scene, progress, ws)
         with progress.stage("render: shade"):
-            images, depth = shade(scene, vis, sets, return_depth)
+            images, depth = _shade(scene, vis, sets, return_depth)
     images = dict(zip(names, images))
     return (images, depth) if return_depth else images
