@@ -50,6 +50,11 @@ def test_matches_llvmpipe(peer, scene, shading, sampling):
     kw = dict(sampling=sampling, wrap=wrap, specular=0.3 if shading == "smooth" else 0.0, ambient=0.1)
     ours, depth = render(mesh, cam, LIGHTS, size=SIZE, shading=shading, return_depth=True, **kw)
     theirs, covered = peer.render(mesh, cam, LIGHTS, SIZE, shading=shading, **kw)
+    _assert_agree(ours, depth, theirs, covered)
+
+
+def _assert_agree(ours, depth, theirs, covered):
+    """texfuse's image (and depth) and the peer's (and coverage) agree as the peer tests require."""
     drawn = np.isfinite(depth)
     assert drawn.sum() > 0.1 * drawn.size
     # coverage: both fill rules are top-left with 8 sub-pixel bits; edges may differ a little
@@ -100,13 +105,8 @@ def test_exported_glb_drawn_by_llvmpipe_matches_render(peer, tmp_path, scene, sh
     ours, depth = render(mesh, cam, LIGHTS, size=SIZE, shading=shading, return_depth=True, **kw)
     drawn_mesh, file_normals = _glb_scene(export_glb(mesh, tmp_path / "m.glb", shading=shading))
     theirs, covered = peer.render(drawn_mesh, cam, LIGHTS, SIZE, normals=file_normals, **kw)
-    drawn = np.isfinite(depth)
-    assert drawn.sum() > 0.1 * drawn.size
-    assert np.mean(drawn != covered) < 0.002, np.sum(drawn != covered)
-    both = drawn & covered
-    diff = np.abs(ours.astype(int) - theirs.astype(int))[both]
-    assert np.mean(diff.max(axis=1) <= 2) >= 0.995
-    assert diff.mean() < 0.5
+    _assert_agree(ours, depth, theirs, covered)
     if scene == "cube" and shading == "smooth":  # crease 30: the cube's faces are flat in both
-        flat, _ = peer.render(drawn_mesh, cam, LIGHTS, SIZE, shading="flat", crease_angle=30, **kw)
+        flat, _ = peer.render(drawn_mesh, cam, LIGHTS, SIZE, shading="flat", **kw)
+        both = np.isfinite(depth) & covered
         assert np.mean(np.abs(flat.astype(int) - theirs.astype(int)).max(axis=2)[both] <= 2) >= 0.995

@@ -164,7 +164,7 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None
     Parameters
     ----------
     vertices : (V, 3) float64
-    faces : (F, 3) int64, indices in range (not checked here)
+    faces : (F, 3) int64, indices in range
     uvs : (F, 3, 2) float64 or None
         When given, faces with a non-finite UV are not drawable either.
     workspace : Workspace or None

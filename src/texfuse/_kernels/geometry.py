@@ -173,6 +173,15 @@ def corner_lists_kernel(faces, group, face_ok, flag, start, items, corner):
 
 
 @ngjit
+def _unit(x, y, z):
+    """(x, y, z) / |(x, y, z)|, or 0 when it is 0."""
+    length = np.sqrt(x * x + y * y + z * z)
+    if length > 0.0:
+        return x / length, y / length, z / length
+    return 0.0, 0.0, 0.0
+
+
+@ngjit
 def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, base, normals, index):
     """Corner normals with a crease angle, for the welded positions g0..g1-1 (SPEC section 12).
 
@@ -217,11 +226,7 @@ def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, base, n
                 sx += cross[fa, 0]
                 sy += cross[fa, 1]
                 sz += cross[fa, 2]
-            length = np.sqrt(sx * sx + sy * sy + sz * sz)
-            if length > 0.0:
-                sx, sy, sz = sx / length, sy / length, sz / length
-            else:
-                sx = sy = sz = 0.0
+            sx, sy, sz = _unit(sx, sy, sz)
             if e > s:
                 normals[base + s, 0], normals[base + s, 1], normals[base + s, 2] = sx, sy, sz
             for a in range(s, e):
@@ -237,11 +242,7 @@ def crease_range(g0, g1, start, items, corner, cross, face_n, cos_limit, base, n
                     sx += cross[fb, 0]
                     sy += cross[fb, 1]
                     sz += cross[fb, 2]
-            length = np.sqrt(sx * sx + sy * sy + sz * sz)
-            if length > 0.0:
-                sx, sy, sz = sx / length, sy / length, sz / length
-            else:
-                sx = sy = sz = 0.0
+            sx, sy, sz = _unit(sx, sy, sz)
             row = base + a
             for b in range(s, a):  # an earlier corner of this position with the same normal
                 r = index[corner[b]]
