@@ -7,7 +7,9 @@ Scenes (issue 4):
 For each, texfuse's whole ``render`` call (normals, projection, clipping,
 z-buffer, shading) and llvmpipe's draw + finish + readback (buffers uploaded
 beforehand) are timed in the same run, interleaved, ``--repeat`` times; the
-medians and their ratio are printed, with the share of pixels within 2 levels.
+medians and their ratio are printed, with the share of pixels within 2 levels,
+and the CPU time of both (all threads, ``time.process_time``: llvmpipe's
+threads run in this process), which a busy machine disturbs less.
 Also the time of a cold first call (numba compiling, empty cache) in a fresh
 process, and (issue 9) ``render_per_light`` on the demo's model: the 512-px
 astronaut fused and mapped onto the default torus, 768 x 768, the two default
@@ -83,15 +85,17 @@ def bench(name, mesh, size, repeat):
     except Exception as exc:
         print(f"  llvmpipe unavailable: {type(exc).__name__}: {exc}")
         peer = None
-    t_ours, t_gl = [], []
+    t_ours, t_gl, c_ours, c_gl = [], [], [], []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         render(mesh, camera, lights, size=size, **kw)
         t_ours.append(time.perf_counter() - t)
+        c_ours.append(time.process_time() - c)
         if peer is not None:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             peer.draw(scene, size)
             t_gl.append(time.perf_counter() - t)
+            c_gl.append(time.process_time() - c)  # llvmpipe's threads run in this process
     mo = statistics.median(t_ours)
     print(f"{name}: {len(mesh.faces):,} faces, {size[0]} x {size[1]}, texture "
           f"{mesh.texture.shape[1]} x {mesh.texture.shape[0]}, smooth, bilinear, 2 directional lights")
@@ -103,6 +107,9 @@ def bench(name, mesh, size, repeat):
         print(f"  llvmpipe median {mg * 1e3:8.1f} ms   (min {min(t_gl) * 1e3:.1f}, max {max(t_gl) * 1e3:.1f}, "
               f"{peer.renderer})")
         print(f"  ratio texfuse / llvmpipe = {mo / mg:.2f}   (pixels within 2 levels: {np.mean(d <= 2) * 100:.3f} %)")
+        co, cg = statistics.median(c_ours), statistics.median(c_gl)
+        print(f"  CPU time (all threads; steadier on a busy machine): texfuse {co * 1e3:.1f} ms, llvmpipe "
+              f"{cg * 1e3:.1f} ms, ratio {co / cg:.2f}")
         peer.release(scene)
 
 

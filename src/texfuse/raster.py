@@ -273,6 +273,10 @@ class Visibility:
         """The number of samples where the object is drawn."""
         return int(np.count_nonzero(self.ids >= 0))
 
+    def any_covered(self) -> bool:
+        """Whether the object is drawn at some sample (one pass, no temporary)."""
+        return self.ids.size > 0 and int(self.ids.max()) >= 0
+
 
 def rasterise(vertices, faces, face_ok, camera, width, height, cull=False, workspace=None) -> Visibility:
     """Project, clip (near plane, guard band) and z-buffer the faces where ``face_ok`` (step 2 of :func:`render`).
@@ -446,7 +450,7 @@ def _visible(scene: Scene, progress, workspace=None) -> Visibility:
     with progress.stage("render: rasterise"):
         vis = _rasterise(scene.vertices, scene.faces, scene.face_ok, scene.camera, width * ssaa, height * ssaa,
                          scene.params.cull_backfaces, workspace)
-    if vis.covered() == 0:
+    if not vis.any_covered():
         log.warning("render: the object covers no pixel of the %dx%d image (it is outside the view, behind "
                     "the camera, beyond `far`, culled or has no drawable face)", width, height)
     return vis
