@@ -180,7 +180,7 @@ def test_a_mesh_without_usable_faces_is_refused_before_fusing(tmp_path, pair, ca
     line.write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 3 2 1\n")
     assert main(["run", *map(str, pair), "--mesh", str(line), "-o", str(tmp_path / "o")]) == 2
     err = _one_line(capsys)
-    assert f"mesh '{line}' has no usable face (2 faces: 0 with non-finite vertices, 2 with zero area)" in err
+    assert f"mesh '{line}' has no usable face (2 faces: 2 with zero area)" in err
 
 
 def test_projection_mesh_without_uvs_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion):

@@ -182,19 +182,22 @@ def check_mesh(mesh, mapping: MappingParams | None = None, name=None) -> None:
 
     ``name`` (the file) names the mesh in the message.
     """
-    from .geometry import face_geometry
-    from .mesh import Mesh
+    from .geometry import usable_faces
+    from .mesh import Mesh, checked_arrays
 
     if not isinstance(mesh, Mesh):
         raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
     label = f"mesh '{name}'" if name else f"mesh {mesh.name!r}"
-    faces = np.asarray(mesh.faces)
+    arrays = checked_arrays(mesh, label, need_uvs=False)
+    vertices, faces = arrays["vertices"], arrays["faces"]
     if len(faces) == 0:
         raise TexfuseError(f"{label} has no faces")
-    _, _, _, non_finite, zero_area = face_geometry(np.asarray(mesh.vertices, dtype=np.float64), faces)
-    if (non_finite | zero_area).all():
-        raise TexfuseError(f"{label} has no usable face ({len(faces)} faces: {int(non_finite.sum())} with non-finite "
-                           f"vertices, {int(zero_area.sum())} with zero area)")
+    ok, skipped = usable_faces(vertices, faces)
+    if not ok.any():
+        words = {"non_finite": "with non-finite vertices", "zero_area": "with zero area",
+                 "duplicate": "repeating an earlier face"}
+        reasons = ", ".join(f"{n} {words.get(reason, reason)}" for reason, n in skipped.items() if n)
+        raise TexfuseError(f"{label} has no usable face ({len(faces)} faces: {reasons})")
     mapping = MappingParams.coerce(mapping)
     if mapping.mapping == "uv" and mapping.projection == "mesh" and getattr(mesh, "uvs", None) is None:
         raise TexfuseError(f"`projection` 'mesh': {label} has no UVs of its own (use --projection auto or box)")
@@ -228,17 +231,21 @@ def write_fusion(folder: Path, result, progress=None, timings=None) -> dict:
 
 def write_model(folder: Path, textured, mapping_report, render: RenderParams | None = None, progress=None,
                 timings=None) -> dict:
-    """The atlas, model.obj (+ .mtl, .png), model.glb and mapping.json."""
+    """The atlas, model.obj (+ .mtl, .png), model.glb and mapping.json.
+
+    The models carry the normals ``render`` shades with (``render.shading``, ``render.crease_angle``).
+    """
     from .export import export_glb, export_obj
     from .report import report_json
 
+    normals = {} if render is None else dict(shading=render.shading, crease_angle=render.crease_angle)
     with timed(progress, {} if timings is None else timings, "export"):
         return {
             "atlas": save_image(folder / "atlas.png", textured.texture),
-            "obj": export_obj(textured, folder / "model.obj"),
+            "obj": export_obj(textured, folder / "model.obj", **normals),
             "mtl": folder / "model.mtl",
             "obj_texture": folder / "model.png",
-            "glb": export_glb(textured, folder / "model.glb"),
+            "glb": export_glb(textured, folder / "model.glb", **normals),
             "mapping": save_text(folder / "mapping.json", report_json(mapping_report.to_dict())),
         }
 
@@ -248,17 +255,11 @@ def render_all(textured, lights, render: RenderParams, progress=None, timings=No
 
     Returns ``({"unlit", "render_light1", ..., "render_all"}, covered)``.
     """
-    from .raster import render as render_one
     from .raster import render_per_light
 
-    options = render.kwargs()
-    with timed(progress, {} if timings is None else timings, "render", total=len(lights) + 2) as task:
-        unlit, depth = render_one(textured, None, [], return_depth=True, **dict(options, ambient=1.0, specular=0.0))
-        renders = {"unlit": unlit}
-        task.advance()
-        for name, img in render_per_light(textured, None, lights, **options).items():
-            renders[f"render_{name}"] = img
-            task.advance()
+    with timed(progress, {} if timings is None else timings, "render"):
+        images, depth = render_per_light(textured, None, lights, unlit=True, return_depth=True, **render.kwargs())
+    renders = {(name if name == "unlit" else f"render_{name}"): img for name, img in images.items()}
     return renders, int(np.isfinite(depth).sum())
 
 

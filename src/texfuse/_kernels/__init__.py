@@ -8,5 +8,8 @@ import numba
 
 #: serial kernels
 ngjit = numba.njit(nogil=True, cache=True)
+#: small helpers called from other kernels with arrays: no reference counting (it costs an atomic
+#: operation per call, which doubled the shading time); they must not allocate
+leafjit = numba.njit(nogil=True, cache=True, _nrt=False)
 #: kernels with a ``numba.prange`` loop
 parjit = numba.njit(nogil=True, cache=True, parallel=True)

@@ -16,14 +16,9 @@ Vertex positions are snapped to 1/256 pixel, so edge functions are exact in
 float64 and the top-left fill rule draws a shared edge once.
 """
 
-import numba
 import numpy as np
 
-from . import ngjit
-
-#: the per-sample helpers of ``shade_rows``: without reference counting, so that passing them
-#: arrays costs no atomic increments per call (they allocate nothing)
-leafjit = numba.njit(nogil=True, cache=True, _nrt=False)
+from . import leafjit, ngjit
 
 #: sub-pixel precision of the snapped vertex positions (8 bits, as GL rasterisers)
 SUBPIXEL = 256.0

@@ -66,8 +66,8 @@ def _textured(mesh, texture_path):
     if mesh.uvs is None or texture is None:
         log.info("render: model has no UVs or texture; drawing it in flat grey")
         return TexturedMesh(mesh.vertices, mesh.faces, np.zeros((len(mesh.faces), 3, 2)),
-                            np.full((1, 1, 3), 200, np.uint8))
-    return TexturedMesh(mesh.vertices, mesh.faces, mesh.uvs, texture)
+                            np.full((1, 1, 3), 200, np.uint8), normals=mesh.normals)
+    return TexturedMesh(mesh.vertices, mesh.faces, mesh.uvs, texture, normals=mesh.normals)
 
 
 def _outputs(out, n_lights, per_light):
