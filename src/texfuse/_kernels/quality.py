@@ -1,0 +1,222 @@
+"""Kernels of the quality mode: Gaussian blur, the focus decision, gathers and region keys.
+
+Each takes ``lo, hi`` first and works on the rows ``lo..hi`` of its output, so
+that ``_threads.in_parallel`` can run bands of rows on the shared pool (the
+kernels release the GIL).
+"""
+
+import numpy as np
+
+from . import ngjit
+
+
+@ngjit
+def reflect(i, n):
+    """Index ``i`` folded into 0..n-1 as scipy.ndimage's ``mode="reflect"`` (d c b a | a b c d | d c)."""
+    if n == 1:
+        return 0
+    period = 2 * n
+    i = i % period
+    return i if i < n else period - 1 - i
+
+
+@ngjit
+def blur_rows(lo, hi, src, rows, taps, out):
+    """out[t] = the 1-D correlation along the columns of row ``rows[t]`` of ``src`` with ``taps``, t in lo..hi.
+
+    src (H, W) float; rows (T,) int64; taps (2r + 1,) float64; out (T, W) float32.
+    """
+    W = src.shape[1]
+    n = taps.shape[0]
+    r = (n - 1) // 2
+    for t in range(lo, hi):
+        row = src[rows[t]]
+        o = out[t]
+        for j in range(W):
+            acc = 0.0
+            if j >= r and j + r < W:
+                base = j - r
+                for q in range(n):
+                    acc += taps[q] * row[base + q]
+            else:
+                for q in range(n):
+                    acc += taps[q] * row[reflect(j - r + q, W)]
+            o[j] = acc
+
+
+@ngjit
+def blur_cols(lo, hi, src, rows, taps, out):
+    """out[t] = the 1-D correlation along the rows of ``src`` with ``taps``, centred on row ``rows[t]``.
+
+    src (H, W) float; rows (T,) int64; taps (2r + 1,) float64; out (T, W) float32.
+    Borders: scipy's ``reflect``.
+    """
+    H, W = src.shape
+    n = taps.shape[0]
+    r = (n - 1) // 2
+    acc = np.empty(W, dtype=np.float64)
+    for t in range(lo, hi):
+        i = rows[t]
+        acc[:] = 0.0
+        for q in range(n):
+            w = taps[q]
+            s = src[reflect(i - r + q, H)]
+            for j in range(W):
+                acc[j] += w * s[j]
+        o = out[t]
+        for j in range(W):
+            o[j] = acc[j]
+
+
+@ngjit
+def valid_mean(lo, hi, gray, valid, has_valid, out):
+    """out = the mean over the valid inputs of each pixel (every input when not ``has_valid``); float32."""
+    K, H, W = gray.shape
+    for i in range(lo, hi):
+        for j in range(W):
+            s = 0.0
+            n = 0
+            for k in range(K):
+                if not has_valid or valid[k, i, j]:
+                    s += gray[k, i, j]
+                    n += 1
+            out[i, j] = s / max(n, 1)
+
+
+@ngjit
+def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice):
+    """One pass of the focus decision on rows lo..hi.
+
+    The deviation of input k at pixel p is ``e_k(p) = (x_k(p) - P(p))^2``,
+    P the blurred composite (``predicted``). ``box_k(p)`` sums e_k over p's
+    in-image 3 x 3 neighbours (only where input k is valid). A pixel takes the
+    valid input with the largest e_k when ``fine`` and that largest e_k
+    exceeds the second largest by more than ``tau``; otherwise the valid input
+    with the largest box_k. Ties: the lowest k.
+
+    gray (K, H, W) float64; predicted (H, W) float32; valid (K, H, W) bool;
+    choice (H, W) int32 is written on rows lo..hi.
+    """
+    K, H, W = gray.shape
+    col = np.zeros((K, W + 2), dtype=np.float64)  # 3-row column sums, one pixel of zero padding each side
+    for i in range(lo, hi):
+        r0 = max(i - 1, 0)
+        r1 = min(i + 1, H - 1)
+        for k in range(K):
+            for j in range(W):
+                s = 0.0
+                for ii in range(r0, r1 + 1):
+                    if not has_valid or valid[k, ii, j]:
+                        e = gray[k, ii, j] - predicted[ii, j]
+                        s += e * e
+                col[k, j + 1] = s
+        for j in range(W):
+            first = -1.0
+            second = -1.0
+            first_k = 0
+            box_best = -1.0
+            box_k = 0
+            for k in range(K):
+                if has_valid and not valid[k, i, j]:
+                    continue
+                e = gray[k, i, j] - predicted[i, j]
+                e = e * e
+                if e > first:
+                    second = first
+                    first = e
+                    first_k = k
+                elif e > second:
+                    second = e
+                b = col[k, j] + col[k, j + 1] + col[k, j + 2]
+                if b > box_best:
+                    box_best = b
+                    box_k = k
+            if fine and (second < 0.0 or first - second > tau):
+                choice[i, j] = first_k
+            else:
+                choice[i, j] = box_k
+
+
+@ngjit
+def least_deviation(lo, hi, gray, predicted, valid, has_valid, rows, out):
+    """out[t, j] = min over the valid k of (x_k - P)^2 at pixel (rows[t], j); out (T, W) float32."""
+    K = gray.shape[0]
+    W = gray.shape[2]
+    for t in range(lo, hi):
+        i = rows[t]
+        for j in range(W):
+            low = np.inf
+            for k in range(K):
+                if not has_valid or valid[k, i, j]:
+                    e = gray[k, i, j] - predicted[i, j]
+                    low = min(low, e * e)
+            out[t, j] = low
+
+
+@ngjit
+def gather_gray(lo, hi, gray, choice, out):
+    """out[i, j] = gray[choice[i, j], i, j] on rows lo..hi (float32)."""
+    W = gray.shape[2]
+    for i in range(lo, hi):
+        for j in range(W):
+            out[i, j] = gray[choice[i, j], i, j]
+
+
+@ngjit
+def region_keys(lo, hi, labels, choice, K, out):
+    """out = labels * K + choice on rows lo..hi (int32): one key per (watershed region, input) pair."""
+    W = labels.shape[1]
+    for i in range(lo, hi):
+        for j in range(W):
+            out[i, j] = labels[i, j] * K + choice[i, j]
+
+
+@ngjit
+def blur_cost(gray, rows, taps, valid, has_valid, scratch, blurred):
+    """Sum and count, over pixels (rows[t], j), of min_k sum_{m != k} (x_m - G x_k)^2 (all inputs valid there).
+
+    gray (K, H, W) float64; rows (T,) int64; taps (2r + 1,) float64;
+    scratch (W,) float64 and blurred (K, W) float64 are work rows.
+    Borders: scipy's ``reflect``. Returns (sum, count).
+    """
+    K, H, W = gray.shape
+    n = taps.shape[0]
+    r = (n - 1) // 2
+    total = 0.0
+    count = 0
+    for t in range(rows.shape[0]):
+        i = rows[t]
+        for k in range(K):
+            scratch[:] = 0.0  # the column pass of row i
+            for q in range(n):
+                w = taps[q]
+                src = gray[k, reflect(i - r + q, H)]
+                for j in range(W):
+                    scratch[j] += w * src[j]
+            for j in range(W):  # then the row pass
+                acc = 0.0
+                if j >= r and j + r < W:
+                    for q in range(n):
+                        acc += taps[q] * scratch[j - r + q]
+                else:
+                    for q in range(n):
+                        acc += taps[q] * scratch[reflect(j - r + q, W)]
+                blurred[k, j] = acc
+        for j in range(W):
+            ok = True
+            if has_valid:
+                for k in range(K):
+                    ok = ok and valid[k, i, j]
+            if not ok:
+                continue
+            best = np.inf
+            for k in range(K):
+                s = 0.0
+                for m in range(K):
+                    if m != k:
+                        e = gray[m, i, j] - blurred[k, j]
+                        s += e * e
+                best = min(best, s)
+            total += best
+            count += 1
+    return total, count
