@@ -91,12 +91,10 @@ def blur(image: np.ndarray, sigma: float, rows: np.ndarray | None = None) -> np.
     """
     src = np.ascontiguousarray(image)
     H, W = src.shape
-    taps = gaussian_taps(sigma)
+    taps = gaussian_taps(sigma).astype(np.float32)
     rows = np.arange(H, dtype=np.int64) if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
-    cols = np.empty((rows.shape[0], W), dtype=np.float32)
-    _rows(_k.blur_cols, rows.shape[0], W, src, rows, taps, cols)
-    out = np.empty_like(cols)
-    _rows(_k.blur_rows, rows.shape[0], W, cols, np.arange(rows.shape[0], dtype=np.int64), taps, out)
+    out = np.empty((rows.shape[0], W), dtype=np.float32)
+    _rows(_k.blur_rows, rows.shape[0], W, src, rows, taps, out)
     return out
 
 

@@ -22,47 +22,36 @@ def reflect(i, n):
 
 @ngjit
 def blur_rows(lo, hi, src, rows, taps, out):
-    """out[t] = the 1-D correlation along the columns of row ``rows[t]`` of ``src`` with ``taps``, t in lo..hi.
+    """out[t] = row ``rows[t]`` of the 2-D separable correlation of ``src`` with ``taps``, t in lo..hi.
 
-    src (H, W) float; rows (T,) int64; taps (2r + 1,) float64; out (T, W) float32.
-    """
-    W = src.shape[1]
-    n = taps.shape[0]
-    r = (n - 1) // 2
-    for t in range(lo, hi):
-        row = src[rows[t]]
-        o = out[t]
-        for j in range(W):
-            acc = 0.0
-            if j >= r and j + r < W:
-                base = j - r
-                for q in range(n):
-                    acc += taps[q] * row[base + q]
-            else:
-                for q in range(n):
-                    acc += taps[q] * row[reflect(j - r + q, W)]
-            o[j] = acc
-
-
-@ngjit
-def blur_cols(lo, hi, src, rows, taps, out):
-    """out[t] = the 1-D correlation along the rows of ``src`` with ``taps``, centred on row ``rows[t]``.
-
-    src (H, W) float; rows (T,) int64; taps (2r + 1,) float64; out (T, W) float32.
-    Borders: scipy's ``reflect``.
+    src (H, W) float; rows (T,) int64; taps (2r + 1,) float32; out (T, W)
+    float32. Borders: scipy's ``reflect``. Each output row is made at once:
+    the column pass sums 2r + 1 source rows into a padded work row (whose
+    ends hold the reflected columns), the row pass then runs along it; both
+    inner loops run over the columns, so they vectorise.
     """
     H, W = src.shape
     n = taps.shape[0]
     r = (n - 1) // 2
-    acc = np.empty(W, dtype=np.float64)
+    col = np.empty(W + 2 * r, dtype=np.float32)
+    acc = np.empty(W, dtype=np.float32)
     for t in range(lo, hi):
         i = rows[t]
-        acc[:] = 0.0
+        c = col[r:r + W]
+        c[:] = 0.0
         for q in range(n):
             w = taps[q]
             s = src[reflect(i - r + q, H)]
             for j in range(W):
-                acc[j] += w * s[j]
+                c[j] += w * s[j]
+        for j in range(r):  # the reflected columns each side
+            col[r - 1 - j] = col[r + reflect(-1 - j, W)]
+            col[r + W + j] = col[r + reflect(W + j, W)]
+        acc[:] = 0.0
+        for q in range(n):
+            w = taps[q]
+            for j in range(W):
+                acc[j] += w * col[j + q]
         o = out[t]
         for j in range(W):
             o[j] = acc[j]
@@ -84,6 +73,24 @@ def valid_mean(lo, hi, gray, valid, has_valid, out):
 
 
 @ngjit
+def _deviation_row(gray, predicted, valid, has_valid, i, out):
+    """out[k, j] = (gray[k, i, j] - predicted[i, j])^2, 0 where input k is not valid."""
+    K, H, W = gray.shape
+    p = predicted[i]
+    for k in range(K):
+        g = gray[k, i]
+        o = out[k]
+        for j in range(W):
+            e = g[j] - p[j]
+            o[j] = e * e
+        if has_valid:
+            v = valid[k, i]
+            for j in range(W):
+                if not v[j]:
+                    o[j] = 0.0
+
+
+@ngjit
 def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice):
     """One pass of the focus decision on rows lo..hi.
 
@@ -95,21 +102,39 @@ def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice):
     with the largest box_k. Ties: the lowest k.
 
     gray (K, H, W) float64; predicted (H, W) float32; valid (K, H, W) bool;
-    choice (H, W) int32 is written on rows lo..hi.
+    choice (H, W) int32 is written on rows lo..hi. The deviations of three
+    rows are kept in a ring, so each is computed once.
     """
     K, H, W = gray.shape
-    col = np.zeros((K, W + 2), dtype=np.float64)  # 3-row column sums, one pixel of zero padding each side
+    ring = np.zeros((3, K, W), dtype=np.float32)  # rows i - 1, i, i + 1 at slots (i - 1) % 3, i % 3, (i + 1) % 3
+    box = np.empty((K, W + 2), dtype=np.float32)  # 3-row sums, one zero column each side
+    box[:, 0] = 0.0
+    box[:, W + 1] = 0.0
+    if lo > 0:
+        _deviation_row(gray, predicted, valid, has_valid, lo - 1, ring[(lo - 1) % 3])
+    if lo < hi:
+        _deviation_row(gray, predicted, valid, has_valid, lo, ring[lo % 3])
     for i in range(lo, hi):
-        r0 = max(i - 1, 0)
-        r1 = min(i + 1, H - 1)
+        below = ring[(i + 1) % 3]
+        if i + 1 < H:
+            _deviation_row(gray, predicted, valid, has_valid, i + 1, below)
+        above = ring[(i - 1) % 3]
+        here = ring[i % 3]
         for k in range(K):
-            for j in range(W):
-                s = 0.0
-                for ii in range(r0, r1 + 1):
-                    if not has_valid or valid[k, ii, j]:
-                        e = gray[k, ii, j] - predicted[ii, j]
-                        s += e * e
-                col[k, j + 1] = s
+            b = box[k]
+            a_k, h_k, w_k = above[k], here[k], below[k]
+            if i > 0 and i + 1 < H:
+                for j in range(W):
+                    b[j + 1] = a_k[j] + h_k[j] + w_k[j]
+            elif i > 0:
+                for j in range(W):
+                    b[j + 1] = a_k[j] + h_k[j]
+            elif i + 1 < H:
+                for j in range(W):
+                    b[j + 1] = h_k[j] + w_k[j]
+            else:
+                for j in range(W):
+                    b[j + 1] = h_k[j]
         for j in range(W):
             first = -1.0
             second = -1.0
@@ -119,17 +144,16 @@ def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice):
             for k in range(K):
                 if has_valid and not valid[k, i, j]:
                     continue
-                e = gray[k, i, j] - predicted[i, j]
-                e = e * e
+                e = here[k, j]
                 if e > first:
                     second = first
                     first = e
                     first_k = k
                 elif e > second:
                     second = e
-                b = col[k, j] + col[k, j + 1] + col[k, j + 2]
-                if b > box_best:
-                    box_best = b
+                bsum = box[k, j] + box[k, j + 1] + box[k, j + 2]
+                if bsum > box_best:
+                    box_best = bsum
                     box_k = k
             if fine and (second < 0.0 or first - second > tau):
                 choice[i, j] = first_k
