@@ -239,7 +239,28 @@ def enfuse_method():
     return run
 
 
-def methods(selected=None):
+def openfocus_method(exe):
+    """OpenFocus's StackMFF v3 network through its command line (``openfocus -m stackmffv3 --cpu``)."""
+
+    def run(images):
+        from PIL import Image
+
+        with tempfile.TemporaryDirectory() as tmp:
+            paths = []
+            for k, im in enumerate(images):
+                paths.append(os.path.join(tmp, f"in{k}.png"))
+                Image.fromarray(im).save(paths[-1])
+            out = os.path.join(tmp, "out.png")
+            subprocess.run([exe, "-i", *paths, "-o", out, "-m", "stackmffv3", "--cpu", "--no-exposure-match"],
+                           check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            with Image.open(out) as f:
+                arr = np.asarray(f.convert("RGB"))
+        return arr
+
+    return run
+
+
+def methods(selected=None, openfocus=None):
     import texfuse
     from texfuse import baselines
 
@@ -255,6 +276,8 @@ def methods(selected=None):
     enfuse = enfuse_method()
     if enfuse is not None:
         table["enfuse"] = enfuse
+    if openfocus:
+        table["openfocus"] = openfocus_method(openfocus)
     if selected:
         unknown = [m for m in selected if m not in table]
         if unknown:
@@ -365,10 +388,10 @@ def figure(path):
                "GFF": baselines.gff(inputs)}
     from texfuse.metrics import psnr
 
-    ys, xs = slice(150, 278), slice(196, 324)  # 128 x 128 across the boundary, on the hair and face
+    ys, xs = slice(150, 278), slice(196, 324)  # 128 x 128 across the focus boundary, chin to helmet
     panels = [("input A", inputs[0]), ("input B", inputs[1])]
     for name, im in results.items():
-        panels.append((f"{name}\n{psnr(truth, im):.1f} dB", im))
+        panels.append((f"{name}\n{psnr(truth, im):.1f} dB (whole image)", im))
     fig, axes = plt.subplots(2, 5, figsize=(12.5, 5.6))
     for ax in axes.ravel():
         ax.axis("off")
@@ -380,7 +403,7 @@ def figure(path):
     axes[1, 1].imshow(part[ys, xs], cmap="gray", interpolation="nearest")
     axes[1, 1].set_title("focus mask (A sharp: black)", fontsize=10)
     for ax, (name, im) in zip(axes[1, 2:], results.items()):
-        err = np.abs(im.astype(int) - truth.astype(int)).max(axis=2)
+        err = np.abs(im[ys, xs].astype(int) - truth[ys, xs].astype(int)).max(axis=2)
         ax.imshow(np.clip(err * 8, 0, 255), cmap="magma", vmin=0, vmax=255, interpolation="nearest")
         ax.set_title(f"|{name} - truth| x 8", fontsize=10)
     fig.tight_layout()
@@ -403,6 +426,8 @@ def main(argv=None):
     ap.add_argument("--size", type=int, help="time paper and quality mode on 3 RGB inputs of this size")
     ap.add_argument("--figure", help="write the README crop figure here")
     ap.add_argument("--json", help="write every per-case score here")
+    ap.add_argument("--openfocus", metavar="EXE",
+                    help="also run OpenFocus's StackMFF v3 through this openfocus executable (needs torch; by hand only)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -411,7 +436,7 @@ def main(argv=None):
         return figure(args.figure)
     if args.size:
         return size_bench(args.size, args.repeat)
-    table = methods(args.methods.split(",") if args.methods else None)
+    table = methods(args.methods.split(",") if args.methods else None, args.openfocus)
     per_case = [] if args.json else None
     # warm up: numba compilation / cache load is not a per-case time
     warm = [np.zeros((32, 32, 3), np.uint8), np.full((32, 32, 3), 9, np.uint8)]
