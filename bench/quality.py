@@ -28,10 +28,15 @@ the truth exactly has PSNR inf; the mean then counts it as ``PSNR_CAP`` dB and
 the ``exact`` column says how many cases did. Everything is seeded: two runs
 print the same table (timings aside).
 
+OpenFocus's StackMFF v3 network (pip ``openfocus``, which needs torch; its
+weights ship in the package) is not run unless ``--openfocus EXE`` names its
+command, installed in a virtual environment of its own; keep it out of CI.
+
 Run:
-  python bench/quality.py [--quick] [--held-out] [--methods quality,gff,...]
+  python bench/quality.py [--quick] [--held-out] [--repeat 3] [--methods quality,gff,...]
   python bench/quality.py --size 4096 [--repeat 3]   # time and peak memory at 4096 x 4096, 3 RGB inputs
   python bench/quality.py --figure docs/quality_crop.png
+  python bench/quality.py --methods quality,gff,openfocus --openfocus /path/to/venv/bin/openfocus
 """
 
 from __future__ import annotations

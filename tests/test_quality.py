@@ -129,8 +129,10 @@ def test_decide_kernel_against_reference(fine, masked):
     if masked:
         valid[1:] = rng.random((K - 1, H, W)) > 0.4
     out = np.full((H, W), -1, np.int32)
-    K_.decide(0, H, gray, predicted, valid, masked, 50.0, fine, out)
+    composite = np.zeros((H, W), np.float32)
+    K_.decide(0, H, gray, predicted, valid, masked, 50.0, fine, out, composite)
     np.testing.assert_array_equal(out, _decide_reference(gray, predicted.astype(np.float64), valid, 50.0, fine))
+    np.testing.assert_array_equal(composite, np.take_along_axis(gray, out[None].astype(np.intp), 0)[0])
 
 
 @pytest.mark.parametrize("sigma", [2.0, 3.0])

@@ -187,9 +187,8 @@ def focus_decision(gray: np.ndarray, valid=None, sigma: float | None = None,
             _rows(_k.least_deviation, rows.shape[0], W, gray, predicted, vmask, has_valid, rows, least)
             noise = float(np.median(least[:, ::step]))
             tau = max(TAU_FLOOR, confidence * noise)
-        _rows(_k.decide, H, W, gray, predicted, vmask, has_valid, tau, p > 0, choice)
-        if p + 1 < passes:
-            _rows(_k.gather_gray, H, W, gray, choice, composite)
+        # the decision, and the composite of the next pass gathered from it (the blur has read this one)
+        _rows(_k.decide, H, W, gray, predicted, vmask, has_valid, tau, p > 0, choice, composite)
     return choice, {"sigma": float(sigma), "tau": float(tau), "noise": noise}
 
 

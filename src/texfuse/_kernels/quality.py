@@ -91,7 +91,7 @@ def _deviation_row(gray, predicted, valid, has_valid, i, out):
 
 
 @ngjit
-def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice):
+def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice, composite):
     """One pass of the focus decision on rows lo..hi.
 
     The deviation of input k at pixel p is ``e_k(p) = (x_k(p) - P(p))^2``,
@@ -102,8 +102,9 @@ def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice):
     with the largest box_k. Ties: the lowest k.
 
     gray (K, H, W) float64; predicted (H, W) float32; valid (K, H, W) bool;
-    choice (H, W) int32 is written on rows lo..hi. The deviations of three
-    rows are kept in a ring, so each is computed once.
+    choice (H, W) int32 and composite (H, W) float32 (the chosen input's gray
+    value, the next pass's composite) are written on rows lo..hi. The
+    deviations of three rows are kept in a ring, so each is computed once.
     """
     K, H, W = gray.shape
     ring = np.zeros((3, K, W), dtype=np.float32)  # rows i - 1, i, i + 1 at slots (i - 1) % 3, i % 3, (i + 1) % 3
@@ -155,10 +156,9 @@ def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice):
                 if bsum > box_best:
                     box_best = bsum
                     box_k = k
-            if fine and (second < 0.0 or first - second > tau):
-                choice[i, j] = first_k
-            else:
-                choice[i, j] = box_k
+            pick = first_k if fine and (second < 0.0 or first - second > tau) else box_k
+            choice[i, j] = pick
+            composite[i, j] = gray[pick, i, j]
 
 
 @ngjit
