@@ -32,6 +32,16 @@ is exact for inputs that are blurred copies of one sharp image:
 ``intermediate`` and ``source_map`` are the pixel decision of step 2 (the
 stage-1 result of this mode); without feathering ``fused`` is the same image.
 
+With ``valid`` masks (inputs aligned to input 0), a pixel never takes an input
+that is not valid there: that input's deviation is not compared and counts 0
+in its neighbours' 3 x 3 sums; the blur-scale sample leaves out the pixels
+where any input is not valid (a blurred value next to such an area still sees
+the area's data within the blur's reach).
+
+The model is focus: inputs that differ in exposure or lighting deviate from
+the composite everywhere, and the mode then picks by brightness as much as by
+detail. For those, the paper mode (or an exposure fusion) is the better tool.
+
 Options read (``fuse``'s keyword arguments): ``seg_method``,
 ``smooth_passes``, ``seg_levels``, ``arrow_threshold``, ``dam_width``,
 ``min_region`` (step 3's watershed), ``glcm_levels``, ``distances``,
