@@ -104,8 +104,8 @@ def test_inputs_not_modified():
 
 def test_bad_parameters():
     _, a, b = _focus_pair()
-    with pytest.raises(TexfuseError, match="not available"):
-        fuse([a, b], mode="quality")
+    with pytest.raises(TexfuseError, match="`confidence` must be a finite number in 0..1000000, got -1"):
+        fuse([a, b], mode="quality", confidence=-1)
     with pytest.raises(TexfuseError, match="`mode`"):
         fuse([a, b], mode="best")
     with pytest.raises(TexfuseError, match="`pixel_rule`"):

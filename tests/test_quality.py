@@ -264,3 +264,33 @@ def test_inputs_not_modified(photo):
     Q.fuse_quality(gray, colour, None, options={}, timed=Timer())
     np.testing.assert_array_equal(gray, g0)
     np.testing.assert_array_equal(colour, c0)
+
+
+def test_fuse_mode_quality_is_the_quality_stages_and_reports_its_estimates():
+    """``fuse(mode="quality")`` runs ``fuse_quality`` on the prepared stacks; the result says what it estimated."""
+    import contextlib
+
+    from texfuse import fuse
+    from texfuse.pixel_fusion import _prepare
+    from texfuse.quality import fuse_quality
+
+    truth, a, b = _make_pair()
+    r = fuse([a, b], mode="quality")
+    gray, colour = _prepare([a, b])
+    direct = fuse_quality(gray, colour, options={}, timed=lambda name: contextlib.nullcontext())
+    for name in ("intermediate", "source_map", "labels", "choice", "fused"):
+        assert np.array_equal(getattr(r, name), direct[name]), name
+    assert r.params["mode"] == "quality" and r.quality["sigma"] > 0
+    assert set(r.timings) >= {"prepare", "pixel fusion", "segmentation", "glcm", "region choice", "total"}
+
+
+def _make_pair():
+    from scipy import ndimage as ndi
+    from skimage import data
+
+    img = data.camera()[:128, :128]
+    blur = np.rint(ndi.gaussian_filter(img.astype(float), 2.5)).astype(np.uint8)
+    a, b = img.copy(), img.copy()
+    a[:, 64:] = blur[:, 64:]
+    b[:, :64] = blur[:, :64]
+    return img, a, b

@@ -46,6 +46,9 @@ class FusionResult:
     registration : dict or None
         With ``align``: the model, the transforms and each registration's
         residual, correlation, iterations and convergence (``texfuse.align``).
+    quality : dict or None
+        With ``mode="quality"``: what the mode estimated (the blur scale
+        ``sigma``, the decision threshold ``tau``, the ``noise`` level).
     timings : dict[str, float]
         Seconds per stage.
     params : dict
@@ -62,6 +65,7 @@ class FusionResult:
     fused: np.ndarray
     transforms: np.ndarray | None = None
     registration: dict | None = None
+    quality: dict | None = None
     timings: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
 
@@ -75,8 +79,8 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
          seg_method: str = "arrows", smooth_passes: int = 2, seg_levels: int = 20,
          arrow_threshold: int = 2, dam_width: int = 1, min_region: int | None = None,
          glcm_levels: int = 256, distances=(1,), angles=(0.0,), select: str = "both",
-         feather: float = 0.0, resize: bool = False, allow_single: bool = False, max_pixels: int = MAX_PIXELS,
-         names=None, progress=None) -> FusionResult:
+         feather: float = 0.0, confidence: float = 32.0, blur_sigma: float | None = None, resize: bool = False,
+         allow_single: bool = False, max_pixels: int = MAX_PIXELS, names=None, progress=None) -> FusionResult:
     """Fuse K texture images of one surface into one texture (SPEC stages 1-4).
 
     1. pixel fusion (``variance_fuse``) -> the intermediate fused (IF) image;
@@ -92,8 +96,11 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
         (H, W) / (H, W, 3) / (H, W, 4) uint8 or uint16 arrays, all the same
         size, or paths for ``load_images``.
     mode : {"paper", "quality"}
-        ``"paper"`` is the method above. ``"quality"`` is an improved mode
-        beyond the paper (SPEC section 12).
+        ``"paper"`` is the method above. ``"quality"`` (``texfuse.quality``)
+        decides pixel by pixel which input is in focus (each input against a
+        re-blurred composite), then splits the watershed regions by that
+        decision; every field of the result keeps its meaning (SPEC 12).
+    confidence, blur_sigma : the quality mode's own (``texfuse.quality``).
     align : None or {"translation", "similarity", "affine", "homography"}
         Register inputs 1.. to input 0 before fusing (SPEC section 12).
     pixel_rule, seed : see ``variance_fuse`` (``rule``, ``seed``).
@@ -135,8 +142,8 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
     p = FusionParams(mode=mode, align=align, pixel_rule=pixel_rule, seed=seed, seg_method=seg_method,
                      smooth_passes=smooth_passes, seg_levels=seg_levels, arrow_threshold=arrow_threshold,
                      dam_width=dam_width, min_region=min_region, glcm_levels=glcm_levels, distances=distances,
-                     angles=angles, select=select, feather=feather, resize=resize, allow_single=allow_single,
-                     max_pixels=max_pixels)
+                     angles=angles, select=select, feather=feather, confidence=confidence, blur_sigma=blur_sigma,
+                     resize=resize, allow_single=allow_single, max_pixels=max_pixels)
     offs = check_fuse_params(p)
     progress = ensure(progress)
     timings = {}
@@ -150,6 +157,22 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
     if p.align is not None:
         with timed("align"):
             registration, gray, colour, valid = align_stack(gray, colour, p.align, names, progress)
+    stages = paper_stages if p.mode == "paper" else quality_stages
+    out = stages(gray, colour, valid, p, offs, timed)
+    timings["total"] = sum(timings.values())
+    K = colour.shape[0]
+    transforms = np.repeat(np.eye(3)[None], K, axis=0) if registration is None else registration.transforms
+    return FusionResult(**out, transforms=transforms, registration=_registration_summary(registration),
+                        timings=timings, params=p.asdict())
+
+
+def paper_stages(gray, colour, valid, p: FusionParams, offs, timed) -> dict:
+    """SPEC stages 1-4, the paper's method: the FusionResult's arrays.
+
+    gray : (K, H, W) float64; colour : (K, H, W, 3) uint8; valid : (K, H, W)
+    bool or None (after alignment); ``offs`` the GLCM offsets; ``timed(name)``
+    records each stage's time.
+    """
     with timed("pixel fusion"):
         intermediate, source_map, if_gray = fuse_stack(gray, colour, p.pixel_rule, p.seed)
         if valid is not None and p.pixel_rule == "mean":  # the mean of the inputs that cover each pixel
@@ -158,22 +181,24 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
         seg = segment(if_gray, method=p.seg_method, smooth_passes=p.smooth_passes, levels=p.seg_levels,
                       arrow_threshold=p.arrow_threshold, dam_width=p.dam_width, min_region=p.min_region)
         del if_gray
+        labels, count = seg.labels, seg.count
         if valid is not None:  # a region that an input covers only in part becomes two
-            seg.labels, seg.count = split_by_coverage(seg.labels, seg.count, valid)
+            labels, count = split_by_coverage(labels, count, valid)
     with timed("glcm"):
-        contrast, entropy = RegionIndex(seg.labels).features(quantise_gray(gray, p.glcm_levels), p.glcm_levels, offs)
-        del gray
+        contrast, entropy = RegionIndex(labels).features(quantise_gray(gray, p.glcm_levels), p.glcm_levels, offs)
     with timed("region choice"):
-        eligible = None if valid is None else covering_inputs(valid, seg.labels, seg.count)
+        eligible = None if valid is None else covering_inputs(valid, labels, count)
         choice = choose_regions(contrast, entropy, p.select, eligible)
-        fused = fused_texture(colour, seg.labels, choice, p.feather)
-    timings["total"] = sum(timings.values())
-    K = colour.shape[0]
-    return FusionResult(intermediate=intermediate, source_map=source_map, labels=seg.labels, dams=seg.dams,
-                        choice=choice, contrast=contrast, entropy=entropy, fused=fused,
-                        transforms=np.repeat(np.eye(3)[None], K, axis=0) if registration is None
-                        else registration.transforms, registration=_registration_summary(registration),
-                        timings=timings, params=p.asdict())
+        fused = fused_texture(colour, labels, choice, p.feather)
+    return dict(intermediate=intermediate, source_map=source_map, labels=labels, dams=seg.dams, choice=choice,
+                contrast=contrast, entropy=entropy, fused=fused)
+
+
+def quality_stages(gray, colour, valid, p: FusionParams, offs, timed) -> dict:
+    """``mode="quality"``: a focus decision, split watershed regions (``texfuse.quality``); the same arrays."""
+    from .quality import fuse_quality
+
+    return fuse_quality(gray, colour, valid, options=p.kwargs(), timed=timed)
 
 
 def _are_paths(images) -> bool:
@@ -264,6 +289,4 @@ def check_fuse_params(params) -> list[tuple[int, int]]:
     bad parameter, or a mode or alignment this version cannot run.
     """
     params = FusionParams.coerce(params, "fusion")
-    if params.mode == "quality":
-        raise TexfuseError("`mode='quality'` is not available yet; use mode='paper'")
     return offsets(params.distances, params.angles)

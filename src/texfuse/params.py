@@ -381,6 +381,12 @@ class FusionParams(_Params):
     select: str = param("both", "choice", "stage 4 score: `both` (contrast / max + entropy / max), `contrast` or `entropy`", choices=SELECTS)
     feather: float = param(0.0, "float", "blend across region borders with a Gaussian of this sigma in pixels; 0 pastes regions as they are",
                            lo=0.0, hi=256.0, metavar="SIGMA")
+    confidence: float = param(32.0, "float", "`--mode quality`: a pixel decides alone when its focus evidence beats "
+                              "the runner-up by more than this many times the noise level, else its 3 x 3 "
+                              "neighbourhood decides", lo=0.0, hi=1e6, metavar="C")
+    blur_sigma: float | None = param(None, "float", "`--mode quality`: the Gaussian blur scale of the out-of-focus "
+                                     "inputs, in pixels", lo=0.03, hi=100.0, optional=True, none_word="auto",
+                                     none_means="auto: estimated", metavar="PX")
     resize: bool = param(False, "bool", "resize every image to the size of the first instead of refusing different sizes")
     allow_single: bool = param(False, "bool", "accept a single image (it passes through)")
     max_pixels: int = param(MAX_PIXELS, "int", "refuse an input image with more pixels than this (read from its header, before decoding)", lo=1,

@@ -127,7 +127,8 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
             "timings": timings,
             "fusion": {"regions": result.count, "mode": fusion.mode,
                        "regions_per_input": np.bincount(result.choice, minlength=len(sources)).tolist(),
-                       "transforms": np.asarray(result.transforms).tolist(), "registration": result.registration},
+                       "transforms": np.asarray(result.transforms).tolist(), "registration": result.registration,
+                       "quality": result.quality},
             "mapping": {k: v for k, v in mreport.to_dict().items() if k not in ("tiles", "params", "timings")},
             "metrics": metrics,
             "notes": [] if covered is None or covered else [

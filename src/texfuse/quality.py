@@ -233,15 +233,10 @@ def _check_valid(valid, shape):
 
 def check_options(options: dict) -> tuple[float, float | None]:
     """The mode's own options (``confidence``, ``blur_sigma``), checked."""
-    confidence = options.get("confidence", CONFIDENCE)
-    sigma = options.get("blur_sigma", None)
-    if isinstance(confidence, bool) or not isinstance(confidence, (int, float, np.number)) \
-            or not np.isfinite(confidence) or confidence < 0:
-        raise TexfuseError(f"`confidence` must be a number >= 0, got {confidence!r}")
-    if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, (int, float, np.number))
-                              or not SIGMA_RANGE[0] / 10 <= sigma <= 100):
-        raise TexfuseError(f"`blur_sigma` must be None or a number in 0.03..100, got {sigma!r}")
-    return float(confidence), None if sigma is None else float(sigma)
+    from .params import FusionParams, check_value
+
+    return (check_value(FusionParams, "confidence", options.get("confidence", CONFIDENCE)),
+            check_value(FusionParams, "blur_sigma", options.get("blur_sigma", None)))
 
 
 def fuse_quality(gray, colour, valid=None, *, options, timed) -> dict:
