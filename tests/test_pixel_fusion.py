@@ -129,11 +129,11 @@ def test_banded_scan_matches_exact_reference():
 # --- the lean route (gray computed from the colour stack) and the validity mask (issue 14)
 
 def _mixed_inputs(rng, H=23, W=31):
-    """8-bit inputs of every kind: RGB, gray, RGBA, and a float image (rounded to uint8)."""
+    """8-bit inputs of every kind: RGB, gray, RGBA, and a bool image (0 / 255)."""
     return [rng.integers(0, 256, (H, W, 3), dtype=np.uint8),
             rng.integers(0, 256, (H, W), dtype=np.uint8),
             rng.integers(0, 256, (H, W, 4), dtype=np.uint8),
-            rng.random((H, W, 3)) * 255]
+            rng.random((H, W)) < 0.5]
 
 
 def test_stack_gray_equals_to_gray_bit_for_bit():

@@ -7,7 +7,7 @@ import skimage.data
 import naive_raster as nr
 from texfuse import Camera, DirectionalLight, PointLight, TexfuseError, TexturedMesh, render
 from texfuse.mesh import Mesh
-from texfuse.raster import _rasterise, mesh_normals, parse_size, render_per_light
+from texfuse.raster import mesh_normals, rasterise, parse_size, render_per_light
 
 TEX = np.ascontiguousarray(skimage.data.astronaut()[::8, ::8])  # 64 x 64 photo
 
@@ -28,7 +28,7 @@ FULL = Camera(eye=(0, 0, 1), target=(0, 0, 0), fov_y_deg=90, near=0.1, far=10)
 
 def face_ids(mesh, camera, size, cull=False, only=None):
     ok = np.ones(len(mesh.faces), bool) if only is None else np.isin(np.arange(len(mesh.faces)), only)
-    return _rasterise(mesh.vertices, mesh.faces, ok, camera, size[0], size[1], cull).face_ids()
+    return rasterise(mesh.vertices, mesh.faces, ok, camera, size[0], size[1], cull).face_ids()
 
 
 # ------------------------------------------------------------------ hand-worked
@@ -182,12 +182,12 @@ def scenes():
     yield "inside", s, Camera((0.1, 0.0, 0.2), (0, 0, -1), near=0.05, far=5, fov_y_deg=100), "repeat"
 
 
-@pytest.mark.parametrize("shading", ["flat", "smooth"])
+@pytest.mark.parametrize("shading, crease", [("flat", 30), ("smooth", 180), ("smooth", 30), ("smooth", 50)])
 @pytest.mark.parametrize("sampling", ["nearest", "bilinear"])
-def test_matches_ray_cast_reference(shading, sampling):
+def test_matches_ray_cast_reference(shading, crease, sampling):
     size = (48, 40)
     for name, mesh, cam, wrap in scenes():
-        kw = dict(shading=shading, sampling=sampling, wrap=wrap, specular=0.4, ambient=0.15)
+        kw = dict(shading=shading, sampling=sampling, wrap=wrap, specular=0.4, ambient=0.15, crease_angle=crease)
         img, depth = render(mesh, cam, LIGHTS, size=size, return_depth=True, **kw)
         ref, ref_depth, ref_face = nr.naive_render(mesh, cam, LIGHTS, size, **kw)
         ids = face_ids(mesh, cam, size)
@@ -355,3 +355,202 @@ def test_read_only_inputs_are_accepted():
     for a in (m.vertices, m.faces, m.uvs, m.texture):
         a.flags.writeable = False
     assert render(m, None, LIGHTS, size=(8, 8)).shape == (8, 8, 3)
+
+
+# ----------------------------------------------------------------- crease angle
+def _cube_mesh(texture):
+    from texfuse.mesh import primitive
+
+    c = primitive("cube")
+    return TexturedMesh(c.vertices, c.faces, c.vertices[c.faces][:, :, :2] * 0.5 + 0.5, texture)
+
+
+def test_crease_angle_keeps_a_cube_flat_and_a_sphere_smooth():
+    grey = np.full((2, 2, 3), 180, np.uint8)
+    cube = _cube_mesh(grey)
+    cam = Camera.frame(cube, direction=(0.7, 1.0, 1.3))
+    light = DirectionalLight((1, -1, -1))
+    smooth = render(cube, cam, light, size=(64, 64))  # default crease 30
+    flat = render(cube, cam, light, size=(64, 64), shading="flat")
+    assert np.array_equal(smooth, flat)
+    averaged = render(cube, cam, light, size=(64, 64), crease_angle=180)
+    ids = face_ids(cube, cam, (64, 64))
+    shades = [len(np.unique(averaged[ids == f], axis=0)) for f in np.unique(ids[ids >= 0])]
+    assert max(shades) > 5  # the plain average puts a gradient across every face
+    sphere = nr.icosphere(3, grey)
+    cam = Camera.frame(sphere)
+    # every pair of faces at a vertex is within 30 degrees: the same sums in the same order
+    assert np.array_equal(render(sphere, cam, light, size=(48, 48)),
+                          render(sphere, cam, light, size=(48, 48), crease_angle=180))
+    assert not np.array_equal(render(sphere, cam, light, size=(48, 48), crease_angle=5),
+                              render(sphere, cam, light, size=(48, 48)))
+
+
+def test_crease_normals_hand_worked():
+    from texfuse.geometry import corner_normals
+
+    # a hinge: faces 0 and 1 flat in z = 0 (normal +z), face 2 folded up by 90 degrees (normal +y)
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1.0]])
+    f = np.array([[0, 1, 2], [1, 3, 2], [0, 4, 1]])
+    n30, ok = corner_normals(v, f, "smooth", 30.0)
+    assert ok.all()
+    assert np.allclose(n30[0], [0, 0, 1]) and np.allclose(n30[1], [0, 0, 1])
+    assert np.allclose(n30[2], [0, 1, 0])
+    n180, _ = corner_normals(v, f, "smooth", 180.0)
+    # vertex 0 at 180: faces 0 (cross (0, 0, 1)) and 2 (cross (0, 1, 0)), equal areas
+    assert np.allclose(n180[0, 0], np.array([0, 1, 1]) / np.sqrt(2))
+    assert np.allclose(n180[1, 1], [0, 0, 1])  # vertex 3 has face 1 only
+    n0, _ = corner_normals(v, f, "smooth", 0.0)
+    assert np.allclose(n0, corner_normals(v, f, "flat")[0])
+    assert np.allclose(n30, nr.naive_corner_normals(v, f, 30.0))
+
+
+# ------------------------------------------------------------- faults (issue 8)
+def test_mesh_changed_after_it_was_made_is_an_error_not_a_crash():
+    m = nr.icosphere(1, TEX)
+    broken = TexturedMesh(m.vertices, m.faces.copy(), m.uvs, m.texture)
+    broken.faces[0, 0] = 10**9
+    with pytest.raises(TexfuseError, match="out of range"):
+        render(broken, None, LIGHTS, size=(8, 8))
+    broken = TexturedMesh(m.vertices, m.faces, m.uvs, m.texture)
+    broken.vertices = broken.vertices[:, :2]
+    with pytest.raises(TexfuseError, match=r"vertices.*\(V, 3\)"):
+        render(broken, None, LIGHTS, size=(8, 8))
+    for field, value, match in (("uvs", np.zeros((3, 3, 2)), "uvs"), ("texture", np.zeros((2, 2, 5)), "texture"),
+                                ("faces", np.zeros((4, 2), int), "faces"), ("normals", np.zeros(3), "normals"),
+                                ("faces", m.faces - 1, "out of range"), ("texture", "red", "texture")):
+        broken = TexturedMesh(m.vertices, m.faces, m.uvs, m.texture)
+        setattr(broken, field, value)
+        with pytest.raises(TexfuseError, match=match):
+            render(broken, None, [], size=(8, 8))
+        with pytest.raises(TexfuseError, match=match):
+            render_per_light(broken, None, LIGHTS, size=(8, 8))
+    # a texture changed to uint16 is read as 16-bit, as at construction
+    changed = TexturedMesh(m.vertices, m.faces, m.uvs, m.texture)
+    changed.texture = m.texture.astype(np.uint16) * 257
+    assert np.array_equal(render(changed, None, LIGHTS, size=(16, 16)), render(m, None, LIGHTS, size=(16, 16)))
+
+
+@pytest.mark.parametrize("offset, scale", [(1e8, 1.0), (0.0, 1e-8), (0.0, 1e-10), (1e-9, 1e-10), (3e5, 1e-6)])
+def test_far_away_and_tiny_meshes_render_like_a_unit_one(offset, scale):
+    unit = nr.icosphere(2, TEX)
+    moved = TexturedMesh(unit.vertices * scale + [offset, 0, 0], unit.faces, unit.uvs, TEX)
+    img, depth = render(moved, None, LIGHTS[:2], size=(48, 48), return_depth=True)
+    ref, ref_depth = render(unit, None, LIGHTS[:2], size=(48, 48), return_depth=True)
+    assert np.isfinite(depth).sum() == pytest.approx(np.isfinite(ref_depth).sum(), rel=0.02)
+    same = np.isfinite(depth) & np.isfinite(ref_depth)
+    assert np.mean(np.abs(img.astype(int) - ref.astype(int))[same].max(axis=1) <= 2) > 0.97
+
+
+def test_huge_coordinates_are_named():
+    m = nr.icosphere(1, TEX)
+    huge = TexturedMesh(m.vertices * 1e300, m.faces, m.uvs, TEX)
+    with pytest.raises(TexfuseError, match=r"`textured_mesh`'s coordinates are too large to render.*1e\+300"):
+        render(huge, None, LIGHTS, size=(8, 8))
+    with pytest.raises(TexfuseError, match="too large to render"):
+        render(huge, FULL, LIGHTS, size=(8, 8))
+    with pytest.raises(TexfuseError, match="too large to render"):
+        Camera.frame(huge)
+
+
+def test_a_render_that_covers_no_pixel_warns(caplog):
+    behind = quad(TEX, z=5.0)  # behind the camera at z = 1 looking down -z
+    with caplog.at_level("WARNING", logger="texfuse"):
+        img, depth = render(behind, FULL, [], size=(8, 8), return_depth=True)
+    assert not np.isfinite(depth).any()
+    assert any("covers no pixel" in r.getMessage() for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="texfuse"):
+        render(quad(TEX), FULL, [], size=(8, 8))
+    assert not caplog.records
+
+
+def test_render_in_a_forked_child_after_the_parent_rendered():
+    import multiprocessing as mp
+
+    m = nr.icosphere(2, TEX)
+    parent = render(m, None, LIGHTS, size=(64, 64))  # the parent's thread pool now exists
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+
+    def child():
+        queue.put(render(m, None, LIGHTS, size=(64, 64)).tobytes())
+
+    proc = ctx.Process(target=child)
+    proc.start()
+    proc.join(timeout=120)
+    if proc.is_alive():
+        proc.kill()
+        pytest.fail("the forked child hung rendering")
+    assert proc.exitcode == 0
+    assert queue.get(timeout=10) == parent.tobytes()
+
+
+# ----------------------------------------------------------- the three steps
+def test_render_per_light_rasterises_once_and_matches_render(monkeypatch):
+    import texfuse.raster as raster
+
+    m = nr.icosphere(2, TEX)
+    calls = []
+    real = raster._rasterise
+    monkeypatch.setattr(raster, "_rasterise", lambda *a, **k: calls.append(1) or real(*a, **k))
+    kw = dict(size=(40, 32), specular=0.3, ssaa=2, ambient=(0.1, 0.2, 0.05))
+    out = render_per_light(m, None, LIGHTS, unlit=True, **kw)
+    assert len(calls) == 1
+    assert list(out) == ["unlit", "light1", "light2", "light3", "all"]
+    cam = Camera.frame(m, aspect=40 / 32)
+    for k, light in enumerate(LIGHTS):
+        assert np.array_equal(out[f"light{k + 1}"], render(m, cam, [light], **kw))
+    assert np.array_equal(out["all"], render(m, cam, LIGHTS, **kw))
+    assert np.array_equal(out["unlit"], render(m, cam, [], **dict(kw, ambient=1.0, specular=0.0)))
+    images, depth = render_per_light(m, None, LIGHTS, return_depth=True, **kw)
+    assert np.array_equal(depth, render(m, cam, LIGHTS, return_depth=True, **kw)[1])
+    assert np.array_equal(images["all"], out["all"])
+
+
+def test_the_steps_by_hand():
+    from texfuse.params import RenderParams
+    from texfuse.raster import prepare, shade
+
+    m = nr.icosphere(2, TEX)
+    p = RenderParams(size=(32, 24), shading="flat")
+    scene = prepare(m, None, p)
+    vis = rasterise(scene.vertices, scene.faces, scene.face_ok, scene.camera, 32, 24)
+    assert vis.ids.shape == (24, 32) and vis.covered() == np.count_nonzero(vis.ids >= 0) > 0
+    (img,), depth = shade(scene, vis, [(LIGHTS, p.ambient)], return_depth=True)
+    assert np.array_equal(img, render(m, scene.camera, LIGHTS, size=(32, 24), shading="flat"))
+    assert np.array_equal(np.isfinite(depth), vis.ids >= 0)
+    # the steps check what they are given, so a changed scene is an error, not a crash
+    vis.ids[0, 0] = 10**6
+    with pytest.raises(TexfuseError, match="ids"):
+        shade(scene, vis, [(LIGHTS, p.ambient)])
+    scene.faces = scene.faces[:, :2]
+    with pytest.raises(TexfuseError, match="faces"):
+        shade(scene, vis, [(LIGHTS, p.ambient)])
+    with pytest.raises(TexfuseError, match="out of range"):
+        rasterise(m.vertices, m.faces + 1000, np.ones(len(m.faces), bool), scene.camera, 32, 24)
+    with pytest.raises(TexfuseError, match="face_ok"):
+        rasterise(m.vertices, m.faces, np.ones(3, bool), scene.camera, 32, 24)
+
+
+def test_own_normals_shade_smooth():
+    m = quad(np.full((2, 2, 3), 200, np.uint8))
+    tilted = np.zeros((2, 3, 3))
+    tilted[...] = [0, np.sqrt(3) / 2, 0.5]  # every corner's normal 60 degrees from +z, toward +y
+    own = TexturedMesh(m.vertices, m.faces, m.uvs, m.texture, normals=tilted * 3.0)
+    light = DirectionalLight((0, 0, -1))  # L = +z: N . L = 0.5
+    assert np.all(render(own, FULL, light, size=(4, 4), ambient=0.0) == 100)
+    assert np.all(render(own, FULL, light, size=(4, 4), ambient=0.0, shading="flat") == 200)
+
+
+def test_kept_buffers_do_not_leak_between_calls():
+    from texfuse.raster import release_buffers
+
+    big, small = nr.torus(TEX, sections=40, tube=20), nr.icosphere(1, TEX)
+    first = render(big, None, LIGHTS, size=(64, 48), return_depth=True)
+    render(small, None, LIGHTS, size=(96, 80), ssaa=2)
+    again = render(big, None, LIGHTS, size=(64, 48), return_depth=True)
+    release_buffers()
+    fresh = render(big, None, LIGHTS, size=(64, 48), return_depth=True)
+    for a, b, c in zip(first, again, fresh):
+        assert np.array_equal(a, b) and np.array_equal(a, c)

@@ -14,9 +14,7 @@ from ._kernels import pixel_fusion as _k
 from ._threads import in_parallel, map_tasks, thread_count
 from .errors import TexfuseError
 from .images import LUMA, as_image, check_count, to_gray, to_rgb8
-
-RULES = ("scan", "max", "min", "mean")
-SEEDS = ("max", "min")
+from .params import PIXEL_RULES as RULES, SEEDS, FusionParams, check_value
 
 
 class Stack:
@@ -286,10 +284,8 @@ def variance_fuse(images, rule: str = "scan", seed: str = "max"):
     >>> _, src = variance_fuse([a, b]); src.tolist()
     [[1, 1]]
     """
-    if rule not in RULES:
-        raise TexfuseError(f"`rule` must be one of {', '.join(RULES)}, got {rule!r}")
-    if seed not in SEEDS:
-        raise TexfuseError(f"`seed` must be 'max' or 'min', got {seed!r}")
+    check_value(FusionParams, "pixel_rule", rule, "rule")
+    check_value(FusionParams, "seed", seed)
     intermediate, source, _ = fuse_inputs(prepare(images), rule, seed)
     return intermediate, source
 

@@ -17,9 +17,8 @@ from scipy import ndimage as ndi
 from ._kernels import segmentation as _k
 from ._threads import in_parallel, map_tasks, thread_count
 from .errors import TexfuseError
+from .params import SEG_METHODS as METHODS
 from .pixel_fusion import PickedGray, readonly
-
-METHODS = ("arrows", "marker")
 
 
 @dataclass
@@ -45,23 +44,14 @@ class Segmentation:
     reduced: np.ndarray
 
 
-def _check_int(name, value, low, high=None):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low or (high is not None and value > high):
-        rng = f">= {low}" if high is None else f"in {low}..{high}"
-        raise TexfuseError(f"`{name}` must be an integer {rng}, got {value!r}")
-    return int(value)
-
-
 def check_params(method="arrows", smooth_passes=2, levels=20, arrow_threshold=2, dam_width=1, min_region=None):
-    """Raise TexfuseError naming the first bad parameter of ``segment``."""
-    if method not in METHODS:
-        raise TexfuseError(f"`method` must be 'arrows' or 'marker', got {method!r}")
-    _check_int("smooth_passes", smooth_passes, 0)
-    _check_int("levels", levels, 1, 255)
-    _check_int("arrow_threshold", arrow_threshold, 0, 8)
-    _check_int("dam_width", dam_width, 0)
-    if min_region is not None:
-        _check_int("min_region", min_region, 0)
+    """Raise TexfuseError naming the first bad parameter of ``segment`` (ranges: ``params.FusionParams``)."""
+    from .params import FusionParams, check_value
+
+    for field, value, name in (("seg_method", method, "method"), ("smooth_passes", smooth_passes, None),
+                               ("seg_levels", levels, "levels"), ("arrow_threshold", arrow_threshold, None),
+                               ("dam_width", dam_width, None), ("min_region", min_region, None)):
+        check_value(FusionParams, field, value, name)
 
 
 def _ranges(n: int, min_chunk: int = 16) -> list[tuple[int, int]]:
@@ -264,6 +254,34 @@ def _fill(labels: np.ndarray, first_kept: np.ndarray, n_fill: int):
     return labels, count
 
 
+def _label_stats(labels: np.ndarray, n_labels: int):
+    """(sizes, first_pixel) of labels 0..n_labels-1: pixel counts and flat index of the first pixel (H * W if none)."""
+    H, W = labels.shape
+
+    def stats(b):
+        sizes = np.zeros(n_labels, dtype=np.int64)
+        first = np.full(n_labels, H * W, dtype=np.int64)
+        _k.label_stats(b[0], b[1], labels, sizes, first)
+        return sizes, first
+
+    n = max(1, min(thread_count(), H))  # few bands: each holds two arrays of n_labels
+    parts = map_tasks(stats, [(H * t // n, H * (t + 1) // n) for t in range(n)])
+    return sum(p[0] for p in parts), np.minimum.reduce([p[1] for p in parts])
+
+
+def renumber(labels: np.ndarray, n_labels: int) -> tuple[np.ndarray, int]:
+    """Renumber labels (0..n_labels-1) 0..R-1 in raster order of their first pixel; returns (labels, R)."""
+    labels = np.ascontiguousarray(labels, dtype=np.int32)
+    sizes, first = _label_stats(labels, n_labels)
+    present = np.flatnonzero(sizes)
+    order = present[np.argsort(first[present], kind="stable")]
+    new_id = np.full(n_labels, -1, dtype=np.int32)
+    new_id[order] = np.arange(len(order), dtype=np.int32)
+    out = np.empty_like(labels)
+    in_parallel(_k.map_rows, labels.shape[0], labels, new_id, out, min_chunk=16)
+    return out, len(order)
+
+
 def fill_regions(labels: np.ndarray, n_labels: int, min_region: int):
     """Give dam pixels (label 0) and pixels of regions under ``min_region`` the nearest kept region.
 
@@ -275,9 +293,7 @@ def fill_regions(labels: np.ndarray, n_labels: int, min_region: int):
     """
     labels = np.ascontiguousarray(labels, dtype=np.int32)
     H, W = labels.shape
-    sizes = np.zeros(n_labels + 1, dtype=np.int64)
-    first = np.full(n_labels + 1, H * W, dtype=np.int64)
-    _k.label_stats(0, H, labels, sizes, first)
+    sizes, first = _label_stats(labels, n_labels + 1)
     keep = _kept(sizes, min_region)
     if keep is None:
         return np.zeros(labels.shape, dtype=np.int32), 1
