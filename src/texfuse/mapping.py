@@ -2,15 +2,18 @@
 
 The paper maps each fused region (segment) onto a part of the mesh of
 compatible size and direction rather than pasting the whole image on the
-object. ``map_texture`` does that in three steps (SPEC section 6):
+object. ``map_texture`` does that in its steps (SPEC section 6), each in a
+module of its own:
 
-1. features of the segments (pixel area, bounding box, centroid, principal
-   axis, elongation, entropy) and of the charts (stage 5, ``texfuse.charts``);
-2. a one-to-one assignment of segments to charts whose area ratio is within
-   ``tol``, minimising ``|ln area ratio| + 0.25 |ln elongation ratio|``;
-3. the atlas: tile 0 is the whole fused texture, every matched segment gets a
-   tile holding its bounding-box patch at the tile's top-left corner (paper
-   Fig. 8), and each matched chart's footprint is laid onto its segment.
+1. the charts of the mesh and their features (stage 5, ``texfuse.charts``);
+2. the features of the segments (``texfuse.segments``);
+3. a one-to-one assignment of segments to charts whose area ratio is within
+   ``tol`` (``texfuse.matching``);
+4. the atlas (``texfuse.atlas``): tile 0 is the whole fused texture, every
+   matched segment gets a tile holding its bounding-box patch at the tile's
+   top-left corner (paper Fig. 8), each matched chart's footprint is laid
+   onto its segment, and the other charts are box-projected into tile 0
+   (``texfuse.projections``).
 
 ``mapping="uv"`` instead keeps (or makes) plain UVs and maps the whole fused
 texture.
@@ -24,67 +27,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .charts import compute_charts, principal_axis
+from .atlas import MAX_ATLAS_TEXELS, TILE_FIELDS, atlas_uvs, fill_atlas, layout_atlas  # noqa: F401
+from .charts import compute_charts
 from .errors import TexfuseError
+from .matching import EXACT_LIMIT, match_charts
 from .mesh import Mesh, TexturedMesh
-from .params import MAPPINGS, PROJECTIONS, MappingParams  # noqa: F401 (MAPPINGS, PROJECTIONS: names of v0.1)
+from .params import MappingParams
+from .projections import projected_uvs, resolve_projection
+from .segments import chosen_entropy, segment_features
+
+# the names of v0.1 stay importable from here: MAX_ATLAS_TEXELS above and these
+from .atlas import lay_footprints, pack_tiles, tile_windows  # noqa: F401, I001
+from .matching import (CHARTS_TAKEN, EMPTY_SEGMENT, NO_COMPATIBLE_CHART, NO_COMPATIBLE_SEGMENT,  # noqa: F401
+                       ORIENTATION_WEIGHT, SEGMENTS_TAKEN, match_segments, texel_scale_for)
+from .params import MAPPINGS, PROJECTIONS  # noqa: F401
+from .projections import box_frame, box_texels, spherical_uvs  # noqa: F401
+from .segments import Segments  # noqa: F401
 
 log = logging.getLogger("texfuse")
-
-#: the orientation term's weight in the matching cost
-ORIENTATION_WEIGHT = 0.25
-#: exact assignment while segments x charts is at most this
-EXACT_LIMIT = 10**6
-#: a larger atlas is refused (about 800 MB of RGB texels)
-MAX_ATLAS_TEXELS = 2**28
-
-#: columns of ``MappingReport.tiles``
-TILE_FIELDS = ("segment", "chart", "atlas_row", "atlas_col", "height", "width", "source_row", "source_col")
-
-NO_COMPATIBLE_CHART = "no chart within the area tolerance"
-CHARTS_TAKEN = "every compatible chart went to another segment"
-NO_COMPATIBLE_SEGMENT = "no segment within the area tolerance"
-SEGMENTS_TAKEN = "every compatible segment went to another chart"
-EMPTY_SEGMENT = "the label has no pixels"
-
-
-# ---------------------------------------------------------------------------
-# results
-
-@dataclass
-class Segments:
-    """Features of the R segments (regions) of a fused texture.
-
-    Attributes
-    ----------
-    area : (R,) int64
-        Pixel count.
-    bbox : (R, 4) int64
-        row0, col0, row1, col1 (end exclusive).
-    centroid : (R, 2) float64
-        x (to the right) and y (down) in continuous pixel coordinates, pixel
-        (i, j) covering [j, j + 1) x [i, i + 1).
-    angle : (R,) float64
-        Principal-axis angle, radians in (-pi/2, pi/2], counter-clockwise
-        from the +x axis with y (v) up.
-    elongation : (R,) float64
-        sqrt(major / minor eigenvalue) of the second moments (each pixel a
-        unit square), >= 1.
-    entropy : (R,) float64
-        GLCM entropy of the segment in its chosen input ("complexity").
-    """
-
-    area: np.ndarray
-    bbox: np.ndarray
-    centroid: np.ndarray
-    angle: np.ndarray
-    elongation: np.ndarray
-    entropy: np.ndarray
-
-    @property
-    def count(self) -> int:
-        """Number of segments R."""
-        return int(self.area.shape[0])
 
 
 @dataclass
@@ -157,221 +117,6 @@ class MappingReport:
             "params": dict(self.params),
         }
 
-
-# ---------------------------------------------------------------------------
-# segment features
-
-def segment_features(labels: np.ndarray, entropy: np.ndarray | None = None) -> Segments:
-    """Pixel area, bounding box, centroid, principal axis and elongation of every region.
-
-    Parameters
-    ----------
-    labels : (H, W) int
-        Region labels 0..R-1, every pixel labelled.
-    entropy : (R,) float64, optional
-        The entropy of each region in its chosen input; zeros when None.
-
-    Returns
-    -------
-    Segments
-    """
-    from ._kernels.mapping import segment_moments
-
-    labels = np.ascontiguousarray(labels, dtype=np.int32)
-    h, w = labels.shape
-    count = int(labels.max()) + 1 if labels.size else 0
-    area = np.zeros(count, dtype=np.int64)
-    sums = np.zeros((count, 5))
-    bbox = np.zeros((count, 4), dtype=np.int64)
-    bbox[:, 0], bbox[:, 1] = h, w
-    segment_moments(labels, area, sums, bbox)
-    bbox[area == 0] = 0
-    safe = np.maximum(area, 1).astype(np.float64)
-    m = sums / safe[:, None]
-    # moments in x = column, y = -row (v up); the +0.5 of pixel centres cancels in central moments,
-    # and each pixel adds its own 1/12 as a unit square
-    sx, sy = m[:, 0], -m[:, 1]
-    cxx = m[:, 2] - sx * sx + 1.0 / 12.0
-    cyy = m[:, 3] - sy * sy + 1.0 / 12.0
-    cxy = -m[:, 4] - sx * sy
-    angle, elongation = principal_axis(cxx, cyy, cxy)
-    centroid = np.stack([sx + 0.5, -sy + 0.5], axis=1)
-    ent = np.zeros(count) if entropy is None else np.asarray(entropy, dtype=np.float64)
-    return Segments(area, bbox, centroid, angle, elongation, ent)
-
-
-# ---------------------------------------------------------------------------
-# matching
-
-def texel_scale_for(texel_scale, chart_area, segment_area, total_area, image_shape) -> float:
-    """The texel scale s (world units per texel side), SPEC stage 6.
-
-    ``"auto"``: s^2 = median chart area / median segment pixel area;
-    ``"cover"``: s^2 = total mesh area / (H W); a positive number: s itself.
-    """
-    if isinstance(texel_scale, str):
-        if texel_scale == "auto":
-            s2 = np.median(chart_area) / np.median(segment_area)
-        elif texel_scale == "cover":
-            s2 = total_area / (image_shape[0] * image_shape[1])
-        else:
-            raise TexfuseError(f"`texel_scale` must be 'auto', 'cover' or a positive number, got {texel_scale!r}")
-        return float(np.sqrt(s2))
-    try:
-        s = float(texel_scale)
-    except (TypeError, ValueError):
-        raise TexfuseError(f"`texel_scale` must be 'auto', 'cover' or a positive number, got {texel_scale!r}") from None
-    if not np.isfinite(s) or s <= 0:
-        raise TexfuseError(f"`texel_scale` must be a positive number, got {texel_scale!r}")
-    return s
-
-
-def match_segments(segment_area, segment_elongation, chart_area, chart_elongation, tol,
-                   exact_limit=EXACT_LIMIT):
-    """One-to-one assignment of segments to charts of compatible area (SPEC stage 6).
-
-    Parameters
-    ----------
-    segment_area : (S,) float64
-        World areas of the segments (pixels x s^2).
-    segment_elongation : (S,) float64
-    chart_area : (C,) float64
-    chart_elongation : (C,) float64
-    tol : float
-        A pair is compatible when chart area / segment area is in [1/tol, tol].
-    exact_limit : int
-        Use the exact assignment while S x C is at most this.
-
-    Returns
-    -------
-    seg, chart : (M,) int64
-        The matched pairs, sorted by segment.
-    method : str
-        ``"exact"``: first the most pairs, then the least total cost
-        ``|ln area ratio| + 0.25 |ln elongation ratio|``, by
-        ``scipy.optimize.linear_sum_assignment`` with incompatible pairs
-        priced out. ``"greedy"``: segments, largest first, each take the free
-        chart nearest in log area within ``tol`` (two union-find "next free"
-        arrays over the sorted chart areas, O((S + C) log C)); the
-        orientation term is not used and the count is not guaranteed maximal.
-    """
-    n_s, n_c = len(segment_area), len(chart_area)
-    log_tol = float(np.log(tol)) * (1 + 1e-12)
-    if n_s == 0 or n_c == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), "none"
-    ls, lc = np.log(segment_area), np.log(chart_area)
-    if n_s * n_c <= exact_limit:
-        from scipy.optimize import linear_sum_assignment
-
-        d_area = np.abs(lc[None, :] - ls[:, None])
-        cost = d_area + ORIENTATION_WEIGHT * np.abs(np.log(chart_elongation)[None, :]
-                                                   - np.log(segment_elongation)[:, None])
-        ok = d_area <= log_tol
-        if not ok.any():
-            return np.zeros(0, np.int64), np.zeros(0, np.int64), "exact"
-        # an incompatible pair costs more than any full set of compatible ones,
-        # so the assignment first maximises the number of compatible pairs
-        price = (min(n_s, n_c) + 1) * (float(cost[ok].max()) + 1.0)
-        cost = np.where(ok, cost, price)
-        rows, cols = linear_sum_assignment(cost)
-        keep = ok[rows, cols]
-        return rows[keep].astype(np.int64), cols[keep].astype(np.int64), "exact"
-    from ._kernels.mapping import greedy_match
-
-    order_c = np.argsort(lc, kind="stable")
-    order_s = np.argsort(-ls, kind="stable").astype(np.int64)
-    match = np.full(n_s, -1, dtype=np.int64)
-    greedy_match(np.ascontiguousarray(lc[order_c]), ls, order_s, log_tol, match)
-    seg = np.flatnonzero(match >= 0)
-    return seg.astype(np.int64), order_c[match[seg]].astype(np.int64), "greedy"
-
-
-def _unmatched_reasons(log_a, log_b, matched_a, log_tol, none_reason, taken_reason):
-    """Reason -> indices for the items of ``a`` left unmatched (compatibility by sorted search)."""
-    sorted_b = np.sort(log_b)
-    lo = np.searchsorted(sorted_b, log_a - log_tol, side="left")
-    hi = np.searchsorted(sorted_b, log_a + log_tol, side="right")
-    has = hi > lo
-    free = np.ones(len(log_a), dtype=bool)
-    free[matched_a] = False
-    out = {}
-    none = np.flatnonzero(free & ~has)
-    taken = np.flatnonzero(free & has)
-    if none.size:
-        out[none_reason] = none.tolist()
-    if taken.size:
-        out[taken_reason] = taken.tolist()
-    return out
-
-
-# ---------------------------------------------------------------------------
-# projections (UVs in [0, 1] of one texture, per corner)
-
-def _box_axes(normal):
-    """(N, 2) indices of the (u, v) world axes for box projection along each normal's main axis.
-
-    The pairs keep the projected triangles counter-clockwise seen from the
-    front: +x (y, z), -x (z, y), +y (z, x), -y (x, z), +z (x, y), -z (y, x).
-    """
-    main = np.argmax(np.abs(normal), axis=1)
-    positive = normal[np.arange(len(normal)), main] >= 0
-    table = np.array([[[2, 1], [1, 2]], [[0, 2], [2, 0]], [[1, 0], [0, 1]]])  # [axis][positive]
-    return table[main, positive.astype(int)]
-
-
-def box_frame(corners, h, w):
-    """Origin (3,) and texels per world unit that fit the bounding box of ``corners`` into an h x w tile."""
-    flat = corners.reshape(-1, 3)
-    lo = flat.min(axis=0)
-    extent = float(np.max(flat.max(axis=0) - lo))
-    return lo, min(h, w) / max(extent, 1e-300)
-
-
-def box_texels(corners, normal, lo, scale):
-    """Box projection: (N, 3, 2) texel coordinates (x right, y up) of triangle ``corners (N, 3, 3)``.
-
-    Each face (or chart, through ``normal (N, 3)``) is projected along the
-    main axis of its normal; world coordinates are taken from ``lo (3,)``
-    and multiplied by ``scale`` texels per world unit.
-    """
-    axes = _box_axes(normal)
-    rel = corners - lo
-    n = np.arange(len(corners))[:, None]
-    k = np.arange(3)[None, :]
-    u = rel[n, k, axes[:, 0:1]]
-    v = rel[n, k, axes[:, 1:2]]
-    return np.stack([u, v], axis=2) * scale
-
-
-def spherical_uvs(corners, centre, cylindrical=False, z_range=None):
-    """Spherical (or cylindrical) projection about the z axis through ``centre``, seam split.
-
-    Returns (N, 3, 2) UVs; u = atan2(y, x) / 2 pi + 0.5 in [0, 1 + overshoot):
-    a face that crosses the seam has its low corners moved up by 1, so no
-    face zigzags across the texture; a corner on the axis (a pole) takes the
-    mean u of the face's other corners.
-    """
-    d = corners - centre
-    u = np.arctan2(d[..., 1], d[..., 0]) / (2 * np.pi) + 0.5
-    r = np.linalg.norm(d, axis=2)
-    if cylindrical:
-        z0, z1 = z_range
-        v = (corners[..., 2] - z0) / max(z1 - z0, 1e-300)
-    else:
-        v = 0.5 + np.arcsin(np.clip(d[..., 2] / np.maximum(r, 1e-300), -1, 1)) / np.pi
-    radial = np.hypot(d[..., 0], d[..., 1])
-    pole = radial <= 1e-9 * np.maximum(r, 1e-300)
-    cross = (u.max(axis=1) - u.min(axis=1)) > 0.5
-    u = np.where(cross[:, None] & (u < 0.5), u + 1.0, u)
-    if pole.any():
-        others = np.where(pole, 0.0, u)
-        n_other = np.maximum((~pole).sum(axis=1, keepdims=True), 1)
-        u = np.where(pole, others.sum(axis=1, keepdims=True) / n_other, u)
-    return np.stack([u, v], axis=2)
-
-
-# ---------------------------------------------------------------------------
-# the public function
 
 def check_parameters(**kwargs) -> MappingParams:
     """The :class:`~texfuse.params.MappingParams` of ``map_texture``'s keyword arguments (checked).
@@ -478,13 +223,32 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
     """
     from .progress import ensure
 
-    # validate
     if not isinstance(mesh, Mesh):
         raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
     p = MappingParams(mapping=mapping, charts=charts, chart_angle=chart_angle, texel_scale=texel_scale, tol=tol,
                       projection=projection, padding=padding, outside_color=outside_color, exact_limit=exact_limit)
-    tol, padding, exact_limit = p.tol, p.padding, p.exact_limit
-    outside_color = None if p.outside_color is None else np.rint(p.outside_color).astype(np.uint8)
+    fused, labels = fusion_texture(fusion_result)
+    progress = ensure(progress)
+    timings = {}
+
+    chart_set = _mesh_charts(mesh, p, progress, timings)
+    if p.mapping == "uv":
+        return _map_uv(mesh, fused, labels, chart_set, p, timings)
+    return _map_segments(mesh, fused, labels, fusion_result, chart_set, p, timings, progress)
+
+
+def fusion_texture(fusion_result):
+    """The fused texture ``(H, W, 3) uint8`` and labels ``(H, W) int32`` of a fusion result, checked.
+
+    A gray texture is repeated into three channels, alpha is dropped, and a
+    float texture is rounded into 0..255.
+
+    Raises
+    ------
+    TexfuseError
+        No ``.fused`` or ``.labels``, a texture that is not an image, labels
+        of another shape or that are not integers 0..R-1.
+    """
     fused = getattr(fusion_result, "fused", None)
     labels = getattr(fusion_result, "labels", None)
     if fused is None or labels is None:
@@ -500,41 +264,24 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
                            f"`fusion_result.fused` (shape {fused.shape[:2]})")
     if not np.issubdtype(labels.dtype, np.integer) or labels.min() < 0:
         raise TexfuseError("`fusion_result.labels` must hold integer region labels 0..R-1")
-    progress = ensure(progress)
-    params = p.asdict()
-
-    # coerce
     if fused.dtype != np.uint8:
         fused = np.clip(np.rint(fused), 0, 255).astype(np.uint8)
-    fused = np.ascontiguousarray(fused[:, :, :3])
-    labels = np.ascontiguousarray(labels, dtype=np.int32)
-    timings = {}
+    return np.ascontiguousarray(fused[:, :, :3]), np.ascontiguousarray(labels, dtype=np.int32)
 
+
+def _mesh_charts(mesh, p, progress, timings):
+    """Stage 5 (one chart per face for ``mapping="uv"``); a mesh with no usable face is an error."""
     t0 = time.perf_counter()
-    chart_set = compute_charts(mesh, "triangles" if mapping == "uv" else charts, chart_angle, progress=progress)
+    chart_set = compute_charts(mesh, "triangles" if p.mapping == "uv" else p.charts, p.chart_angle,
+                               progress=progress)
     timings["charts"] = time.perf_counter() - t0
-    valid = chart_set.face_chart >= 0
-    if not valid.any():
+    if not (chart_set.face_chart >= 0).any():
         raise TexfuseError(f"`mesh` {mesh.name!r} has no usable face "
                            f"({chart_set.skipped_faces} of {len(mesh.faces)} skipped: {chart_set.skipped})")
     if chart_set.skipped_faces:
         log.info("mesh %s: %d faces skipped (%s)", mesh.name or "", chart_set.skipped_faces,
                  ", ".join(f"{k} {v}" for k, v in chart_set.skipped.items() if v))
-
-    if mapping == "uv":
-        return _map_uv(mesh, fused, labels, fusion_result, chart_set, projection, params, timings)
-    return _map_segments(mesh, fused, labels, fusion_result, chart_set, texel_scale, tol, int(padding),
-                         outside_color, exact_limit, params, timings, progress)
-
-
-def _chosen_entropy(fusion_result, count):
-    """(R,) entropy of each region in its chosen input, zeros when not available."""
-    try:
-        entropy = np.asarray(fusion_result.entropy, dtype=np.float64)
-        choice = np.asarray(fusion_result.choice, dtype=np.int64)
-        return entropy[choice, np.arange(count)]
-    except (AttributeError, IndexError, ValueError, TypeError):
-        return np.zeros(count)
+    return chart_set
 
 
 def _compact(mesh, valid, uvs):
@@ -544,234 +291,59 @@ def _compact(mesh, valid, uvs):
     return mesh.vertices[used], inverse.reshape(faces.shape), uvs
 
 
-def _map_uv(mesh, fused, labels, fusion_result, chart_set, projection, params, timings):
+def _map_uv(mesh, fused, labels, chart_set, p, timings):
     """``mapping="uv"``: the mesh's own UVs or a projection, onto the whole fused texture."""
     t0 = time.perf_counter()
     valid = chart_set.face_chart >= 0
     skipped = dict(chart_set.skipped)
     h, w = fused.shape[:2]
-    used = projection
-    if projection in ("auto", "mesh"):
-        if mesh.uvs is not None:
-            used = "mesh"
-        elif projection == "mesh":
-            raise TexfuseError(f"`projection` 'mesh': mesh {mesh.name!r} has no UVs of its own")
-        else:
-            used = "box"
+    used = resolve_projection(p.projection, mesh)
     if used == "mesh":  # faces whose own UVs are not finite are skipped like bad geometry
         bad_uv = valid & ~np.isfinite(mesh.uvs).all(axis=(1, 2))
         if bad_uv.any():
             skipped["non_finite_uv"] = int(bad_uv.sum())
             valid = valid & ~bad_uv
-    corners = mesh.vertices[mesh.faces[valid]]
     texture = fused.copy()  # the textured mesh owns its texture
     if used == "mesh":
         uvs = mesh.uvs[valid]
-    elif used == "box":
-        lo, scale = box_frame(corners, h, w)
-        normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        tex = box_texels(corners, normal, lo, scale)
-        uvs = tex / np.array([w, h], dtype=np.float64)
     else:
-        flat = corners.reshape(-1, 3)
-        lo, hi = flat.min(axis=0), flat.max(axis=0)
-        uvs = spherical_uvs(corners, 0.5 * (lo + hi), cylindrical=used == "cylindrical", z_range=(lo[2], hi[2]))
-        # faces across the seam reach u > 1: append that many wrapped columns
-        over = float(uvs[..., 0].max()) - 1.0
-        extra = int(np.ceil(max(over, 0.0) * w)) + 2 if over > 0 else 0
+        uvs, extra = projected_uvs(mesh.vertices[mesh.faces[valid]], used, h, w)
         if extra:
-            extra = min(extra, w)
             texture = np.ascontiguousarray(np.concatenate([fused, fused[:, :extra]], axis=1))
-            uvs = uvs * np.array([w / (w + extra), 1.0])
     vertices, faces, uvs = _compact(mesh, valid, uvs)
     timings["uvs"] = time.perf_counter() - t0
     report = MappingReport(mapping="uv", texel_scale=0.0, segments=int(labels.max()) + 1,
                            charts=0, skipped_faces=skipped, assignment="none",
-                           atlas_size=texture.shape[:2], projection=used, timings=timings, params=params)
+                           atlas_size=texture.shape[:2], projection=used, timings=timings, params=p.asdict())
     return TexturedMesh(vertices, faces, uvs, texture), report
 
 
-def lay_footprints(chart_set, segs, corners, chart, seg, s):
-    """Continuous image coordinates of matched faces' corners laid onto their segments.
-
-    The chart footprint (corners in the chart's (e1, e2) frame about its
-    origin) is divided by the texel scale, rotated so that e1 follows the
-    segment's principal axis (counter-clockwise with v up) and moved onto
-    the segment's centroid.
-
-    Parameters
-    ----------
-    chart_set : Charts
-    segs : Segments
-    corners : (N, 3, 3) float64
-        Corners of the matched faces.
-    chart, seg : (N,) int64
-        Each face's chart and the segment matched to it.
-    s : float
-        Texel scale.
-
-    Returns
-    -------
-    x, y : (N, 3) float64
-        Image coordinates, x to the right and y down, pixel (i, j)
-        covering [j, j + 1) x [i, i + 1).
-    """
-    ab = chart_set.footprint(corners.reshape(-1, 3), np.repeat(chart, 3)).reshape(-1, 3, 2) / s
-    theta = segs.angle[seg][:, None]
-    cos, sin = np.cos(theta), np.sin(theta)
-    right = ab[..., 0] * cos - ab[..., 1] * sin
-    up = ab[..., 0] * sin + ab[..., 1] * cos
-    return segs.centroid[seg, 0][:, None] + right, segs.centroid[seg, 1][:, None] - up
-
-
-def tile_windows(bbox, tile, x, y, image_shape):
-    """Source windows of the tiles: tile 0 the whole image, then each segment's bounding box
-    united with the bounding box of the footprint laid onto it.
-
-    Parameters
-    ----------
-    bbox : (T - 1, 4) int64
-        Bounding boxes (row0, col0, row1, col1) of the segments of tiles 1..T-1.
-    tile : (N,) int64
-        Tile (1..T-1) of each laid face.
-    x, y : (N, 3) float64
-        Laid corners, from :func:`lay_footprints`.
-    image_shape : (int, int)
-
-    Returns
-    -------
-    (T, 4) int64
-        Row and column of each window's top-left texel (may lie outside the
-        image), height, width.
-    """
-    n_tiles = len(bbox) + 1
-    window = np.zeros((n_tiles, 4), dtype=np.int64)
-    window[0] = (0, 0, image_shape[0], image_shape[1])
-    if n_tiles == 1:
-        return window
-    lo = np.full((n_tiles, 2), np.inf)
-    hi = np.full((n_tiles, 2), -np.inf)
-    np.minimum.at(lo, tile, np.stack([y.min(axis=1), x.min(axis=1)], axis=1))
-    np.maximum.at(hi, tile, np.stack([y.max(axis=1), x.max(axis=1)], axis=1))
-    top_left = np.minimum(bbox[:, :2], np.floor(lo[1:])).astype(np.int64)
-    bottom_right = np.maximum(bbox[:, 2:], np.ceil(hi[1:])).astype(np.int64)
-    window[1:, :2] = top_left
-    window[1:, 2:] = bottom_right - top_left
-    return window
-
-
-def pack_tiles(window, pad):
-    """Shelf-pack the padded tiles: tile 0 first, then the others tallest first.
-
-    The atlas is as wide as the widest padded tile or the square root of
-    the total padded area, whichever is larger.
-
-    Parameters
-    ----------
-    window : (T, 4) int64
-        From :func:`tile_windows`; columns 2 and 3 are the tile sizes.
-    pad : int
-
-    Returns
-    -------
-    dest : (T, 2) int64
-        Atlas row and column of each tile's top-left texel (padding excluded).
-    atlas_shape : (int, int)
-    """
-    from ._kernels.mapping import shelf_pack
-
-    ph, pw = window[:, 2] + 2 * pad, window[:, 3] + 2 * pad
-    order = np.concatenate([[0], 1 + np.argsort(-ph[1:], kind="stable")]).astype(np.int64)
-    atlas_w = int(max(pw.max(), np.ceil(np.sqrt(float((ph * pw).sum())))))
-    placed = np.zeros((len(window), 2), dtype=np.int64)
-    atlas_h = int(shelf_pack(ph[order], pw[order], atlas_w, placed))
-    dest = np.zeros_like(placed)
-    dest[order] = placed + pad
-    return dest, (atlas_h, atlas_w)
-
-
-def _map_segments(mesh, fused, labels, fusion_result, chart_set, texel_scale, tol, pad, outside_color,
-                  exact_limit, params, timings, progress):
+def _map_segments(mesh, fused, labels, fusion_result, chart_set, p, timings, progress):
     """``mapping="segments"``: match segments to charts, build the atlas, make every corner's UV."""
-    from ._kernels.mapping import fill_atlas
-
     h, w = fused.shape[:2]
     valid = chart_set.face_chart >= 0
     with progress.stage("matching"):
         t0 = time.perf_counter()
         segs = segment_features(labels)
-        segs.entropy = _chosen_entropy(fusion_result, segs.count)
-        present = segs.area > 0
-        s = texel_scale_for(texel_scale, chart_set.area, segs.area[present], chart_set.area.sum(), (h, w))
-        seg_world = segs.area * s * s
-        ids = np.flatnonzero(present)
-        seg_i, chart_j, method = match_segments(seg_world[ids], segs.elongation[ids], chart_set.area,
-                                                chart_set.elongation, tol, exact_limit)
-        seg_i = ids[seg_i]
-        ratio = chart_set.area[chart_j] / seg_world[seg_i]
-        log_tol = float(np.log(tol)) * (1 + 1e-12)
-        unmatched_segments = _unmatched_reasons(np.log(seg_world[ids]), np.log(chart_set.area),
-                                                np.searchsorted(ids, seg_i), log_tol,
-                                                NO_COMPATIBLE_CHART, CHARTS_TAKEN)
-        unmatched_segments = {k: ids[np.asarray(v, dtype=np.int64)].tolist()
-                              for k, v in unmatched_segments.items()}
-        if not present.all():
-            unmatched_segments[EMPTY_SEGMENT] = np.flatnonzero(~present).tolist()
-        unmatched_charts = _unmatched_reasons(np.log(chart_set.area), np.log(seg_world[ids]), chart_j, log_tol,
-                                              NO_COMPATIBLE_SEGMENT, SEGMENTS_TAKEN)
+        segs.entropy = chosen_entropy(fusion_result, segs.count)
+        matching = match_charts(segs, chart_set, p.texel_scale, p.tol, p.exact_limit, (h, w))
         timings["matching"] = time.perf_counter() - t0
 
     with progress.stage("atlas"):
         t0 = time.perf_counter()
-        face_ids = np.flatnonzero(valid)
-        fchart = chart_set.face_chart[face_ids]
-        corners = mesh.vertices[mesh.faces[face_ids]]                 # (N, 3, 3)
-        tile_of_chart = np.zeros(chart_set.count, dtype=np.int64)     # 0: not matched
-        tile_of_chart[chart_j] = np.arange(1, len(chart_j) + 1)
-        ftile = tile_of_chart[fchart]
-        on = ftile > 0
-        tile_seg = np.concatenate([[-1], seg_i]).astype(np.int64)
-
-        # layout
-        x, y = lay_footprints(chart_set, segs, corners[on], fchart[on], tile_seg[ftile[on]], s)
-        window = tile_windows(segs.bbox[seg_i], ftile[on], x, y, (h, w))
-        dest, (atlas_h, atlas_w) = pack_tiles(window, pad)
-        if atlas_h * atlas_w > MAX_ATLAS_TEXELS:
-            raise TexfuseError(f"the atlas would be {atlas_h} x {atlas_w} texels (more than {MAX_ATLAS_TEXELS}); "
-                               f"use a smaller `tol`, another `texel_scale` or mapping='uv'")
-        if atlas_h * atlas_w > 64 * 1024 * 1024:
-            log.warning("atlas is %d x %d texels; a smaller tol or another texel_scale makes it smaller",
-                        atlas_h, atlas_w)
-
-        # allocate + kernel
-        atlas = np.zeros((atlas_h, atlas_w, 3), dtype=np.uint8)
-        use_outside = outside_color is not None
-        fill_atlas(fused, labels, window, dest, tile_seg, outside_color if use_outside else np.zeros(3, np.uint8),
-                   use_outside, pad, atlas)
-
-        # UVs: atlas texel coordinates (x right, y down), matched faces in their tiles and the
-        # others box-projected into tile 0, then (u, v) with v up
-        tex = np.zeros((len(face_ids), 3, 2))
-        t = ftile[on][:, None]
-        tex[on, :, 0] = dest[t, 1] + x - window[t, 1]
-        tex[on, :, 1] = dest[t, 0] + y - window[t, 0]
-        off = ~on
-        if off.any():
-            lo, scale = box_frame(corners, h, w)
-            bt = box_texels(corners[off], chart_set.normal[fchart[off]], lo, scale)
-            tex[off, :, 0] = dest[0, 1] + bt[..., 0]
-            tex[off, :, 1] = dest[0, 0] + h - bt[..., 1]
-        uvs = np.empty_like(tex)
-        uvs[..., 0] = tex[..., 0] / atlas_w
-        uvs[..., 1] = 1.0 - tex[..., 1] / atlas_h
+        face_chart = chart_set.face_chart[valid]
+        corners = mesh.vertices[mesh.faces[valid]]                 # (N, 3, 3)
+        layout = layout_atlas(chart_set, segs, matching, corners, face_chart, (h, w), p.padding)
+        outside = None if p.outside_color is None else np.rint(p.outside_color).astype(np.uint8)
+        atlas = fill_atlas(fused, labels, layout, outside)
+        uvs = atlas_uvs(layout, corners, chart_set.normal[face_chart], (h, w))
         vertices, faces, uvs = _compact(mesh, valid, uvs)
         timings["atlas"] = time.perf_counter() - t0
 
-    matched = [(int(a), int(b), float(r)) for a, b, r in zip(seg_i, chart_j, ratio)]
-    tiles = np.column_stack([tile_seg, np.concatenate([[-1], chart_j]), dest, window[:, 2:], window[:, :2]])
-    report = MappingReport(mapping="segments", texel_scale=s, segments=segs.count, charts=chart_set.count,
-                           matched=matched, unmatched_segments=unmatched_segments,
-                           unmatched_charts=unmatched_charts, skipped_faces=dict(chart_set.skipped),
-                           assignment=method, atlas_size=(atlas_h, atlas_w), projection="box", tiles=tiles,
-                           timings=timings, params=params)
+    report = MappingReport(mapping="segments", texel_scale=matching.texel_scale, segments=segs.count,
+                           charts=chart_set.count, matched=matching.pairs,
+                           unmatched_segments=matching.unmatched_segments,
+                           unmatched_charts=matching.unmatched_charts, skipped_faces=dict(chart_set.skipped),
+                           assignment=matching.method, atlas_size=layout.shape, projection="box",
+                           tiles=layout.tiles, timings=timings, params=p.asdict())
     return TexturedMesh(vertices, faces, uvs, atlas), report

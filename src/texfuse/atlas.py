@@ -1,0 +1,285 @@
+"""The texture atlas of the segment mapping (SPEC stage 6, paper Fig. 8).
+
+Tile 0 is the whole fused texture (the background). Every matched segment
+gets a tile: the window of the fused texture that holds the segment's
+bounding box and the chart footprint laid onto it. The steps:
+
+1. :func:`lay_footprints`: each matched chart's footprint, scaled by 1/s and
+   rotated onto its segment's principal axis, in image coordinates;
+2. :func:`tile_windows` and :func:`pack_tiles`: the tiles' source windows and
+   their places in the atlas, together an :class:`AtlasLayout`
+   (:func:`layout_atlas`);
+3. :func:`fill_atlas`: the atlas texels, padding included;
+4. :func:`atlas_uvs`: every face corner's UV, matched faces in their tiles,
+   the others box-projected into tile 0.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import TexfuseError
+from .projections import box_frame, box_texels
+
+log = logging.getLogger("texfuse")
+
+#: a larger atlas is refused (about 800 MB of RGB texels)
+MAX_ATLAS_TEXELS = 2**28
+#: a larger atlas is logged as a warning
+LARGE_ATLAS_TEXELS = 64 * 1024 * 1024
+
+#: columns of ``AtlasLayout.tiles`` (and ``MappingReport.tiles``)
+TILE_FIELDS = ("segment", "chart", "atlas_row", "atlas_col", "height", "width", "source_row", "source_col")
+
+
+@dataclass
+class AtlasLayout:
+    """Where every tile of the atlas comes from and where it goes.
+
+    Attributes
+    ----------
+    window : (T, 4) int64
+        Each tile's source window in the fused texture: row and column of
+        its top-left texel (may lie outside the image), height, width.
+        Tile 0 is the whole fused texture.
+    dest : (T, 2) int64
+        Atlas row and column of each tile's top-left texel (padding excluded).
+    shape : (int, int)
+        Height and width of the atlas.
+    pad : int
+        Texels of padding around each tile.
+    tile_segment, tile_chart : (T,) int64
+        The segment and chart of each tile, -1 for tile 0.
+    face_tile : (N,) int64
+        The tile of each of the N laid-out faces, 0 for a face of an
+        unmatched chart.
+    x, y : (N1, 3) float64
+        Image coordinates (x right, y down) of the corners of the faces on
+        tiles 1.. (``face_tile > 0``, in face order), from :func:`lay_footprints`.
+    """
+
+    window: np.ndarray
+    dest: np.ndarray
+    shape: tuple
+    pad: int
+    tile_segment: np.ndarray
+    tile_chart: np.ndarray
+    face_tile: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Number of tiles T, tile 0 included."""
+        return int(self.window.shape[0])
+
+    @property
+    def tiles(self) -> np.ndarray:
+        """(T, 8) int64, one row per tile with the columns of ``TILE_FIELDS``."""
+        return np.column_stack([self.tile_segment, self.tile_chart, self.dest, self.window[:, 2:],
+                                self.window[:, :2]])
+
+
+def lay_footprints(chart_set, segs, corners, chart, seg, s):
+    """Continuous image coordinates of matched faces' corners laid onto their segments.
+
+    The chart footprint (corners in the chart's (e1, e2) frame about its
+    origin) is divided by the texel scale, rotated so that e1 follows the
+    segment's principal axis (counter-clockwise with v up) and moved onto
+    the segment's centroid.
+
+    Parameters
+    ----------
+    chart_set : Charts
+    segs : Segments
+    corners : (N, 3, 3) float64
+        Corners of the matched faces.
+    chart, seg : (N,) int64
+        Each face's chart and the segment matched to it.
+    s : float
+        Texel scale.
+
+    Returns
+    -------
+    x, y : (N, 3) float64
+        Image coordinates, x to the right and y down, pixel (i, j)
+        covering [j, j + 1) x [i, i + 1).
+    """
+    ab = chart_set.footprint(corners.reshape(-1, 3), np.repeat(chart, 3)).reshape(-1, 3, 2) / s
+    theta = segs.angle[seg][:, None]
+    cos, sin = np.cos(theta), np.sin(theta)
+    right = ab[..., 0] * cos - ab[..., 1] * sin
+    up = ab[..., 0] * sin + ab[..., 1] * cos
+    return segs.centroid[seg, 0][:, None] + right, segs.centroid[seg, 1][:, None] - up
+
+
+def tile_windows(bbox, tile, x, y, image_shape):
+    """Source windows of the tiles: tile 0 the whole image, then each segment's bounding box
+    united with the bounding box of the footprint laid onto it.
+
+    Parameters
+    ----------
+    bbox : (T - 1, 4) int64
+        Bounding boxes (row0, col0, row1, col1) of the segments of tiles 1..T-1.
+    tile : (N,) int64
+        Tile (1..T-1) of each laid face.
+    x, y : (N, 3) float64
+        Laid corners, from :func:`lay_footprints`.
+    image_shape : (int, int)
+
+    Returns
+    -------
+    (T, 4) int64
+        Row and column of each window's top-left texel (may lie outside the
+        image), height, width.
+    """
+    n_tiles = len(bbox) + 1
+    window = np.zeros((n_tiles, 4), dtype=np.int64)
+    window[0] = (0, 0, image_shape[0], image_shape[1])
+    if n_tiles == 1:
+        return window
+    lo = np.full((n_tiles, 2), np.inf)
+    hi = np.full((n_tiles, 2), -np.inf)
+    np.minimum.at(lo, tile, np.stack([y.min(axis=1), x.min(axis=1)], axis=1))
+    np.maximum.at(hi, tile, np.stack([y.max(axis=1), x.max(axis=1)], axis=1))
+    top_left = np.minimum(bbox[:, :2], np.floor(lo[1:])).astype(np.int64)
+    bottom_right = np.maximum(bbox[:, 2:], np.ceil(hi[1:])).astype(np.int64)
+    window[1:, :2] = top_left
+    window[1:, 2:] = bottom_right - top_left
+    return window
+
+
+def pack_tiles(window, pad):
+    """Shelf-pack the padded tiles: tile 0 first, then the others tallest first.
+
+    The atlas is as wide as the widest padded tile or the square root of
+    the total padded area, whichever is larger.
+
+    Parameters
+    ----------
+    window : (T, 4) int64
+        From :func:`tile_windows`; columns 2 and 3 are the tile sizes.
+    pad : int
+
+    Returns
+    -------
+    dest : (T, 2) int64
+        Atlas row and column of each tile's top-left texel (padding excluded).
+    atlas_shape : (int, int)
+    """
+    from ._kernels.mapping import shelf_pack
+
+    ph, pw = window[:, 2] + 2 * pad, window[:, 3] + 2 * pad
+    order = np.concatenate([[0], 1 + np.argsort(-ph[1:], kind="stable")]).astype(np.int64)
+    atlas_w = int(max(pw.max(), np.ceil(np.sqrt(float((ph * pw).sum())))))
+    placed = np.zeros((len(window), 2), dtype=np.int64)
+    atlas_h = int(shelf_pack(ph[order], pw[order], atlas_w, placed))
+    dest = np.zeros_like(placed)
+    dest[order] = placed + pad
+    return dest, (atlas_h, atlas_w)
+
+
+def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pad) -> AtlasLayout:
+    """Lay the matched charts onto their segments and pack the tiles (steps 1-2 of the module).
+
+    Parameters
+    ----------
+    chart_set : Charts
+    segs : Segments
+    matching : Matching
+        From :func:`texfuse.matching.match_charts`; tile k (1..) shows pair k - 1.
+    corners : (N, 3, 3) float64
+        Corners of the faces to lay out (the mesh's valid faces).
+    face_chart : (N,) int64
+        Their charts.
+    image_shape : (int, int)
+        Height and width of the fused texture.
+    pad : int
+        Texels of padding around each tile.
+
+    Returns
+    -------
+    AtlasLayout
+
+    Raises
+    ------
+    TexfuseError
+        An atlas of more than ``MAX_ATLAS_TEXELS`` texels.
+    """
+    seg_i, chart_j = matching.segment, matching.chart
+    tile_of_chart = np.zeros(chart_set.count, dtype=np.int64)     # 0: not matched
+    tile_of_chart[chart_j] = np.arange(1, len(chart_j) + 1)
+    face_tile = tile_of_chart[face_chart]
+    on = face_tile > 0
+    tile_segment = np.concatenate([[-1], seg_i]).astype(np.int64)
+    x, y = lay_footprints(chart_set, segs, corners[on], face_chart[on], tile_segment[face_tile[on]],
+                          matching.texel_scale)
+    window = tile_windows(segs.bbox[seg_i], face_tile[on], x, y, image_shape)
+    dest, (atlas_h, atlas_w) = pack_tiles(window, pad)
+    if atlas_h * atlas_w > MAX_ATLAS_TEXELS:
+        raise TexfuseError(f"the atlas would be {atlas_h} x {atlas_w} texels (more than {MAX_ATLAS_TEXELS}); "
+                           f"use a smaller `tol`, another `texel_scale` or mapping='uv'")
+    if atlas_h * atlas_w > LARGE_ATLAS_TEXELS:
+        log.warning("atlas is %d x %d texels; a smaller tol or another texel_scale makes it smaller",
+                    atlas_h, atlas_w)
+    return AtlasLayout(window=window, dest=dest, shape=(atlas_h, atlas_w), pad=pad, tile_segment=tile_segment,
+                       tile_chart=np.concatenate([[-1], chart_j]).astype(np.int64), face_tile=face_tile, x=x, y=y)
+
+
+def fill_atlas(fused, labels, layout: AtlasLayout, outside_color=None) -> np.ndarray:
+    """The atlas texels: every tile's window of the fused texture, padding included (step 3).
+
+    Parameters
+    ----------
+    fused : (H, W, 3) uint8
+    labels : (H, W) int32
+    layout : AtlasLayout
+    outside_color : (3,) uint8 or None
+        None: a tile's texels around its segment come from the fused
+        texture (clamped at the image border). A colour: texels of tiles
+        1.. outside their segment's mask get it.
+
+    Returns
+    -------
+    (Ha, Wa, 3) uint8
+        The padding repeats each tile's edge texels.
+    """
+    from ._kernels.mapping import fill_atlas as fill_atlas_kernel
+
+    atlas = np.zeros((*layout.shape, 3), dtype=np.uint8)
+    use_outside = outside_color is not None
+    fill_atlas_kernel(fused, labels, layout.window, layout.dest, layout.tile_segment,
+                      outside_color if use_outside else np.zeros(3, np.uint8), use_outside, layout.pad, atlas)
+    return atlas
+
+
+def atlas_uvs(layout: AtlasLayout, corners, chart_normal, image_shape) -> np.ndarray:
+    """(N, 3, 2) UVs into the atlas of the laid-out faces (step 4).
+
+    Faces on tiles 1.. get their laid corners moved into their tile; the
+    others are box-projected (each along the main axis of its chart's mean
+    normal ``chart_normal (N, 3)``, one scale that fits the bounding box of
+    all ``corners`` into the fused texture) into tile 0. v is up (SPEC 9).
+    """
+    h, w = image_shape
+    atlas_h, atlas_w = layout.shape
+    dest, window = layout.dest, layout.window
+    on = layout.face_tile > 0
+    # atlas texel coordinates (x right, y down), then (u, v) with v up
+    tex = np.zeros((len(corners), 3, 2))
+    t = layout.face_tile[on][:, None]
+    tex[on, :, 0] = dest[t, 1] + layout.x - window[t, 1]
+    tex[on, :, 1] = dest[t, 0] + layout.y - window[t, 0]
+    off = ~on
+    if off.any():
+        lo, scale = box_frame(corners, h, w)
+        bt = box_texels(corners[off], chart_normal[off], lo, scale)
+        tex[off, :, 0] = dest[0, 1] + bt[..., 0]
+        tex[off, :, 1] = dest[0, 0] + h - bt[..., 1]
+    uvs = np.empty_like(tex)
+    uvs[..., 0] = tex[..., 0] / atlas_w
+    uvs[..., 1] = 1.0 - tex[..., 1] / atlas_h
+    return uvs

@@ -1,0 +1,132 @@
+"""UV projections (SPEC stage 6): box, spherical and cylindrical, per face corner.
+
+``mapping="uv"`` maps the whole fused texture through one of them (or the
+mesh's own UVs), and the segment mapping box-projects the charts that get no
+segment into the atlas's tile 0. UVs follow SPEC section 9: per corner,
+(F, 3, 2), origin at the bottom-left of the texture.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import TexfuseError
+
+
+def box_axes(normal: np.ndarray) -> np.ndarray:
+    """(N, 2) indices of the (u, v) world axes for box projection along each normal's main axis.
+
+    The pairs keep the projected triangles counter-clockwise seen from the
+    front: +x (y, z), -x (z, y), +y (z, x), -y (x, z), +z (x, y), -z (y, x).
+    """
+    main = np.argmax(np.abs(normal), axis=1)
+    positive = normal[np.arange(len(normal)), main] >= 0
+    table = np.array([[[2, 1], [1, 2]], [[0, 2], [2, 0]], [[1, 0], [0, 1]]])  # [axis][positive]
+    return table[main, positive.astype(int)]
+
+
+def box_frame(corners: np.ndarray, h: int, w: int):
+    """Origin (3,) and texels per world unit that fit the bounding box of ``corners`` into an h x w tile."""
+    flat = corners.reshape(-1, 3)
+    lo = flat.min(axis=0)
+    extent = float(np.max(flat.max(axis=0) - lo))
+    return lo, min(h, w) / max(extent, 1e-300)
+
+
+def box_texels(corners: np.ndarray, normal: np.ndarray, lo: np.ndarray, scale: float) -> np.ndarray:
+    """Box projection: (N, 3, 2) texel coordinates (x right, y up) of triangle ``corners (N, 3, 3)``.
+
+    Each face (or chart, through ``normal (N, 3)``) is projected along the
+    main axis of its normal; world coordinates are taken from ``lo (3,)``
+    and multiplied by ``scale`` texels per world unit.
+    """
+    axes = box_axes(normal)
+    rel = corners - lo
+    n = np.arange(len(corners))[:, None]
+    k = np.arange(3)[None, :]
+    u = rel[n, k, axes[:, 0:1]]
+    v = rel[n, k, axes[:, 1:2]]
+    return np.stack([u, v], axis=2) * scale
+
+
+def spherical_uvs(corners: np.ndarray, centre: np.ndarray, cylindrical: bool = False, z_range=None) -> np.ndarray:
+    """Spherical (or cylindrical) projection about the z axis through ``centre``, seam split.
+
+    Returns (N, 3, 2) UVs; u = atan2(y, x) / 2 pi + 0.5 in [0, 1 + overshoot):
+    a face that crosses the seam has its low corners moved up by 1, so no
+    face zigzags across the texture; a corner on the axis (a pole) takes the
+    mean u of the face's other corners.
+    """
+    d = corners - centre
+    u = np.arctan2(d[..., 1], d[..., 0]) / (2 * np.pi) + 0.5
+    r = np.linalg.norm(d, axis=2)
+    if cylindrical:
+        z0, z1 = z_range
+        v = (corners[..., 2] - z0) / max(z1 - z0, 1e-300)
+    else:
+        v = 0.5 + np.arcsin(np.clip(d[..., 2] / np.maximum(r, 1e-300), -1, 1)) / np.pi
+    radial = np.hypot(d[..., 0], d[..., 1])
+    pole = radial <= 1e-9 * np.maximum(r, 1e-300)
+    cross = (u.max(axis=1) - u.min(axis=1)) > 0.5
+    u = np.where(cross[:, None] & (u < 0.5), u + 1.0, u)
+    if pole.any():
+        others = np.where(pole, 0.0, u)
+        n_other = np.maximum((~pole).sum(axis=1, keepdims=True), 1)
+        u = np.where(pole, others.sum(axis=1, keepdims=True) / n_other, u)
+    return np.stack([u, v], axis=2)
+
+
+def resolve_projection(projection: str, mesh) -> str:
+    """The projection ``mapping="uv"`` uses: ``"auto"`` is ``"mesh"`` when the mesh has UVs, else ``"box"``.
+
+    Raises
+    ------
+    TexfuseError
+        ``projection="mesh"`` on a mesh without UVs of its own.
+    """
+    if projection not in ("auto", "mesh"):
+        return projection
+    if mesh.uvs is not None:
+        return "mesh"
+    if projection == "mesh":
+        raise TexfuseError(f"`projection` 'mesh': mesh {mesh.name!r} has no UVs of its own")
+    return "box"
+
+
+def projected_uvs(corners: np.ndarray, projection: str, h: int, w: int):
+    """UVs of triangle ``corners (N, 3, 3)`` on one h x w texture by a projection.
+
+    Parameters
+    ----------
+    corners : (N, 3, 3) float64
+    projection : {"box", "spherical", "cylindrical"}
+        Box: each face along the main axis of its normal, the bounding box
+        of all corners fitted into the texture. Spherical and cylindrical:
+        about the z axis through the bounding-box centre, the seam split.
+    h, w : int
+        The texture's size.
+
+    Returns
+    -------
+    uvs : (N, 3, 2) float64
+        Into the texture widened by ``extra`` columns.
+    extra : int
+        Columns of the texture's left edge to append on its right (0 for
+        box): faces across a spherical or cylindrical seam reach u > 1, and
+        with these wrapped columns they sample the right texels under clamp.
+    """
+    if projection == "box":
+        lo, scale = box_frame(corners, h, w)
+        normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        tex = box_texels(corners, normal, lo, scale)
+        return tex / np.array([w, h], dtype=np.float64), 0
+    flat = corners.reshape(-1, 3)
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    uvs = spherical_uvs(corners, 0.5 * (lo + hi), cylindrical=projection == "cylindrical", z_range=(lo[2], hi[2]))
+    # faces across the seam reach u > 1: append that many wrapped columns
+    over = float(uvs[..., 0].max()) - 1.0
+    extra = int(np.ceil(max(over, 0.0) * w)) + 2 if over > 0 else 0
+    if extra:
+        extra = min(extra, w)
+        uvs = uvs * np.array([w / (w + extra), 1.0])
+    return uvs, extra
