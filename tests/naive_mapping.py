@@ -99,3 +99,22 @@ def naive_tile(fused, labels, window, segment, outside, pad):
         mask = inside & (labels[ci][:, cj] == segment)
         tile[~mask] = outside
     return tile
+
+
+def naive_box_uvs(vertices, faces, h, w):
+    """Box projection face by face: along the main axis of the face's normal, the mesh's
+    bounding box fitted into an h x w texture; (u, v) axes chosen so front faces stay
+    counter-clockwise."""
+    corners = vertices[faces]
+    lo = corners.reshape(-1, 3).min(axis=0)
+    scale = min(h, w) / np.max(corners.reshape(-1, 3).max(axis=0) - lo)
+    axes = {(0, True): (1, 2), (0, False): (2, 1), (1, True): (2, 0), (1, False): (0, 2),
+            (2, True): (0, 1), (2, False): (1, 0)}
+    uvs = np.zeros((len(faces), 3, 2))
+    for f, tri in enumerate(corners):
+        n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+        main = int(np.argmax(np.abs(n)))
+        a, b = axes[(main, bool(n[main] >= 0))]
+        for k in range(3):
+            uvs[f, k] = ((tri[k, a] - lo[a]) * scale / w, (tri[k, b] - lo[b]) * scale / h)
+    return uvs

@@ -136,8 +136,11 @@ def test_input_not_modified():
     assert np.array_equal(mesh.vertices, v) and np.array_equal(mesh.faces, f)
 
 
-@pytest.mark.parametrize("kwargs", [{"method": "quads"}, {"chart_angle": -1}, {"chart_angle": 200},
-                                    {"chart_angle": "wide"}])
-def test_bad_parameters(kwargs):
-    with pytest.raises(TexfuseError):
+@pytest.mark.parametrize("kwargs, message", [
+    ({"method": "quads"}, r"`charts` must be one of planar, triangles, got 'quads'"),
+    ({"chart_angle": -1}, r"`chart_angle` must be a finite number in 0\.\.180, got -1"),
+    ({"chart_angle": 200}, r"`chart_angle` must be a finite number in 0\.\.180, got 200"),
+    ({"chart_angle": "wide"}, r"`chart_angle` must be a finite number in 0\.\.180, got 'wide'")])
+def test_bad_parameters(kwargs, message):
+    with pytest.raises(TexfuseError, match=message):
         compute_charts(primitive("cube"), **kwargs)

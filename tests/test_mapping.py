@@ -9,7 +9,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 from skimage import data, segmentation
 
-from naive_mapping import naive_greedy, naive_segment_features, naive_tile
+from naive_mapping import naive_box_uvs, naive_greedy, naive_segment_features, naive_tile
 from texfuse import TexfuseError
 from texfuse.charts import compute_charts
 from texfuse.fusion import FusionResult
@@ -302,6 +302,8 @@ def test_tiny_and_odd_fusions():
     gray = fusion_of(np.arange(64, dtype=np.uint8).reshape(8, 8), np.arange(64).reshape(8, 8) // 16)
     textured, report = map_texture(primitive("cube"), gray)
     assert textured.texture.shape[2] == 3 and len(report.matched) == 4
+    r, c = report.tiles[0, 2:4]  # tile 0: the gray texture in three equal channels
+    assert np.array_equal(textured.texture[r:r + 8, c:c + 8], np.repeat(gray.fused[:, :, None], 3, axis=2))
     labels = np.zeros((8, 8), int)
     labels[4:] = 2
     _, report = map_texture(primitive("cube"), fusion_of(np.zeros((8, 8, 3), np.uint8), labels))
@@ -358,11 +360,33 @@ def test_uv_mode_seam_is_split(projection):
                                                                          & (textured.uvs[..., 1] <= 1))
 
 
-def test_uv_mode_box():
-    fr = grid_fusion()
-    textured, report = map_texture(primitive("torus"), fr, mapping="uv")
-    assert report.projection == "box"
-    assert textured.uvs.min() >= 0 and textured.uvs.max() <= 1 + 1e-12
+@pytest.mark.parametrize("name", ["torus", "cube", "sphere"])
+def test_uv_mode_box(name):
+    fr = grid_fusion()  # 64 x 96: the mesh's bounding box fits into 64 x 64 texels
+    mesh = primitive(name)
+    textured, report = map_texture(mesh, fr, mapping="uv")
+    assert report.projection == "box" and report.mapping == "uv"
+    assert np.array_equal(textured.texture, fr.fused) and np.array_equal(textured.faces, mesh.faces)
+    assert np.allclose(textured.uvs, naive_box_uvs(mesh.vertices, mesh.faces, 64, 96), atol=1e-12)
+    # inside the fused texture's 64 x 64 left part; every face of the cube spans all of it
+    u, v = textured.uvs[..., 0], textured.uvs[..., 1]
+    assert u.min() >= -1e-12 and v.min() >= -1e-12 and v.max() <= 1 + 1e-12 and u.max() <= 64 / 96 + 1e-12
+    if name == "cube":
+        corners = (textured.uvs * [96, 64]).round(9)
+        side = np.argmax(np.abs(np.cross(*(mesh.vertices[mesh.faces[:, 1:]]
+                                          - mesh.vertices[mesh.faces[:, :1]]).transpose(1, 0, 2))), axis=1)
+        for axis in range(3):  # each side's two triangles make up the whole 64 x 64 square
+            assert np.array_equal(np.unique(corners[side == axis].reshape(-1, 2), axis=0),
+                                  [[0, 0], [0, 64], [64, 0], [64, 64]])
+    # front faces stay counter-clockwise, and a face's UV area is its area projected on its main axis
+    tex = textured.uvs * [96, 64]
+    a, b, c = tex[:, 0], tex[:, 1], tex[:, 2]
+    uv_area = 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    tri = mesh.vertices[mesh.faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    scale = 64 / np.ptp(mesh.vertices, axis=0).max()
+    assert np.all(uv_area > 0)
+    assert np.allclose(uv_area, 0.5 * np.abs(cross).max(axis=1) * scale ** 2)
 
 
 # --- bad input ----------------------------------------------------------------
