@@ -325,9 +325,94 @@ def test_texel_scale_options(astronaut):
     assert cover.texel_scale == pytest.approx(np.sqrt(24.0 / (256 * 256)))
     _, fixed = map_texture(mesh, astronaut, texel_scale=0.01)
     assert fixed.texel_scale == 0.01
-    _, auto = map_texture(mesh, astronaut)
     areas = np.bincount(astronaut.labels.ravel())
-    assert auto.texel_scale == pytest.approx(np.sqrt(4.0 / np.median(areas)))
+    _, spec = map_texture(mesh, astronaut, max_magnification=1e6)  # SPEC's rule, no limit
+    assert spec.texel_scale == pytest.approx(np.sqrt(4.0 / np.median(areas)))
+    _, auto = map_texture(mesh, astronaut)  # at most 2 x the cover scale
+    assert spec.texel_scale > 2 * cover.texel_scale
+    assert auto.texel_scale == pytest.approx(2 * cover.texel_scale) and auto.cover_scale == cover.texel_scale
+    _, loose = map_texture(mesh, astronaut, max_magnification=30)
+    assert loose.texel_scale == spec.texel_scale
+
+
+# --- texel scale and the cover path ---------------------------------------------
+
+def _face_texel_scale(textured, mesh_faces_area):
+    """World units per texel side of every face: sqrt(world area / atlas texel area)."""
+    h, w = textured.texture.shape[:2]
+    tex = _texel_coords(textured.uvs, textured.texture.shape)
+    return np.sqrt(mesh_faces_area / np.abs(_signed_area(tex)))
+
+
+def _face_areas(mesh):
+    tri = mesh.vertices[mesh.faces]
+    return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+@pytest.fixture(scope="module")
+def bricks():
+    """Three differently focused captures of scikit-image's brick wall, fused (about 170 regions)."""
+    from texfuse import fuse
+    from texfuse.data import focus_stack
+
+    brick = np.repeat(data.brick()[:, :, None], 3, axis=2)
+    return fuse(focus_stack(brick, 3))
+
+
+@pytest.mark.parametrize("name", ["cube", "sphere", "torus", "cylinder"])
+def test_auto_never_magnifies_beyond_the_limit(bricks, astronaut, name):
+    mesh = primitive(name)
+    for fr in (bricks, astronaut):
+        for limit in (1.0, 2.0, 3.0):
+            textured, report = map_texture(mesh, fr, max_magnification=limit)
+            d = report.to_dict()
+            assert d["magnification"] <= limit * (1 + 1e-12) and d["cover_scale"] == pytest.approx(
+                np.sqrt(_face_areas(mesh).sum() / fr.fused.shape[0] / fr.fused.shape[1]))
+            assert sum(d["chart_paths"].values()) == d["charts"] and d["chart_paths"]["segment"] == d["matched_count"]
+            assert d["chart_paths"]["cover_fitted"] == 0  # compact meshes fit into the texture at the cover scale
+            # on the surface: a matched face at the texel scale on its chart's mean plane, the others at the
+            # cover scale on the plane of the box projection (the main axis of their chart's normal)
+            charts = compute_charts(mesh)
+            tri = mesh.vertices[mesh.faces]
+            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            n /= np.linalg.norm(n, axis=1, keepdims=True)
+            chart_n = charts.normal[charts.face_chart]
+            box_n = np.eye(3)[np.argmax(np.abs(chart_n), axis=1)]
+            scale = _face_texel_scale(textured, _face_areas(mesh))
+            on = np.isin(charts.face_chart, [m[1] for m in report.matched])
+            expected = np.where(on, report.texel_scale / np.sqrt(np.abs((n * chart_n).sum(axis=1))),
+                                report.cover_scale / np.sqrt(np.abs((n * box_n).sum(axis=1))))
+            assert np.allclose(scale, expected, rtol=1e-6)
+
+
+def _scanline_transitions(gray):
+    """Median over rows of the number of crossings of the row's mean (light mortar <-> dark brick)."""
+    above = gray > gray.mean(axis=1, keepdims=True)
+    return float(np.median(np.count_nonzero(above[:, 1:] != above[:, :-1], axis=1)))
+
+
+def test_bricks_stay_visible_on_a_12_face_cube(bricks):
+    """Issue 12: SPEC's auto scale stretched 6 segments of about 40 x 40 pixels over whole faces."""
+    from texfuse import Camera, render
+
+    cube = primitive("cube")  # 12 faces, 6 planar charts of area 4
+    assert len(cube.faces) == 12
+    textured, report = map_texture(cube, bricks)
+    _, spec = map_texture(cube, bricks, max_magnification=1e6)
+    assert spec.chart_paths == {"segment": 6, "cover": 0, "cover_fitted": 0} and spec.to_dict()["magnification"] > 5
+    assert report.to_dict()["magnification"] <= 2.0 + 1e-12
+    assert report.chart_paths["segment"] + report.chart_paths["cover"] == 6
+    assert np.all(_face_texel_scale(textured, _face_areas(cube)) <= 2.0 * report.cover_scale * (1 + 1e-9))
+    # the front side (z = +1) seen head-on fills the picture: bricks run across it, several on each row
+    camera = Camera(eye=(0, 0, 1 + 1 / np.tan(np.deg2rad(15))), target=(0, 0, 1), fov_y_deg=30)
+    fused_rows = _scanline_transitions(bricks.fused[..., 0].astype(float))
+    views = {}
+    for key, tm in (("auto", textured), ("spec", map_texture(cube, bricks, max_magnification=1e6)[0])):
+        image = render(tm, camera, [], size=(256, 256), ambient=1.0)
+        views[key] = _scanline_transitions(image[..., 0].astype(float))
+    # the fused texture has about 30 crossings on a 512-pixel row; the cube's side shows 209 of its texels
+    # per row at the cover scale (about 12 crossings), or half as many for a segment at twice that scale
+    assert views["auto"] >= 0.2 * fused_rows and views["spec"] < 0.1 * fused_rows
 
 
 # --- mapping="uv" -------------------------------------------------------------

@@ -11,7 +11,7 @@ bounding box and the chart footprint laid onto it. The steps:
    (:func:`layout_atlas`);
 3. :func:`fill_atlas`: the atlas texels, padding included;
 4. :func:`atlas_uvs`: every face corner's UV, matched faces in their tiles,
-   the others box-projected into tile 0.
+   the others box-projected into tile 0 at the cover scale.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import TexfuseError
-from .projections import box_frame, box_texels
+from .projections import cover_texels
 
 log = logging.getLogger("texfuse")
 
@@ -256,13 +256,32 @@ def fill_atlas(fused, labels, layout: AtlasLayout, outside_color=None) -> np.nda
     return atlas
 
 
-def atlas_uvs(layout: AtlasLayout, corners, chart_normal, image_shape) -> np.ndarray:
-    """(N, 3, 2) UVs into the atlas of the laid-out faces (step 4).
+def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shape, cover_scale):
+    """UVs into the atlas of the laid-out faces (step 4).
 
-    Faces on tiles 1.. get their laid corners moved into their tile; the
-    others are box-projected (each along the main axis of its chart's mean
-    normal ``chart_normal (N, 3)``, one scale that fits the bounding box of
-    all ``corners`` into the fused texture) into tile 0. v is up (SPEC 9).
+    Faces on tiles 1.. get their laid corners moved into their tile. The
+    others get the fused texture (tile 0) at the cover scale: box-projected
+    along the main axis of their chart's mean normal ``chart_normal (N, 3)``,
+    ``cover_scale`` world units per texel, each chart kept inside the tile
+    (:func:`texfuse.projections.cover_texels`). v is up (SPEC 9).
+
+    Parameters
+    ----------
+    layout : AtlasLayout
+    corners : (N, 3, 3) float64
+    face_chart : (N,) int64
+    chart_normal : (N, 3) float64
+        The mean normal of each face's chart.
+    image_shape : (int, int)
+        Height and width of the fused texture (tile 0).
+    cover_scale : float
+
+    Returns
+    -------
+    uvs : (N, 3, 2) float64
+    fitted : (K,) int64
+        Unmatched charts larger than the fused texture at the cover scale,
+        shrunk to fit (so shown at a coarser scale).
     """
     h, w = image_shape
     atlas_h, atlas_w = layout.shape
@@ -274,12 +293,12 @@ def atlas_uvs(layout: AtlasLayout, corners, chart_normal, image_shape) -> np.nda
     tex[on, :, 0] = dest[t, 1] + layout.x - window[t, 1]
     tex[on, :, 1] = dest[t, 0] + layout.y - window[t, 0]
     off = ~on
+    fitted = np.zeros(0, dtype=np.int64)
     if off.any():
-        lo, scale = box_frame(corners, h, w)
-        bt = box_texels(corners[off], chart_normal[off], lo, scale)
+        bt, fitted = cover_texels(corners[off], chart_normal[off], face_chart[off], cover_scale, h, w)
         tex[off, :, 0] = dest[0, 1] + bt[..., 0]
         tex[off, :, 1] = dest[0, 0] + h - bt[..., 1]
     uvs = np.empty_like(tex)
     uvs[..., 0] = tex[..., 0] / atlas_w
     uvs[..., 1] = 1.0 - tex[..., 1] / atlas_h
-    return uvs
+    return uvs, fitted

@@ -57,6 +57,15 @@ class MappingReport:
         ``"segments"`` or ``"uv"``.
     texel_scale : float
         World units per texel side (s).
+    cover_scale : float
+        The scale at which the fused texture covers the mesh's area once
+        (0 for ``mapping="uv"``); ``texel_scale / cover_scale`` is how much
+        a matched segment is magnified beyond it.
+    chart_paths : dict[str, int]
+        How many charts took which path: ``segment`` (a matched segment's
+        tile), ``cover`` (the fused texture at the cover scale, in tile 0),
+        ``cover_fitted`` (the same, shrunk into tile 0 because the chart is
+        larger than the texture at the cover scale). Empty for ``mapping="uv"``.
     segments, charts : int
         Numbers of segments and charts.
     matched : list of (segment, chart, area_ratio)
@@ -85,6 +94,8 @@ class MappingReport:
     texel_scale: float
     segments: int
     charts: int
+    cover_scale: float = 0.0
+    chart_paths: dict = field(default_factory=dict)
     matched: list = field(default_factory=list)
     unmatched_segments: dict = field(default_factory=dict)
     unmatched_charts: dict = field(default_factory=dict)
@@ -101,6 +112,9 @@ class MappingReport:
         return {
             "mapping": self.mapping,
             "texel_scale": float(self.texel_scale),
+            "cover_scale": float(self.cover_scale),
+            "magnification": float(self.texel_scale / self.cover_scale) if self.cover_scale > 0 else None,
+            "chart_paths": {k: int(v) for k, v in self.chart_paths.items()},
             "segments": int(self.segments),
             "charts": int(self.charts),
             "matched_count": len(self.matched),
@@ -130,8 +144,8 @@ def check_parameters(**kwargs) -> MappingParams:
 
 
 def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", chart_angle=30.0,
-                texel_scale="auto", tol=2.0, projection="auto", padding=4, outside_color=None,
-                exact_limit=EXACT_LIMIT, progress=None):
+                texel_scale="auto", tol=2.0, max_magnification=2.0, projection="auto", padding=4,
+                outside_color=None, exact_limit=EXACT_LIMIT, progress=None):
     """Map a fused texture onto a mesh: segments onto compatible charts, in one atlas (SPEC stage 6).
 
     Parameters
@@ -150,10 +164,18 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
     chart_angle : float
         Degrees, for ``charts="planar"``.
     texel_scale : "auto", "cover" or float
-        World units per texel side; see :func:`texel_scale_for`.
+        World units per texel side s; see :func:`texel_scale_for`.
+        ``"auto"`` makes typical charts and typical segments compatible,
+        but never magnifies a segment more than ``max_magnification`` times
+        beyond ``"cover"`` (the scale at which the fused texture covers the
+        mesh's total area once).
     tol : float
         Area-ratio tolerance, > 1: compatible when chart area / segment
         world area is in [1/tol, tol].
+    max_magnification : float
+        >= 1; see ``texel_scale``. SPEC stage 6 has no such limit: on a
+        low-poly mesh (a 12-face cube) its "auto" stretches a few small
+        segments over whole faces. A large value gives SPEC's rule.
     projection : {"auto", "mesh", "spherical", "cylindrical", "box"}
         For ``mapping="uv"``: ``"mesh"`` keeps the mesh's UVs, ``"auto"``
         keeps them when present and uses ``"box"`` otherwise. Spherical and
@@ -206,9 +228,13 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
     (tallest first) into an atlas about as wide as the fused texture or the
     square root of the total tile area, whichever is larger.
 
-    Unmatched charts are box-projected into tile 0, each chart along the
-    main axis of its mean normal, at one scale that fits the mesh's
-    bounding box into the texture.
+    Unmatched charts get the fused texture (tile 0) at the cover scale:
+    box-projected, each chart along the main axis of its mean normal, the
+    mesh's bounding-box centre on the texture's centre, so neighbouring
+    charts of one projection axis are continuous; a chart that reaches
+    outside the texture is moved inside it, and one larger than the texture
+    is shrunk to fit (SPEC says box projection into tile 0 and leaves the
+    scale open; v0.1 fitted the mesh's bounding box into the texture).
 
     References
     ----------
@@ -226,7 +252,8 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
     if not isinstance(mesh, Mesh):
         raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
     p = MappingParams(mapping=mapping, charts=charts, chart_angle=chart_angle, texel_scale=texel_scale, tol=tol,
-                      projection=projection, padding=padding, outside_color=outside_color, exact_limit=exact_limit)
+                      max_magnification=max_magnification, projection=projection, padding=padding,
+                      outside_color=outside_color, exact_limit=exact_limit)
     fused, labels = fusion_texture(fusion_result)
     progress = ensure(progress)
     timings = {}
@@ -326,7 +353,8 @@ def _map_segments(mesh, fused, labels, fusion_result, chart_set, p, timings, pro
         t0 = time.perf_counter()
         segs = segment_features(labels)
         segs.entropy = chosen_entropy(fusion_result, segs.count)
-        matching = match_charts(segs, chart_set, p.texel_scale, p.tol, p.exact_limit, (h, w))
+        matching = match_charts(segs, chart_set, p.texel_scale, p.tol, p.exact_limit, (h, w),
+                                p.max_magnification)
         timings["matching"] = time.perf_counter() - t0
 
     with progress.stage("atlas"):
@@ -336,12 +364,16 @@ def _map_segments(mesh, fused, labels, fusion_result, chart_set, p, timings, pro
         layout = layout_atlas(chart_set, segs, matching, corners, face_chart, (h, w), p.padding)
         outside = None if p.outside_color is None else np.rint(p.outside_color).astype(np.uint8)
         atlas = fill_atlas(fused, labels, layout, outside)
-        uvs = atlas_uvs(layout, corners, chart_set.normal[face_chart], (h, w))
+        uvs, fitted = atlas_uvs(layout, corners, face_chart, chart_set.normal[face_chart], (h, w),
+                                matching.cover_scale)
         vertices, faces, uvs = _compact(mesh, valid, uvs)
         timings["atlas"] = time.perf_counter() - t0
 
+    n_matched = len(matching.chart)
+    paths = {"segment": n_matched, "cover": chart_set.count - n_matched - len(fitted), "cover_fitted": len(fitted)}
     report = MappingReport(mapping="segments", texel_scale=matching.texel_scale, segments=segs.count,
-                           charts=chart_set.count, matched=matching.pairs,
+                           charts=chart_set.count, cover_scale=matching.cover_scale, chart_paths=paths,
+                           matched=matching.pairs,
                            unmatched_segments=matching.unmatched_segments,
                            unmatched_charts=matching.unmatched_charts, skipped_faces=dict(chart_set.skipped),
                            assignment=matching.method, atlas_size=layout.shape, projection="box",

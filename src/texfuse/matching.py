@@ -36,6 +36,8 @@ class Matching:
     ----------
     texel_scale : float
         s, world units per texel side.
+    cover_scale : float
+        The scale at which the fused texture covers the charts' total area once.
     segment, chart : (M,) int64
         The matched pairs, sorted by segment.
     ratio : (M,) float64
@@ -47,6 +49,7 @@ class Matching:
     """
 
     texel_scale: float
+    cover_scale: float
     segment: np.ndarray
     chart: np.ndarray
     ratio: np.ndarray
@@ -55,25 +58,41 @@ class Matching:
     unmatched_charts: dict = field(default_factory=dict)
 
     @property
+    def magnification(self) -> float:
+        """s / cover scale: how much larger a texel is on the surface than at the cover scale."""
+        return self.texel_scale / self.cover_scale
+
+    @property
     def pairs(self) -> list:
         """``[(segment, chart, area_ratio), ...]`` as Python numbers."""
         return [(int(a), int(b), float(r)) for a, b, r in zip(self.segment, self.chart, self.ratio)]
 
 
-def texel_scale_for(texel_scale, chart_area, segment_area, total_area, image_shape) -> float:
+def texel_scale_for(texel_scale, chart_area, segment_area, total_area, image_shape,
+                    max_magnification=None) -> float:
     """The texel scale s (world units per texel side), SPEC stage 6.
 
-    ``"auto"``: s^2 = median chart area / median segment pixel area;
-    ``"cover"``: s^2 = total mesh area / (H W); a positive number: s itself.
+    ``"auto"``: s^2 = median chart area / median segment pixel area, but at
+    most ``max_magnification`` times the cover scale when that is given;
+    ``"cover"``: s^2 = total mesh area / (H W), the scale at which the
+    texture covers the mesh's area once; a positive number: s itself.
+
+    Examples
+    --------
+    >>> texel_scale_for("cover", [4.0] * 6, [16.0], 24.0, (64, 96))
+    0.0625
+    >>> texel_scale_for("auto", [4.0] * 6, [16.0], 24.0, (64, 96)), texel_scale_for(
+    ...     "auto", [4.0] * 6, [16.0], 24.0, (64, 96), max_magnification=2.0)
+    (0.5, 0.125)
     """
     if isinstance(texel_scale, str):
+        cover = float(np.sqrt(total_area / (image_shape[0] * image_shape[1])))
         if texel_scale == "auto":
-            s2 = np.median(chart_area) / np.median(segment_area)
-        elif texel_scale == "cover":
-            s2 = total_area / (image_shape[0] * image_shape[1])
-        else:
-            raise TexfuseError(f"`texel_scale` must be 'auto', 'cover' or a positive number, got {texel_scale!r}")
-        return float(np.sqrt(s2))
+            s = float(np.sqrt(np.median(chart_area) / np.median(segment_area)))
+            return s if max_magnification is None else min(s, float(max_magnification) * cover)
+        if texel_scale == "cover":
+            return cover
+        raise TexfuseError(f"`texel_scale` must be 'auto', 'cover' or a positive number, got {texel_scale!r}")
     try:
         s = float(texel_scale)
     except (TypeError, ValueError):
@@ -166,7 +185,8 @@ def unmatched_reasons(log_a, log_b, matched_a, log_tol, none_reason, taken_reaso
     return out
 
 
-def match_charts(segs, chart_set, texel_scale, tol, exact_limit, image_shape) -> Matching:
+def match_charts(segs, chart_set, texel_scale, tol, exact_limit, image_shape,
+                 max_magnification=None) -> Matching:
     """Match the segments of a fused texture to the charts of a mesh (SPEC stage 6).
 
     Parameters
@@ -184,13 +204,17 @@ def match_charts(segs, chart_set, texel_scale, tol, exact_limit, image_shape) ->
         Exact assignment while segments x charts is at most this.
     image_shape : (int, int)
         Height and width of the fused texture.
+    max_magnification : float, optional
+        ``texel_scale="auto"`` is at most this many times the cover scale.
 
     Returns
     -------
     Matching
     """
     present = segs.area > 0
-    s = texel_scale_for(texel_scale, chart_set.area, segs.area[present], chart_set.area.sum(), image_shape)
+    total = chart_set.area.sum()
+    s = texel_scale_for(texel_scale, chart_set.area, segs.area[present], total, image_shape, max_magnification)
+    cover = texel_scale_for("cover", None, None, total, image_shape)
     seg_world = segs.area * s * s
     ids = np.flatnonzero(present)
     seg_i, chart_j, method = match_segments(seg_world[ids], segs.elongation[ids], chart_set.area,
@@ -206,5 +230,5 @@ def match_charts(segs, chart_set, texel_scale, tol, exact_limit, image_shape) ->
         unmatched_segments[EMPTY_SEGMENT] = np.flatnonzero(~present).tolist()
     unmatched_charts = unmatched_reasons(np.log(chart_set.area), np.log(seg_world[ids]), chart_j, log_tol,
                                          NO_COMPATIBLE_SEGMENT, SEGMENTS_TAKEN)
-    return Matching(texel_scale=s, segment=seg_i, chart=chart_j, ratio=ratio, method=method,
+    return Matching(texel_scale=s, cover_scale=cover, segment=seg_i, chart=chart_j, ratio=ratio, method=method,
                     unmatched_segments=unmatched_segments, unmatched_charts=unmatched_charts)

@@ -399,6 +399,9 @@ class MappingParams(_Params):
                              choices=TEXEL_SCALES, lo=0.0, lo_open=True, metavar="auto|cover|S")
     tol: float = param(2.0, "float", "a segment and a chart are compatible within this area ratio",
                        lo=1.0, lo_open=True, hi=1e6)
+    max_magnification: float = param(2.0, "float", "texel scale auto: at most this many times the cover scale "
+                                     "(at which the fused texture covers the mesh once)", lo=1.0, hi=1e6,
+                                     metavar="X")
     projection: str = param("auto", "choice", "mapping uv: the mesh's own UVs (auto: when present, else box) "
                             "or a projection", choices=PROJECTIONS)
     padding: int = param(4, "int", "texels of padding around each atlas tile (>= 4 for segments)", lo=0, hi=256,

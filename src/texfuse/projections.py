@@ -49,6 +49,58 @@ def box_texels(corners: np.ndarray, normal: np.ndarray, lo: np.ndarray, scale: f
     return np.stack([u, v], axis=2) * scale
 
 
+def cover_texels(corners, normal, chart, scale, h, w):
+    """Box projection at one scale, each chart kept inside an h x w texture: (N, 3, 2) texels (x right, y up).
+
+    Every face is projected along the main axis of ``normal`` (its chart's
+    mean normal), ``scale`` world units per texel, the centre of the
+    bounding box of all ``corners`` on the texture's centre: charts that
+    share a projection axis are continuous across their common edges. A
+    chart that then reaches outside the texture is moved inside it, along
+    each axis by whole texture sizes when that is enough, else (a chart
+    across the texture's edge) as little as possible; a chart larger than
+    the texture at this scale is shrunk to fit, about its lower-left corner.
+
+    Parameters
+    ----------
+    corners : (N, 3, 3) float64
+    normal : (N, 3) float64
+        Each face's projection direction.
+    chart : (N,) int64
+        Each face's chart, any non-negative ids.
+    scale : float
+        World units per texel side (the texel scale), > 0.
+    h, w : int
+        The texture's size.
+
+    Returns
+    -------
+    texels : (N, 3, 2) float64
+        x to the right, y up, in [0, w] x [0, h].
+    fitted : (K,) int64
+        The charts that had to be shrunk.
+    """
+    flat = corners.reshape(-1, 3)
+    centre = 0.5 * (flat.min(axis=0) + flat.max(axis=0))
+    size = np.array([w, h], dtype=np.float64)
+    tex = box_texels(corners, normal, centre, 1.0 / scale) + 0.5 * size
+    ids, inverse = np.unique(chart, return_inverse=True)
+    lo = np.full((len(ids), 2), np.inf)
+    hi = np.full((len(ids), 2), -np.inf)
+    np.minimum.at(lo, inverse, tex.min(axis=1))
+    np.maximum.at(hi, inverse, tex.max(axis=1))
+    extent = hi - lo
+    # per axis: inside already, unchanged (so neighbours stay continuous); else moved by whole texture
+    # sizes when that brings it inside; else (across the texture's edge) moved as little as fits
+    whole = lo - np.floor(lo / size) * size
+    moved_lo = np.where((lo >= 0) & (hi <= size), lo,
+                        np.where(whole + extent <= size, whole, np.clip(lo, 0.0, np.maximum(size - extent, 0.0))))
+    shrink = np.minimum(1.0, np.min(size / np.maximum(extent, 1e-300), axis=1))
+    face_lo = lo[inverse][:, None, :]
+    tex = moved_lo[inverse][:, None, :] + (tex - face_lo) * shrink[inverse][:, None, None]
+    return np.clip(tex, 0.0, size), ids[shrink < 1.0].astype(np.int64)
+
+
 def spherical_uvs(corners: np.ndarray, centre: np.ndarray, cylindrical: bool = False, z_range=None) -> np.ndarray:
     """Spherical (or cylindrical) projection about the z axis through ``centre``, seam split.
 

@@ -77,7 +77,7 @@ def segment_features(labels: np.ndarray, entropy: np.ndarray | None = None) -> S
     >>> labels = np.zeros((4, 8), np.int32)
     >>> labels[1, 1:7] = 1                       # a horizontal 1 x 6 bar
     >>> segs = segment_features(labels)
-    >>> segs.area.tolist(), segs.bbox[1].tolist(), float(segs.elongation[1])
+    >>> segs.area.tolist(), segs.bbox[1].tolist(), round(float(segs.elongation[1]), 9)
     ([26, 6], [1, 1, 2, 7], 6.0)
     """
     from ._kernels.mapping import segment_moments
