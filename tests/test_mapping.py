@@ -474,6 +474,65 @@ def test_uv_mode_box(name):
     assert np.allclose(uv_area, 0.5 * np.abs(cross).max(axis=1) * scale ** 2)
 
 
+@pytest.mark.parametrize("projection, has_uvs, used", [
+    ("auto", True, "mesh"), ("auto", False, "box"), ("mesh", True, "mesh"), ("box", True, "box"),
+    ("spherical", False, "spherical"), ("cylindrical", True, "cylindrical")])
+def test_uv_mode_reports_the_projection_it_used(projection, has_uvs, used):
+    fr = grid_fusion()
+    plane = primitive("plane", segments=2)
+    mesh = plane if has_uvs else Mesh(plane.vertices, plane.faces)
+    textured, report = map_texture(mesh, fr, mapping="uv", projection=projection)
+    d = json.loads(json.dumps(report.to_dict()))
+    assert d["projection"] == report.projection == used and d["params"]["projection"] == projection
+    if used == "mesh":
+        assert np.array_equal(textured.uvs, plane.uvs)
+    elif used == "box":
+        assert np.allclose(textured.uvs, naive_box_uvs(mesh.vertices, mesh.faces, 64, 96))
+
+
+def _textured_mesh_with_normals():
+    """A TexturedMesh that takes per-corner normals, as texfuse.mesh's will."""
+    import dataclasses
+
+    from texfuse.mesh import TexturedMesh
+
+    if "normals" in {f.name for f in dataclasses.fields(TexturedMesh)}:
+        return TexturedMesh
+
+    @dataclasses.dataclass
+    class WithNormals(TexturedMesh):
+        normals: np.ndarray | None = None
+
+    return WithNormals
+
+
+@pytest.mark.parametrize("mapping", ["uv", "segments"])
+def test_uv_mode_keeps_the_mesh_normals(monkeypatch, mapping):
+    import texfuse.mapping
+
+    monkeypatch.setattr(texfuse.mapping, "TexturedMesh", _textured_mesh_with_normals())
+    sphere = primitive("sphere", subdivisions=1)
+    v = np.vstack([sphere.vertices, [[np.nan, 0, 0]]])
+    mesh = Mesh(v, np.vstack([sphere.faces, [[0, 1, len(v) - 1]]]), name="ball")  # the last face is skipped
+    rng = np.random.default_rng(3)
+    normals = rng.normal(size=(len(mesh.faces), 3, 3))
+    mesh.normals = normals
+    textured, report = map_texture(mesh, grid_fusion(), mapping=mapping)
+    if mapping == "uv":
+        assert report.skipped_faces["non_finite"] == 1
+        assert np.array_equal(textured.normals, normals[:-1])
+    else:
+        assert textured.normals is None
+    mesh.normals = None
+    assert map_texture(mesh, grid_fusion(), mapping="uv")[0].normals is None
+
+
+def test_uv_mode_without_normals_in_the_textured_mesh():
+    # works whether or not texfuse.mesh.TexturedMesh takes normals yet
+    textured, _ = map_texture(primitive("torus"), grid_fusion(), mapping="uv")
+    assert getattr(textured, "normals", None) is None
+
+
 # --- bad input ----------------------------------------------------------------
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -21,6 +21,7 @@ texture.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -79,7 +80,10 @@ class MappingReport:
     atlas_size : (int, int)
         Height and width of the atlas texture.
     projection : str or None
-        The UV projection of ``mapping="uv"``, or the one of unmatched charts.
+        The UV projection ``mapping="uv"`` used: ``"mesh"`` (the mesh's own
+        UVs), ``"box"``, ``"spherical"`` or ``"cylindrical"``, so that
+        ``projection="auto"`` on a mesh without UVs shows ``"box"``; for
+        ``mapping="segments"``, ``"box"`` (the unmatched charts').
     tiles : (T, 8) int64
         One row per atlas tile (tile 0 the background): segment, chart (-1
         for tile 0), atlas row and column of its top-left texel (padding
@@ -202,6 +206,8 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
         the fused texture (``mapping="uv"``, with a few wrapped columns
         appended for spherical and cylindrical projections so that faces
         across the seam sample the right texels with the default clamp).
+        With ``mapping="uv"`` it keeps the mesh's own per-corner normals
+        (``mesh.normals``, when the mesh has them) of the kept faces.
     report : MappingReport
         Counts, the matched pairs, the unmatched segments and charts by
         reason (no partner within ``tol``; every compatible partner taken; a
@@ -337,12 +343,28 @@ def _map_uv(mesh, fused, labels, chart_set, p, timings):
         uvs, extra = projected_uvs(mesh.vertices[mesh.faces[valid]], used, h, w)
         if extra:
             texture = np.ascontiguousarray(np.concatenate([fused, fused[:, :extra]], axis=1))
+    if used != p.projection:
+        log.info("mesh %s: projection %s uses %s%s", mesh.name or "", p.projection, used,
+                 "" if used == "mesh" else " (the mesh has no UVs of its own)")
     vertices, faces, uvs = _compact(mesh, valid, uvs)
     timings["uvs"] = time.perf_counter() - t0
     report = MappingReport(mapping="uv", texel_scale=0.0, segments=int(labels.max()) + 1,
                            charts=0, skipped_faces=skipped, assignment="none",
                            atlas_size=texture.shape[:2], projection=used, timings=timings, params=p.asdict())
-    return TexturedMesh(vertices, faces, uvs, texture), report
+    return TexturedMesh(vertices, faces, uvs, texture, **_own_normals(mesh, valid)), report
+
+
+def _own_normals(mesh, valid) -> dict:
+    """``{"normals": (F', 3, 3)}``: the mesh's own per-corner normals of the valid faces, for ``mapping="uv"``.
+
+    Empty when ``TexturedMesh`` takes no normals; ``None`` when the mesh has
+    none. (The segment mapping returns no normals: its charts carry new UVs,
+    and the renderer and the exporters compute the normals.)
+    """
+    if "normals" not in {f.name for f in dataclasses.fields(TexturedMesh)}:
+        return {}
+    normals = getattr(mesh, "normals", None)
+    return {"normals": None if normals is None else np.asarray(normals)[valid]}
 
 
 def _map_segments(mesh, fused, labels, fusion_result, chart_set, p, timings, progress):
