@@ -86,11 +86,14 @@ def naive_greedy(chart_area, segment_area, tol):
     return match
 
 
-def naive_tile(fused, labels, window, segment, outside, pad):
-    """The padded texels of one tile: clamp into the tile, then into the image."""
+def naive_tile(fused, labels, window, segment, outside, pad, pad_from_texture=False):
+    """The padded texels of one tile: clamp into the tile (unless padded from the texture), then into
+    the image."""
     r0, c0, h, w = window
-    ii = np.clip(np.arange(-pad, h + pad), 0, h - 1) + r0
-    jj = np.clip(np.arange(-pad, w + pad), 0, w - 1) + c0
+    ii, jj = np.arange(-pad, h + pad), np.arange(-pad, w + pad)
+    if not pad_from_texture:
+        ii, jj = np.clip(ii, 0, h - 1), np.clip(jj, 0, w - 1)
+    ii, jj = ii + r0, jj + c0
     inside = ((ii >= 0) & (ii < fused.shape[0]))[:, None] & ((jj >= 0) & (jj < fused.shape[1]))[None, :]
     ci = np.clip(ii, 0, fused.shape[0] - 1)
     cj = np.clip(jj, 0, fused.shape[1] - 1)
@@ -118,3 +121,24 @@ def naive_box_uvs(vertices, faces, h, w):
         for k in range(3):
             uvs[f, k] = ((tri[k, a] - lo[a]) * scale / w, (tri[k, b] - lo[b]) * scale / h)
     return uvs
+
+
+def naive_chart_borders(vertices, faces, face_chart):
+    """{(face, corner, other)}: face's edge corner -> corner + 1 shared (vertices welded by exact
+    position) by another chart's face; on an edge of three or more faces, every other chart's face."""
+    key = {}
+    welded = [key.setdefault(tuple(v), len(key)) for v in vertices]
+    edges = {}
+    for f, tri in enumerate(faces):
+        if face_chart[f] < 0:
+            continue
+        for k in range(3):
+            e = frozenset((welded[tri[k]], welded[tri[(k + 1) % 3]]))
+            edges.setdefault(e, []).append((f, k))
+    out = set()
+    for members in edges.values():
+        for f, k in members:
+            for g, _ in members:
+                if face_chart[g] != face_chart[f]:
+                    out.add((f, k, g))
+    return out

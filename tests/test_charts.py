@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from naive_mapping import naive_planar_charts
+from naive_mapping import naive_chart_borders, naive_planar_charts
 from texfuse import TexfuseError
-from texfuse.charts import compute_charts
+from texfuse.charts import chart_borders, compute_charts
 from texfuse.mesh import Mesh, primitive
 
 
@@ -144,3 +144,31 @@ def test_input_not_modified():
 def test_bad_parameters(kwargs, message):
     with pytest.raises(TexfuseError, match=message):
         compute_charts(primitive("cube"), **kwargs)
+
+
+@pytest.mark.parametrize("name", ["cube", "torus", "noisy", "split", "book"])
+def test_chart_borders_match_naive(name):
+    if name == "noisy":
+        mesh = primitive("sphere", subdivisions=2)
+        rng = np.random.default_rng(2)
+        mesh = Mesh(mesh.vertices + rng.normal(0, 0.05, mesh.vertices.shape), mesh.faces)
+    elif name == "split":  # every face on vertices of its own (as in STL): welding finds the edges
+        tm = trimesh.creation.box(extents=(2, 2, 2))
+        mesh = Mesh(tm.vertices[tm.faces].reshape(-1, 3), np.arange(36).reshape(12, 3))
+    elif name == "book":  # three faces on one edge, and a skipped face
+        v = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [2, 0, 0]], float)
+        mesh = Mesh(v, [[0, 1, 2], [1, 0, 3], [0, 1, 4], [0, 2, 5]])
+    else:
+        mesh = primitive(name, **({"major_sections": 16, "minor_sections": 8} if name == "torus" else {}))
+    charts = compute_charts(mesh, chart_angle=20)
+    f, k, g = chart_borders(charts)
+    got = set(zip(f.tolist(), k.tolist(), g.tolist()))
+    expected = naive_chart_borders(mesh.vertices, mesh.faces, charts.face_chart)
+    assert len(got) == len(f)  # no edge twice
+    assert got <= expected
+    # one partner for every bounding (face, corner); all of them on a two-face edge
+    assert {(a, b) for a, b, _ in got} == {(a, b) for a, b, _ in expected}
+    if name != "book":
+        assert got == expected
+    if name == "cube":
+        assert len(got) == 24  # 12 edges, from both sides

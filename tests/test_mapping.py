@@ -182,8 +182,25 @@ def test_matched_charts_lie_in_their_tiles(astronaut, name):
     assert len({m[0] for m in report.matched}) == len({m[1] for m in report.matched}) == len(report.matched)
 
 
+@pytest.mark.parametrize("pad_from_texture", [False, True])
+def test_fill_atlas_matches_naive(astronaut, pad_from_texture):
+    from texfuse.atlas import AtlasLayout, fill_atlas
+
+    _, report = map_texture(primitive("torus"), astronaut, padding=5)
+    t = report.tiles
+    layout = AtlasLayout(window=np.ascontiguousarray(t[:, [6, 7, 4, 5]]), dest=np.ascontiguousarray(t[:, 2:4]),
+                         shape=report.atlas_size, pad=5, tile_segment=t[:, 0].copy(), tile_chart=t[:, 1].copy(),
+                         face_tile=np.zeros(0, np.int64), x=np.zeros((0, 3)), y=np.zeros((0, 3)))
+    for outside in (None, np.array([255, 0, 255], np.uint8)):
+        atlas = fill_atlas(astronaut.fused, astronaut.labels.astype(np.int32), layout, outside, pad_from_texture)
+        for seg, chart, r, c, h, w, sr, sc in t:
+            expected = naive_tile(astronaut.fused, astronaut.labels, (sr, sc, h, w), seg, outside, 5,
+                                  pad_from_texture)
+            assert np.array_equal(atlas[r - 5:r + h + 5, c - 5:c + w + 5], expected)
+
+
 def test_tiles_hold_the_fused_texels_with_padding(astronaut):
-    textured, report = map_texture(primitive("torus"), astronaut, padding=4)
+    textured, report = map_texture(primitive("torus"), astronaut, padding=4, seam_blend=0)
     atlas, pad = textured.texture, 4
     for seg, chart, r, c, h, w, sr, sc in report.tiles:
         got = atlas[r - pad:r + h + pad, c - pad:c + w + pad]
@@ -413,6 +430,74 @@ def test_bricks_stay_visible_on_a_12_face_cube(bricks):
     # the fused texture has about 30 crossings on a 512-pixel row; the cube's side shows 209 of its texels
     # per row at the cover scale (about 12 crossings), or half as many for a segment at twice that scale
     assert views["auto"] >= 0.2 * fused_rows and views["spec"] < 0.1 * fused_rows
+
+
+# --- seams ---------------------------------------------------------------------
+
+def _sample(texture, uv):
+    """Bilinear samples (N, 3) of ``texture`` at UVs (N, 2), clamped (SPEC section 9)."""
+    h, w = texture.shape[:2]
+    x = np.clip(uv[:, 0] * w - 0.5, 0, w - 1)
+    y = np.clip((1 - uv[:, 1]) * h - 0.5, 0, h - 1)
+    j0, i0 = np.minimum(x.astype(int), w - 2), np.minimum(y.astype(int), h - 2)
+    fx, fy = (x - j0)[:, None], (y - i0)[:, None]
+    t = texture.astype(float)
+    top = t[i0, j0] * (1 - fx) + t[i0, j0 + 1] * fx
+    bottom = t[i0 + 1, j0] * (1 - fx) + t[i0 + 1, j0 + 1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def _border_jumps(mesh, textured):
+    """Colour differences (per channel) at points along every chart border edge, sampled from each side."""
+    from texfuse.charts import chart_borders
+
+    charts = compute_charts(mesh)
+    f, k, g = chart_borders(charts)
+    t = np.linspace(0.1, 0.9, 9)
+    out = []
+    for a, ka, b in zip(f, k, g):
+        va, vb = mesh.faces[a][ka], mesh.faces[a][(ka + 1) % 3]
+        pa = textured.uvs[a][[ka, (ka + 1) % 3]]
+        kb = [list(mesh.faces[b]).index(v) for v in (va, vb)]  # the same vertices in the other face
+        pb = textured.uvs[b][kb]
+        ua = pa[0] + t[:, None] * (pa[1] - pa[0])
+        ub = pb[0] + t[:, None] * (pb[1] - pb[0])
+        out.append(np.abs(_sample(textured.texture, ua) - _sample(textured.texture, ub)))
+    return np.concatenate(out)
+
+
+def test_blended_seams_are_continuous():
+    fr = grid_fusion()  # a smooth colour ramp in 24 rectangles; each cube side gets one, far apart
+    cube = primitive("cube", size=2.0)
+    hard, hard_report = map_texture(cube, fr, texel_scale=0.125, seam_blend=0)
+    soft, report = map_texture(cube, fr, texel_scale=0.125)
+    assert report.chart_paths["segment"] == hard_report.chart_paths["segment"] == 6
+    assert report.blended_edges == 24 and hard_report.blended_edges == 0  # 12 cube edges, from both sides
+    assert np.array_equal(soft.uvs, hard.uvs)
+    assert _border_jumps(cube, hard).mean() > 20
+    jumps = _border_jumps(cube, soft)
+    assert jumps.mean() < 2 and jumps.max() < 8
+    # away from the borders the tiles keep their own texels
+    for seg, chart, r, c, h, w, sr, sc in report.tiles[1:]:
+        inner = (slice(r + 8 + 1, r + h - 8 - 1), slice(c + 8 + 1, c + w - 8 - 1))
+        assert np.array_equal(soft.texture[inner], hard.texture[inner])
+
+
+def test_seams_blend_with_a_chart_in_tile_0():
+    # two unit squares at a right angle and one 16 x 16 region (the rest of the image one large region):
+    # at 1/16 world unit per texel one square takes the region, the other the fused texture at the
+    # cover scale in tile 0, whose texels are not blended
+    fr = grid_fusion()
+    labels = np.ones(fr.labels.shape, np.int32)
+    labels[20:36, 40:56] = 0
+    fr = fusion_of(fr.fused, labels)
+    mesh = Mesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [1, 0, 1], [1, 1, 1]],
+                [[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
+    textured, report = map_texture(mesh, fr, texel_scale=1 / 16)
+    hard, _ = map_texture(mesh, fr, texel_scale=1 / 16, seam_blend=0)
+    assert report.chart_paths == {"segment": 1, "cover": 1, "cover_fitted": 0} and report.blended_edges == 1
+    assert _border_jumps(mesh, hard).mean() > 10
+    assert _border_jumps(mesh, textured).mean() < 1.5  # the square's side takes the other's texture at the edge
 
 
 # --- mapping="uv" -------------------------------------------------------------

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import TexfuseError
-from .projections import cover_texels
+from .projections import cover_projection
 
 log = logging.getLogger("texfuse")
 
@@ -229,7 +229,7 @@ def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pa
                        tile_chart=np.concatenate([[-1], chart_j]).astype(np.int64), face_tile=face_tile, x=x, y=y)
 
 
-def fill_atlas(fused, labels, layout: AtlasLayout, outside_color=None) -> np.ndarray:
+def fill_atlas(fused, labels, layout: AtlasLayout, outside_color=None, pad_from_texture=False) -> np.ndarray:
     """The atlas texels: every tile's window of the fused texture, padding included (step 3).
 
     Parameters
@@ -241,19 +241,131 @@ def fill_atlas(fused, labels, layout: AtlasLayout, outside_color=None) -> np.nda
         None: a tile's texels around its segment come from the fused
         texture (clamped at the image border). A colour: texels of tiles
         1.. outside their segment's mask get it.
+    pad_from_texture : bool
+        False: the padding repeats each tile's edge texels (SPEC, v0.1).
+        True: it continues the fused texture around the tile's window, so
+        that bilinear sampling at a footprint on the window's edge reads
+        the texture's real neighbours.
 
     Returns
     -------
     (Ha, Wa, 3) uint8
-        The padding repeats each tile's edge texels.
     """
     from ._kernels.mapping import fill_atlas as fill_atlas_kernel
+    from ._threads import in_parallel
 
     atlas = np.zeros((*layout.shape, 3), dtype=np.uint8)
     use_outside = outside_color is not None
-    fill_atlas_kernel(fused, labels, layout.window, layout.dest, layout.tile_segment,
-                      outside_color if use_outside else np.zeros(3, np.uint8), use_outside, layout.pad, atlas)
+    outside = outside_color if use_outside else np.zeros(3, np.uint8)
+    in_parallel(fill_atlas_kernel, layout.count, fused, labels, layout.window, layout.dest, layout.tile_segment,
+                outside, use_outside, layout.pad, bool(pad_from_texture), atlas)
     return atlas
+
+
+def seam_edges(chart_set, segs, layout: AtlasLayout, corners, face_ids, cover, image_shape, s):
+    """The border edges of the tiles' charts and the neighbours' mappings across them.
+
+    Parameters
+    ----------
+    chart_set : Charts
+    segs : Segments
+    layout : AtlasLayout
+    corners : (N, 3, 3) float64
+        The laid-out faces' corners.
+    face_ids : (N,) int64
+        Their indices in the mesh.
+    cover : CoverProjection or None
+        The mapping of the unmatched charts (tile 0).
+    image_shape : (int, int)
+    s : float
+        The texel scale of the tiles.
+
+    Returns
+    -------
+    tile : (E,) int64
+        The tile whose chart the edge bounds.
+    edges : (E, 6) float64
+        The edge's ends and the face's third corner, laid (image coordinates).
+    affine : (E, 2, 3) float64
+        Laid point of the tile -> image point of the fused texture where the
+        chart across the edge maps it (its footprint laid onto its segment,
+        or its cover projection in tile 0), from the face's three corners,
+        so exact along the edge.
+    share : (E,) float64
+        0.5 when the chart across has a tile of its own (it blends its side
+        too), 1 when it is in tile 0.
+    """
+    from .charts import chart_borders
+
+    h = image_shape[0]
+    f, k, g = chart_borders(chart_set)
+    pos = np.full(len(chart_set.face_chart), -1, dtype=np.int64)
+    pos[face_ids] = np.arange(len(face_ids))
+    f, g = pos[f], pos[g]
+    keep = (f >= 0) & (g >= 0) & (layout.face_tile[np.maximum(f, 0)] > 0)
+    f, k, g = f[keep], k[keep], g[keep]
+    on_index = np.cumsum(layout.face_tile > 0) - 1
+    lx, ly = layout.x[on_index[f]], layout.y[on_index[f]]          # (E, 3) laid corners of face f
+    n = np.arange(len(f))
+    ends = [(k + d) % 3 for d in range(3)]
+    edges = np.stack([lx[n, ends[0]], ly[n, ends[0]], lx[n, ends[1]], ly[n, ends[1]],
+                      lx[n, ends[2]], ly[n, ends[2]]], axis=1)
+    other = chart_set.face_chart[face_ids][g]                     # the chart across each edge
+    other_tile = layout.face_tile[g]
+    src = np.zeros((len(f), 3, 2))
+    mine = other_tile > 0
+    if mine.any():
+        sx, sy = lay_footprints(chart_set, segs, corners[f[mine]], other[mine],
+                                layout.tile_segment[other_tile[mine]], s)
+        src[mine, :, 0], src[mine, :, 1] = sx, sy
+    if (~mine).any():
+        bt = cover.texels(corners[f[~mine]], chart_set.normal[other[~mine]], other[~mine])
+        src[~mine, :, 0], src[~mine, :, 1] = bt[..., 0], h - bt[..., 1]
+    # affine from the face's laid corners (rows x, y, 1) to the neighbour's image points
+    a = np.stack([lx, ly, np.ones_like(lx)], axis=2)               # (E, 3, 3)
+    det = np.linalg.det(a)
+    ok = np.abs(det) > 1e-9
+    affine = np.zeros((len(f), 2, 3))
+    if ok.any():
+        affine[ok] = np.linalg.solve(a[ok], src[ok]).transpose(0, 2, 1)
+    share = np.where(mine, 0.5, 1.0)
+    tile = layout.face_tile[f]
+    return tile[ok], edges[ok], affine[ok], share[ok]
+
+
+def blend_seams(atlas, fused, layout: AtlasLayout, tile, edges, affine, share, band) -> None:
+    """Blend every tile's texels near its chart's border with the texture across it, in place.
+
+    Within ``band`` texels of a border edge, a texel mixes in the fused
+    texture where the neighbouring chart's mapping (extended across the
+    edge) puts it, half and half at the edge when the neighbour blends its
+    side too, all of it when the neighbour lies in tile 0: the colour is
+    continuous across the border, and fades to each chart's own texture
+    over ``band`` texels. Tile 0 (the fused texture, shared by every
+    unmatched chart) is left as it is.
+
+    Parameters
+    ----------
+    atlas : (Ha, Wa, 3) uint8
+        From :func:`fill_atlas`; modified.
+    fused : (H, W, 3) uint8
+    layout : AtlasLayout
+    tile, edges, affine, share
+        From :func:`seam_edges`.
+    band : float
+        Texels, > 0.
+    """
+    from ._kernels.mapping import blend_seams as blend_seams_kernel
+    from ._threads import in_parallel
+
+    if len(tile) == 0:
+        return
+    order = np.argsort(tile, kind="stable")
+    edge_ptr = np.zeros(layout.count + 1, dtype=np.int64)
+    np.cumsum(np.bincount(tile, minlength=layout.count), out=edge_ptr[1:])
+    in_parallel(blend_seams_kernel, layout.count, edge_ptr, np.ascontiguousarray(edges[order]),
+                np.ascontiguousarray(affine[order]), np.ascontiguousarray(share[order]), layout.window,
+                layout.dest, layout.pad, float(band), fused, atlas)
 
 
 def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shape, cover_scale):
@@ -279,9 +391,10 @@ def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shap
     Returns
     -------
     uvs : (N, 3, 2) float64
-    fitted : (K,) int64
-        Unmatched charts larger than the fused texture at the cover scale,
-        shrunk to fit (so shown at a coarser scale).
+    cover : CoverProjection or None
+        The mapping of the unmatched charts (None when every chart is
+        matched); ``cover.fitted`` are those larger than the fused texture
+        at the cover scale, shrunk to fit (so shown at a coarser scale).
     """
     h, w = image_shape
     atlas_h, atlas_w = layout.shape
@@ -293,12 +406,13 @@ def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shap
     tex[on, :, 0] = dest[t, 1] + layout.x - window[t, 1]
     tex[on, :, 1] = dest[t, 0] + layout.y - window[t, 0]
     off = ~on
-    fitted = np.zeros(0, dtype=np.int64)
+    cover = None
     if off.any():
-        bt, fitted = cover_texels(corners[off], chart_normal[off], face_chart[off], cover_scale, h, w)
+        cover = cover_projection(corners[off], chart_normal[off], face_chart[off], cover_scale, h, w)
+        bt = np.clip(cover.texels(corners[off], chart_normal[off], face_chart[off]), 0.0, cover.size)
         tex[off, :, 0] = dest[0, 1] + bt[..., 0]
         tex[off, :, 1] = dest[0, 0] + h - bt[..., 1]
     uvs = np.empty_like(tex)
     uvs[..., 0] = tex[..., 0] / atlas_w
     uvs[..., 1] = 1.0 - tex[..., 1] / atlas_h
-    return uvs, fitted
+    return uvs, cover

@@ -59,6 +59,9 @@ class Charts:
         ``origin``.
     method : str
     chart_angle : float
+    welded : (F, 3) int64 or None
+        Every face's corners as welded vertex ids (vertices at one position
+        share an id), so that faces across a UV seam still share their edge.
     """
 
     face_chart: np.ndarray
@@ -76,6 +79,7 @@ class Charts:
     method: str = "planar"
     chart_angle: float = 30.0
     params: dict = field(default_factory=dict)
+    welded: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -133,6 +137,53 @@ def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
     nbr_ptr = np.zeros(n_faces + 1, dtype=np.int64)
     np.cumsum(np.bincount(s, minlength=n_faces), out=nbr_ptr[1:])
     return nbr_ptr, nbr_idx
+
+
+def chart_borders(chart_set: Charts):
+    """The edges between charts: every valid face's edge that another chart's face shares.
+
+    Parameters
+    ----------
+    chart_set : Charts
+        With ``welded`` (from :func:`compute_charts`).
+
+    Returns
+    -------
+    face, corner, other : (B,) int64
+        Face ``face``'s edge from corner ``corner`` to corner ``(corner + 1) % 3``
+        is shared (on welded vertices) by face ``other`` of another chart.
+        Each border edge appears once from each side. On an edge of more
+        than two faces, a face's partner is the next face of another chart
+        on that edge, in face order (cyclically).
+    """
+    face_chart = chart_set.face_chart
+    ids = np.flatnonzero(face_chart >= 0)
+    if ids.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty
+    w = chart_set.welded[ids]
+    a, b = w.ravel(), w[:, [1, 2, 0]].ravel()
+    key = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+    edge, _ = group_rows(key)
+    face = np.repeat(ids, 3)
+    corner = np.tile(np.arange(3, dtype=np.int64), len(ids))
+    order = np.lexsort((face, edge))               # by edge, then face
+    e, f, c = edge[order], face[order], corner[order]
+    chart = face_chart[f]
+    n = len(e)
+    start = np.flatnonzero(np.r_[True, e[1:] != e[:-1]])
+    size = np.diff(np.r_[start, n])
+    group_start = np.repeat(start, size)
+    group_size = np.repeat(size, size)
+    pos = np.arange(n) - group_start
+    # the partner: the next half-edge of the same edge with another chart, cyclically
+    best = np.full(n, -1, dtype=np.int64)
+    for step in range(1, int(size.max()) if n else 1):
+        cand = group_start + (pos + step) % group_size
+        take = (best < 0) & (step < group_size) & (chart[cand] != chart)
+        best[take] = cand[take]
+    keep = best >= 0
+    return f[keep], c[keep], f[best[keep]]
 
 
 def check_chart_parameters(method="planar", chart_angle=30.0) -> float:
@@ -228,7 +279,7 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
         features = chart_features(corners[valid], np.ascontiguousarray(cross[valid]), area[valid],
                                   face_chart[valid], count)
     return Charts(face_chart=face_chart, skipped=skipped, method=method, chart_angle=chart_angle,
-                  params={"charts": method, "chart_angle": chart_angle}, **features)
+                  params={"charts": method, "chart_angle": chart_angle}, welded=welded, **features)
 
 
 def chart_features(corners, cross, area, chart, count):

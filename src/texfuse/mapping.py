@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .atlas import MAX_ATLAS_TEXELS, TILE_FIELDS, atlas_uvs, fill_atlas, layout_atlas  # noqa: F401
+from .atlas import (MAX_ATLAS_TEXELS, TILE_FIELDS, atlas_uvs, blend_seams, fill_atlas,  # noqa: F401
+                    layout_atlas, seam_edges)
 from .charts import compute_charts
 from .errors import TexfuseError
 from .matching import EXACT_LIMIT, match_charts
@@ -67,6 +68,9 @@ class MappingReport:
         tile), ``cover`` (the fused texture at the cover scale, in tile 0),
         ``cover_fitted`` (the same, shrunk into tile 0 because the chart is
         larger than the texture at the cover scale). Empty for ``mapping="uv"``.
+    blended_edges : int
+        Border edges (one per side) along which a tile was blended with the
+        chart across (``seam_blend``).
     segments, charts : int
         Numbers of segments and charts.
     matched : list of (segment, chart, area_ratio)
@@ -100,6 +104,7 @@ class MappingReport:
     charts: int
     cover_scale: float = 0.0
     chart_paths: dict = field(default_factory=dict)
+    blended_edges: int = 0
     matched: list = field(default_factory=list)
     unmatched_segments: dict = field(default_factory=dict)
     unmatched_charts: dict = field(default_factory=dict)
@@ -119,6 +124,7 @@ class MappingReport:
             "cover_scale": float(self.cover_scale),
             "magnification": float(self.texel_scale / self.cover_scale) if self.cover_scale > 0 else None,
             "chart_paths": {k: int(v) for k, v in self.chart_paths.items()},
+            "blended_edges": int(self.blended_edges),
             "segments": int(self.segments),
             "charts": int(self.charts),
             "matched_count": len(self.matched),
@@ -149,7 +155,7 @@ def check_parameters(**kwargs) -> MappingParams:
 
 def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", chart_angle=30.0,
                 texel_scale="auto", tol=2.0, max_magnification=2.0, projection="auto", padding=4,
-                outside_color=None, exact_limit=EXACT_LIMIT, progress=None):
+                outside_color=None, exact_limit=EXACT_LIMIT, seam_blend=8, progress=None):
     """Map a fused texture onto a mesh: segments onto compatible charts, in one atlas (SPEC stage 6).
 
     Parameters
@@ -187,14 +193,22 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
         For ``mapping="segments"`` unmatched charts always use box projection.
     padding : int
         Texels of padding around each atlas tile, >= 4 for
-        ``mapping="segments"`` (SPEC); the tile's edge texels are repeated
-        into it so bilinear sampling does not bleed between tiles.
+        ``mapping="segments"`` (SPEC), so bilinear sampling does not bleed
+        between tiles: the fused texture around the tile's window, or with
+        ``seam_blend=0`` the tile's edge texels repeated.
     outside_color : (3,) int or None
         None: a tile's texels around its segment come from the fused texture
         (clamped at the image border). A colour: texels outside the
         segment's mask get that colour.
     exact_limit : int
         Exact assignment while segments x charts <= this, else greedy.
+    seam_blend : int
+        Texels, for ``mapping="segments"`` without ``outside_color``: each
+        tile is padded from the fused texture around it, and within this
+        many texels of its chart's border it blends in the texture that the
+        chart across the border shows there, so the colour is continuous
+        across chart borders. 0: the paper's hard seams, tiles padded with
+        their edge texels (SPEC, v0.1).
     progress : optional
         A ``texfuse.progress`` object.
 
@@ -259,7 +273,7 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
         raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
     p = MappingParams(mapping=mapping, charts=charts, chart_angle=chart_angle, texel_scale=texel_scale, tol=tol,
                       max_magnification=max_magnification, projection=projection, padding=padding,
-                      outside_color=outside_color, exact_limit=exact_limit)
+                      outside_color=outside_color, exact_limit=exact_limit, seam_blend=seam_blend)
     fused, labels = fusion_texture(fusion_result)
     progress = ensure(progress)
     timings = {}
@@ -385,9 +399,17 @@ def _map_segments(mesh, fused, labels, fusion_result, chart_set, p, timings, pro
         corners = mesh.vertices[mesh.faces[valid]]                 # (N, 3, 3)
         layout = layout_atlas(chart_set, segs, matching, corners, face_chart, (h, w), p.padding)
         outside = None if p.outside_color is None else np.rint(p.outside_color).astype(np.uint8)
-        atlas = fill_atlas(fused, labels, layout, outside)
-        uvs, fitted = atlas_uvs(layout, corners, face_chart, chart_set.normal[face_chart], (h, w),
-                                matching.cover_scale)
+        blend = p.seam_blend > 0 and outside is None
+        atlas = fill_atlas(fused, labels, layout, outside, pad_from_texture=blend)
+        uvs, cover = atlas_uvs(layout, corners, face_chart, chart_set.normal[face_chart], (h, w),
+                               matching.cover_scale)
+        blended = 0
+        if blend and len(matching.chart):
+            seams = seam_edges(chart_set, segs, layout, corners, np.flatnonzero(valid), cover, (h, w),
+                               matching.texel_scale)
+            blend_seams(atlas, fused, layout, *seams, p.seam_blend)
+            blended = len(seams[0])
+        fitted = np.zeros(0, np.int64) if cover is None else cover.fitted
         vertices, faces, uvs = _compact(mesh, valid, uvs)
         timings["atlas"] = time.perf_counter() - t0
 
@@ -395,6 +417,7 @@ def _map_segments(mesh, fused, labels, fusion_result, chart_set, p, timings, pro
     paths = {"segment": n_matched, "cover": chart_set.count - n_matched - len(fitted), "cover_fitted": len(fitted)}
     report = MappingReport(mapping="segments", texel_scale=matching.texel_scale, segments=segs.count,
                            charts=chart_set.count, cover_scale=matching.cover_scale, chart_paths=paths,
+                           blended_edges=blended,
                            matched=matching.pairs,
                            unmatched_segments=matching.unmatched_segments,
                            unmatched_charts=matching.unmatched_charts, skipped_faces=dict(chart_set.skipped),

@@ -411,6 +411,9 @@ class MappingParams(_Params):
                                         none_means="the fused texture around it", metavar="R,G,B")
     exact_limit: int = param(10**6, "int", "exact assignment while segments x charts is at most this, else greedy",
                              lo=0, hi=10**9, metavar="N")
+    seam_blend: int = param(8, "int", "segments: blend neighbouring charts' textures over this many texels "
+                            "each side of their border (tiles padded from the texture); 0: the paper's hard seams",
+                            lo=0, hi=256, metavar="TEXELS")
 
     def _check_together(self) -> None:
         if self.mapping == "segments" and self.padding < 4:

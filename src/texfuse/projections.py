@@ -8,6 +8,8 @@ segment into the atlas's tile 0. UVs follow SPEC section 9: per corner,
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .errors import TexfuseError
@@ -49,8 +51,49 @@ def box_texels(corners: np.ndarray, normal: np.ndarray, lo: np.ndarray, scale: f
     return np.stack([u, v], axis=2) * scale
 
 
-def cover_texels(corners, normal, chart, scale, h, w):
-    """Box projection at one scale, each chart kept inside an h x w texture: (N, 3, 2) texels (x right, y up).
+@dataclass
+class CoverProjection:
+    """Box projection at one scale, each chart kept inside an h x w texture (see :func:`cover_projection`).
+
+    Attributes
+    ----------
+    centre : (3,) float64
+        The world point put on the texture's centre.
+    scale : float
+        World units per texel side.
+    size : (2,) float64
+        Texture width and height.
+    chart : (K,) int64
+        The charts, sorted.
+    lo, moved_lo : (K, 2) float64
+        Each chart's lower-left texel corner before and after it was moved inside.
+    shrink : (K,) float64
+        1, or the factor that shrinks a chart larger than the texture to fit.
+    """
+
+    centre: np.ndarray
+    scale: float
+    size: np.ndarray
+    chart: np.ndarray
+    lo: np.ndarray
+    moved_lo: np.ndarray
+    shrink: np.ndarray
+
+    @property
+    def fitted(self) -> np.ndarray:
+        """(k,) int64: the charts that had to be shrunk."""
+        return self.chart[self.shrink < 1.0].astype(np.int64)
+
+    def texels(self, corners, normal, chart) -> np.ndarray:
+        """(N, 3, 2) texels (x right, y up) of ``corners (N, 3, 3)`` projected as chart ``chart (N,)``
+        (one of ``self.chart``) is, along ``normal (N, 3)``; any points, not only the chart's own."""
+        k = np.searchsorted(self.chart, chart)
+        tex = box_texels(corners, normal, self.centre, 1.0 / self.scale) + 0.5 * self.size
+        return self.moved_lo[k][:, None, :] + (tex - self.lo[k][:, None, :]) * self.shrink[k][:, None, None]
+
+
+def cover_projection(corners, normal, chart, scale, h, w) -> CoverProjection:
+    """Box projection at one scale, each chart kept inside an h x w texture.
 
     Every face is projected along the main axis of ``normal`` (its chart's
     mean normal), ``scale`` world units per texel, the centre of the
@@ -75,10 +118,9 @@ def cover_texels(corners, normal, chart, scale, h, w):
 
     Returns
     -------
-    texels : (N, 3, 2) float64
-        x to the right, y up, in [0, w] x [0, h].
-    fitted : (K,) int64
-        The charts that had to be shrunk.
+    CoverProjection
+        ``.texels(corners, normal, chart)`` gives the faces' texels, in
+        [0, w] x [0, h] (x right, y up).
     """
     flat = corners.reshape(-1, 3)
     centre = 0.5 * (flat.min(axis=0) + flat.max(axis=0))
@@ -96,9 +138,16 @@ def cover_texels(corners, normal, chart, scale, h, w):
     moved_lo = np.where((lo >= 0) & (hi <= size), lo,
                         np.where(whole + extent <= size, whole, np.clip(lo, 0.0, np.maximum(size - extent, 0.0))))
     shrink = np.minimum(1.0, np.min(size / np.maximum(extent, 1e-300), axis=1))
-    face_lo = lo[inverse][:, None, :]
-    tex = moved_lo[inverse][:, None, :] + (tex - face_lo) * shrink[inverse][:, None, None]
-    return np.clip(tex, 0.0, size), ids[shrink < 1.0].astype(np.int64)
+    return CoverProjection(centre=centre, scale=float(scale), size=size, chart=ids.astype(np.int64), lo=lo,
+                           moved_lo=moved_lo, shrink=shrink)
+
+
+def cover_texels(corners, normal, chart, scale, h, w):
+    """:func:`cover_projection` applied to its own faces: (N, 3, 2) texels in [0, w] x [0, h], and
+    the (K,) int64 charts that had to be shrunk."""
+    projection = cover_projection(corners, normal, chart, scale, h, w)
+    tex = projection.texels(corners, normal, chart)
+    return np.clip(tex, 0.0, projection.size), projection.fitted
 
 
 def spherical_uvs(corners: np.ndarray, centre: np.ndarray, cylindrical: bool = False, z_range=None) -> np.ndarray:
