@@ -167,12 +167,15 @@ def test_matched_charts_lie_in_their_tiles(astronaut, name):
     assert len(report.matched) > 0
     tex = _texel_coords(textured.uvs, textured.texture.shape)
     tiles = report.tiles
-    assert tiles[0].tolist()[:2] == [-1, -1] and tiles[0, 4:6].tolist() == list(astronaut.fused.shape[:2])
+    # tile 0 (the fused texture) is empty: the charts without a segment have cover tiles of their own
+    assert tiles[0].tolist()[:2] == [-1, -1] and tiles[0, 4:6].tolist() == [0, 0]
     bbox = segment_features(astronaut.labels).bbox
     for seg, chart, r, c, h, w, sr, sc in tiles[1:]:
         p = tex[charts.face_chart == chart].reshape(-1, 2)
         assert np.all((p[:, 0] >= c - 1e-9) & (p[:, 0] <= c + w + 1e-9))
         assert np.all((p[:, 1] >= r - 1e-9) & (p[:, 1] <= r + h + 1e-9))
+        if seg < 0:  # a cover tile: charts without a segment (its lowest chart above)
+            continue
         # the segment's bounding box patch is inside the window, the footprint too
         bb = bbox[seg]
         assert sr <= bb[0] and sc <= bb[1] and sr + h >= bb[2] and sc + w >= bb[3]
@@ -193,7 +196,8 @@ def test_fill_atlas_matches_naive(astronaut, pad_from_texture):
                          face_tile=np.zeros(0, np.int64), x=np.zeros((0, 3)), y=np.zeros((0, 3)))
     for outside in (None, np.array([255, 0, 255], np.uint8)):
         atlas = fill_atlas(astronaut.fused, astronaut.labels.astype(np.int32), layout, outside, pad_from_texture)
-        for seg, chart, r, c, h, w, sr, sc in t:
+        assert t[0, 4] == t[0, 5] == 0 and len(t) > 1 + len(report.matched)  # tile 0 empty, cover tiles
+        for seg, chart, r, c, h, w, sr, sc in t[1:]:
             expected = naive_tile(astronaut.fused, astronaut.labels, (sr, sc, h, w), seg, outside, 5,
                                   pad_from_texture)
             assert np.array_equal(atlas[r - 5:r + h + 5, c - 5:c + w + 5], expected)
@@ -271,7 +275,7 @@ def test_footprint_axis_follows_segment_axis():
 
 def test_unmatched_charts_are_box_projected_into_tile_0(astronaut):
     mesh = primitive("sphere", subdivisions=3)
-    textured, report = map_texture(mesh, astronaut, charts="triangles", tol=1.05)
+    textured, report = map_texture(mesh, astronaut, charts="triangles", tol=1.05, seam_blend=0)
     matched_charts = {m[1] for m in report.matched}
     tex = _texel_coords(textured.uvs, textured.texture.shape)
     off = np.array([f not in matched_charts for f in range(len(mesh.faces))])
@@ -317,7 +321,7 @@ def test_tiny_and_odd_fusions():
     for seg, chart, r, c, h, w, sr, sc in report.tiles:
         assert np.all(textured.texture[r - 4:r + h + 4, c - 4:c + w + 4] == 7)
     gray = fusion_of(np.arange(64, dtype=np.uint8).reshape(8, 8), np.arange(64).reshape(8, 8) // 16)
-    textured, report = map_texture(primitive("cube"), gray)
+    textured, report = map_texture(primitive("cube"), gray, seam_blend=0)
     assert textured.texture.shape[2] == 3 and len(report.matched) == 4
     r, c = report.tiles[0, 2:4]  # tile 0: the gray texture in three equal channels
     assert np.array_equal(textured.texture[r:r + 8, c:c + 8], np.repeat(gray.fused[:, :, None], 3, axis=2))
@@ -483,10 +487,10 @@ def test_blended_seams_are_continuous():
         assert np.array_equal(soft.texture[inner], hard.texture[inner])
 
 
-def test_seams_blend_with_a_chart_in_tile_0():
+def test_seams_blend_with_a_chart_on_the_cover_path():
     # two unit squares at a right angle and one 16 x 16 region (the rest of the image one large region):
     # at 1/16 world unit per texel one square takes the region, the other the fused texture at the
-    # cover scale in tile 0, whose texels are not blended
+    # cover scale, in a cover tile of its own (tile 0 with seam_blend=0)
     fr = grid_fusion()
     labels = np.ones(fr.labels.shape, np.int32)
     labels[20:36, 40:56] = 0
@@ -495,9 +499,48 @@ def test_seams_blend_with_a_chart_in_tile_0():
                 [[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
     textured, report = map_texture(mesh, fr, texel_scale=1 / 16)
     hard, _ = map_texture(mesh, fr, texel_scale=1 / 16, seam_blend=0)
-    assert report.chart_paths == {"segment": 1, "cover": 1, "cover_fitted": 0} and report.blended_edges == 1
+    assert report.chart_paths == {"segment": 1, "cover": 1, "cover_fitted": 0}
+    assert report.blended_edges == 2 and report.cover_tiles == 1 and len(report.tiles) == 3
     assert _border_jumps(mesh, hard).mean() > 10
-    assert _border_jumps(mesh, textured).mean() < 1.5  # the square's side takes the other's texture at the edge
+    assert _border_jumps(mesh, textured).mean() < 1.5
+
+
+def test_cover_islands():
+    from texfuse.atlas import cover_islands
+    from texfuse.charts import chart_borders
+
+    cube = compute_charts(primitive("cube"))  # six sides, six axes: six islands
+    islands = cover_islands(cube, np.zeros(6, bool), chart_borders(cube))
+    assert sorted(islands.tolist()) == list(range(6)) and islands[0] == 0
+    matched = np.zeros(6, bool)
+    matched[2] = True
+    assert cover_islands(cube, matched, chart_borders(cube)).tolist() == [0, 1, -1, 2, 3, 4]
+    sphere = compute_charts(primitive("sphere", subdivisions=3), chart_angle=10)  # many small charts
+    islands = cover_islands(sphere, np.zeros(sphere.count, bool), chart_borders(sphere))
+    axis = np.argmax(np.abs(sphere.normal), axis=1) * 2 + (sphere.normal[np.arange(sphere.count),
+                                                           np.argmax(np.abs(sphere.normal), axis=1)] >= 0)
+    assert islands.max() + 1 == 6  # each axis's cap of the sphere is connected
+    assert all(len(set(axis[islands == k])) == 1 for k in range(6))
+
+
+@pytest.mark.parametrize("name", ["cube", "sphere"])
+def test_cover_tiles_hold_the_fused_texture(name):
+    fr = grid_fusion()
+    mesh = primitive(name, **({"subdivisions": 2} if name == "sphere" else {}))
+    textured, report = map_texture(mesh, fr, texel_scale=10.0)  # no segment fits: every chart on the cover path
+    plain, plain_report = map_texture(mesh, fr, texel_scale=10.0, seam_blend=0)
+    assert report.chart_paths["segment"] == 0 and report.chart_paths["cover"] == report.charts
+    assert report.tiles[0, 4:6].tolist() == [0, 0] and report.cover_tiles >= 6  # tile 0 empty
+    assert plain_report.cover_tiles == 0 and plain_report.tiles[0, 4:6].tolist() == [64, 96]
+    # the same texture at the face centroids, in a cover tile or in tile 0 (the cube's centroids lie 10
+    # texels from the sides' borders, beyond the 8 of the blend)
+    a = _sample(textured.texture, textured.uvs.mean(axis=1))
+    b = _sample(plain.texture, plain.uvs.mean(axis=1))
+    if name == "cube":
+        assert np.allclose(a, b)
+    else:
+        assert np.median(np.abs(a - b)) < 1.0
+    assert report.blended_edges > 0 and _border_jumps(mesh, textured).mean() < 0.3 * _border_jumps(mesh, plain).mean()
 
 
 # --- mapping="uv" -------------------------------------------------------------

@@ -2,16 +2,21 @@
 
 Tile 0 is the whole fused texture (the background). Every matched segment
 gets a tile: the window of the fused texture that holds the segment's
-bounding box and the chart footprint laid onto it. The steps:
+bounding box and the chart footprint laid onto it. The charts with no
+segment get the fused texture at the cover scale (box projection): in tile
+0, or, when seams are blended, in "cover tiles" of their own, one per island
+of neighbouring unmatched charts that share a projection axis. The steps:
 
 1. :func:`lay_footprints`: each matched chart's footprint, scaled by 1/s and
    rotated onto its segment's principal axis, in image coordinates;
+   :func:`cover_islands` and :func:`texfuse.projections.cover_projection`:
+   the other charts' box projection;
 2. :func:`tile_windows` and :func:`pack_tiles`: the tiles' source windows and
    their places in the atlas, together an :class:`AtlasLayout`
    (:func:`layout_atlas`);
 3. :func:`fill_atlas`: the atlas texels, padding included;
-4. :func:`atlas_uvs`: every face corner's UV, matched faces in their tiles,
-   the others box-projected into tile 0 at the cover scale.
+   :func:`seam_edges` and :func:`blend_seams`: the texels along chart borders;
+4. :func:`atlas_uvs`: every face corner's UV.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import TexfuseError
-from .projections import cover_projection
+from .projections import CoverProjection, compact_ids, cover_projection, group_bounds
 
 log = logging.getLogger("texfuse")
 
@@ -30,6 +35,12 @@ log = logging.getLogger("texfuse")
 MAX_ATLAS_TEXELS = 2**28
 #: a larger atlas is logged as a warning
 LARGE_ATLAS_TEXELS = 64 * 1024 * 1024
+
+#: cover tiles hold the faces of one island whose centroids fall in one cell of this many texels
+COVER_CELL = 256
+
+#: the bounding box of no segment (for :func:`tile_windows`)
+NO_BOX = (2**40, 2**40, -(2**40), -(2**40))
 
 #: columns of ``AtlasLayout.tiles`` (and ``MappingReport.tiles``)
 TILE_FIELDS = ("segment", "chart", "atlas_row", "atlas_col", "height", "width", "source_row", "source_col")
@@ -44,7 +55,8 @@ class AtlasLayout:
     window : (T, 4) int64
         Each tile's source window in the fused texture: row and column of
         its top-left texel (may lie outside the image), height, width.
-        Tile 0 is the whole fused texture.
+        Tile 0 is the whole fused texture, or empty (0 x 0) when no face
+        uses it.
     dest : (T, 2) int64
         Atlas row and column of each tile's top-left texel (padding excluded).
     shape : (int, int)
@@ -52,13 +64,26 @@ class AtlasLayout:
     pad : int
         Texels of padding around each tile.
     tile_segment, tile_chart : (T,) int64
-        The segment and chart of each tile, -1 for tile 0.
+        The segment and chart of each tile: -1 and -1 for tile 0; for a
+        cover tile, -1 and the lowest chart among its faces.
     face_tile : (N,) int64
-        The tile of each of the N laid-out faces, 0 for a face of an
-        unmatched chart.
+        The tile of each of the N laid-out faces, 0 for a face in tile 0.
     x, y : (N1, 3) float64
         Image coordinates (x right, y down) of the corners of the faces on
-        tiles 1.. (``face_tile > 0``, in face order), from :func:`lay_footprints`.
+        tiles 1.. (``face_tile > 0``, in face order): laid footprints
+        (:func:`lay_footprints`) or cover projections.
+    cover : CoverProjection or None
+        The box projection at the cover scale of the unmatched charts (None
+        when every chart is matched), by ``chart_group``.
+    chart_group : (C,) int64
+        The projection group of every chart: its island (cover tiles) or the
+        chart itself (tile 0); -1 for a matched chart.
+    cover_tiles : int
+        Number of cover tiles (the last ones).
+    tile_group, tile_cell : (T,) int64, (T, 2) int64
+        For a cover tile, its group (``chart_group``) and its cell (row,
+        column of ``COVER_CELL``-texel cells of the fused texture); -1
+        otherwise.
     """
 
     window: np.ndarray
@@ -70,6 +95,11 @@ class AtlasLayout:
     face_tile: np.ndarray
     x: np.ndarray
     y: np.ndarray
+    cover: CoverProjection | None = None
+    chart_group: np.ndarray | None = None
+    cover_tiles: int = 0
+    tile_group: np.ndarray | None = None
+    tile_cell: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -123,7 +153,8 @@ def tile_windows(bbox, tile, x, y, image_shape):
     Parameters
     ----------
     bbox : (T - 1, 4) int64
-        Bounding boxes (row0, col0, row1, col1) of the segments of tiles 1..T-1.
+        Bounding boxes (row0, col0, row1, col1) of the segments of tiles
+        1..T-1 (``NO_BOX`` for a tile with no segment).
     tile : (N,) int64
         Tile (1..T-1) of each laid face.
     x, y : (N, 3) float64
@@ -141,10 +172,7 @@ def tile_windows(bbox, tile, x, y, image_shape):
     window[0] = (0, 0, image_shape[0], image_shape[1])
     if n_tiles == 1:
         return window
-    lo = np.full((n_tiles, 2), np.inf)
-    hi = np.full((n_tiles, 2), -np.inf)
-    np.minimum.at(lo, tile, np.stack([y.min(axis=1), x.min(axis=1)], axis=1))
-    np.maximum.at(hi, tile, np.stack([y.max(axis=1), x.max(axis=1)], axis=1))
+    lo, hi = group_bounds(tile, np.stack([y, x], axis=2), n_tiles)
     top_left = np.minimum(bbox[:, :2], np.floor(lo[1:])).astype(np.int64)
     bottom_right = np.maximum(bbox[:, 2:], np.ceil(hi[1:])).astype(np.int64)
     window[1:, :2] = top_left
@@ -172,7 +200,9 @@ def pack_tiles(window, pad):
     """
     from ._kernels.mapping import shelf_pack
 
-    ph, pw = window[:, 2] + 2 * pad, window[:, 3] + 2 * pad
+    empty = (window[:, 2] == 0) | (window[:, 3] == 0)             # an empty tile takes no room
+    ph = np.where(empty, 0, window[:, 2] + 2 * pad)
+    pw = np.where(empty, 0, window[:, 3] + 2 * pad)
     order = np.concatenate([[0], 1 + np.argsort(-ph[1:], kind="stable")]).astype(np.int64)
     atlas_w = int(max(pw.max(), np.ceil(np.sqrt(float((ph * pw).sum())))))
     placed = np.zeros((len(window), 2), dtype=np.int64)
@@ -182,15 +212,51 @@ def pack_tiles(window, pad):
     return dest, (atlas_h, atlas_w)
 
 
-def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pad) -> AtlasLayout:
-    """Lay the matched charts onto their segments and pack the tiles (steps 1-2 of the module).
+def cover_islands(chart_set, matched, borders) -> np.ndarray:
+    """(C,) int64: the island of every unmatched chart, -1 for a matched one.
+
+    An island is a connected set (over shared edges) of unmatched charts
+    whose mean normals have the same main axis and sign: the charts that one
+    box projection keeps continuous across their common edges. Islands are
+    numbered in order of their lowest chart.
+
+    Parameters
+    ----------
+    chart_set : Charts
+    matched : (C,) bool
+    borders : (face, corner, other) int64 arrays
+        From :func:`texfuse.charts.chart_borders`.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = chart_set.count
+    main = np.argmax(np.abs(chart_set.normal), axis=1)
+    axis = 2 * main + (chart_set.normal[np.arange(n), main] >= 0)
+    a, b = chart_set.face_chart[borders[0]], chart_set.face_chart[borders[2]]
+    keep = ~matched[a] & ~matched[b] & (axis[a] == axis[b])
+    graph = coo_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
+    _, component = connected_components(graph, directed=False)
+    island = np.full(n, -1, dtype=np.int64)
+    free = np.flatnonzero(~matched)
+    if free.size:
+        _, first, inverse = np.unique(component[free], return_index=True, return_inverse=True)
+        rank = np.empty(len(first), dtype=np.int64)
+        rank[np.argsort(first, kind="stable")] = np.arange(len(first))  # by lowest chart
+        island[free] = rank[inverse]
+    return island
+
+
+def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pad,
+                 chart_group=None, cover_tiles=False) -> AtlasLayout:
+    """Lay the charts onto their sources and pack the tiles (steps 1-2 of the module).
 
     Parameters
     ----------
     chart_set : Charts
     segs : Segments
     matching : Matching
-        From :func:`texfuse.matching.match_charts`; tile k (1..) shows pair k - 1.
+        From :func:`texfuse.matching.match_charts`; tile k (1..M) shows pair k - 1.
     corners : (N, 3, 3) float64
         Corners of the faces to lay out (the mesh's valid faces).
     face_chart : (N,) int64
@@ -199,6 +265,16 @@ def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pa
         Height and width of the fused texture.
     pad : int
         Texels of padding around each tile.
+    chart_group : (C,) int64, optional
+        The projection group of every unmatched chart (-1 for matched):
+        each group is moved into the texture as a whole. Default: every
+        chart its own group.
+    cover_tiles : bool
+        False: the unmatched charts' faces go to tile 0. True: they go to
+        cover tiles after the segment tiles, one per group and
+        ``COVER_CELL``-texel cell of the fused texture holding a face
+        centroid (each the window its faces cover), so that no two groups
+        share texels; tile 0 is then empty.
 
     Returns
     -------
@@ -209,15 +285,50 @@ def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pa
     TexfuseError
         An atlas of more than ``MAX_ATLAS_TEXELS`` texels.
     """
+    h, w = image_shape
     seg_i, chart_j = matching.segment, matching.chart
+    n_seg = len(chart_j)
     tile_of_chart = np.zeros(chart_set.count, dtype=np.int64)     # 0: not matched
-    tile_of_chart[chart_j] = np.arange(1, len(chart_j) + 1)
+    tile_of_chart[chart_j] = np.arange(1, n_seg + 1)
+    if chart_group is None:
+        chart_group = np.where(tile_of_chart > 0, -1, np.arange(chart_set.count))
     face_tile = tile_of_chart[face_chart]
-    on = face_tile > 0
+    matched = face_tile > 0
     tile_segment = np.concatenate([[-1], seg_i]).astype(np.int64)
-    x, y = lay_footprints(chart_set, segs, corners[on], face_chart[on], tile_segment[face_tile[on]],
-                          matching.texel_scale)
-    window = tile_windows(segs.bbox[seg_i], face_tile[on], x, y, image_shape)
+    tile_chart = np.concatenate([[-1], chart_j]).astype(np.int64)
+    tile_group = np.full(n_seg + 1, -1, dtype=np.int64)
+    tile_cell = np.full((n_seg + 1, 2), -1, dtype=np.int64)
+    x = np.zeros((len(corners), 3))
+    y = np.zeros((len(corners), 3))
+    x[matched], y[matched] = lay_footprints(chart_set, segs, corners[matched], face_chart[matched],
+                                            tile_segment[face_tile[matched]], matching.texel_scale)
+    bbox = segs.bbox[seg_i]
+    off = ~matched
+    cover = None
+    if off.any():
+        group = chart_group[face_chart[off]]
+        normal = chart_set.normal[face_chart[off]]
+        cover, bt = cover_projection(corners[off], normal, group, matching.cover_scale, h, w, texels=True)
+        if cover_tiles:
+            bt = np.clip(bt, 0.0, cover.size)
+            x[off], y[off] = bt[..., 0], h - bt[..., 1]
+            # one tile per (group, cell of the face's centroid); the centroids lie in [0, w] x [0, h]
+            n_row, n_col = h // COVER_CELL + 1, w // COVER_CELL + 1
+            row = ((y[off, 0] + y[off, 1] + y[off, 2]) / (3 * COVER_CELL)).astype(np.int64)
+            col = ((x[off, 0] + x[off, 1] + x[off, 2]) / (3 * COVER_CELL)).astype(np.int64)
+            keys, inverse = compact_ids((group * n_row + row) * n_col + col)
+            face_tile[off] = n_seg + 1 + inverse
+            lowest, _ = group_bounds(inverse, face_chart[off].reshape(-1, 1, 1), len(keys))
+            tile_segment = np.concatenate([tile_segment, np.full(len(keys), -1, dtype=np.int64)])
+            tile_chart = np.concatenate([tile_chart, lowest[:, 0].astype(np.int64)])
+            tile_group = np.concatenate([tile_group, keys // (n_row * n_col)])
+            tile_cell = np.vstack([tile_cell, np.stack([keys // n_col % n_row, keys % n_col], axis=1)])
+            bbox = np.vstack([bbox, np.tile(np.array(NO_BOX, dtype=np.int64), (len(keys), 1))])
+    on = face_tile > 0
+    x, y = x[on], y[on]
+    window = tile_windows(bbox, face_tile[on], x, y, image_shape)
+    if not (face_tile == 0).any():
+        window[0] = 0                                             # tile 0 unused: empty
     dest, (atlas_h, atlas_w) = pack_tiles(window, pad)
     if atlas_h * atlas_w > MAX_ATLAS_TEXELS:
         raise TexfuseError(f"the atlas would be {atlas_h} x {atlas_w} texels (more than {MAX_ATLAS_TEXELS}); "
@@ -226,7 +337,8 @@ def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pa
         log.warning("atlas is %d x %d texels; a smaller tol or another texel_scale makes it smaller",
                     atlas_h, atlas_w)
     return AtlasLayout(window=window, dest=dest, shape=(atlas_h, atlas_w), pad=pad, tile_segment=tile_segment,
-                       tile_chart=np.concatenate([[-1], chart_j]).astype(np.int64), face_tile=face_tile, x=x, y=y)
+                       tile_chart=tile_chart, face_tile=face_tile, x=x, y=y, cover=cover, chart_group=chart_group,
+                       cover_tiles=len(tile_chart) - 1 - n_seg, tile_group=tile_group, tile_cell=tile_cell)
 
 
 def fill_atlas(fused, labels, layout: AtlasLayout, outside_color=None, pad_from_texture=False) -> np.ndarray:
@@ -262,7 +374,7 @@ def fill_atlas(fused, labels, layout: AtlasLayout, outside_color=None, pad_from_
     return atlas
 
 
-def seam_edges(chart_set, segs, layout: AtlasLayout, corners, face_ids, cover, image_shape, s):
+def seam_edges(chart_set, segs, layout: AtlasLayout, corners, face_ids, borders, image_shape, s, band):
     """The border edges of the tiles' charts and the neighbours' mappings across them.
 
     Parameters
@@ -274,36 +386,45 @@ def seam_edges(chart_set, segs, layout: AtlasLayout, corners, face_ids, cover, i
         The laid-out faces' corners.
     face_ids : (N,) int64
         Their indices in the mesh.
-    cover : CoverProjection or None
-        The mapping of the unmatched charts (tile 0).
+    borders : (face, corner, other) int64 arrays
+        From :func:`texfuse.charts.chart_borders`.
     image_shape : (int, int)
     s : float
-        The texel scale of the tiles.
+        The texel scale of the segment tiles.
+    band : float
+        Texels of blending (``seam_blend``).
 
     Returns
     -------
     tile : (E,) int64
-        The tile whose chart the edge bounds.
+        The tile (1..) whose texels the edge may change: its face's, or
+        another cover tile of its group within reach.
     edges : (E, 6) float64
         The edge's ends and the face's third corner, laid (image coordinates).
     affine : (E, 2, 3) float64
         Laid point of the tile -> image point of the fused texture where the
         chart across the edge maps it (its footprint laid onto its segment,
-        or its cover projection in tile 0), from the face's three corners,
-        so exact along the edge.
-    share : (E,) float64
-        0.5 when the chart across has a tile of its own (it blends its side
-        too), 1 when it is in tile 0.
-    """
-    from .charts import chart_borders
+        or its cover projection), from the face's three corners, so exact
+        along the edge.
 
+    Notes
+    -----
+    Every chart across a border must have a tile of its own (1..), blended
+    from its side too: a layout with cover tiles (``layout_atlas(...,
+    cover_tiles=True)``).
+    """
     h = image_shape[0]
-    f, k, g = chart_borders(chart_set)
+    f, k, g = borders
     pos = np.full(len(chart_set.face_chart), -1, dtype=np.int64)
     pos[face_ids] = np.arange(len(face_ids))
     f, g = pos[f], pos[g]
-    keep = (f >= 0) & (g >= 0) & (layout.face_tile[np.maximum(f, 0)] > 0)
+    keep = (f >= 0) & (g >= 0)
     f, k, g = f[keep], k[keep], g[keep]
+    tile_f, tile_g = layout.face_tile[f], layout.face_tile[g]
+    group = layout.chart_group[chart_set.face_chart[face_ids]]     # (N,) -1 on a segment tile
+    # faces of one group (an island of one projection) are mapped alike: nothing to blend between them
+    keep = (tile_f > 0) & (tile_g > 0) & ((group[f] < 0) | (group[f] != group[g]))
+    f, k, g, tile_f, tile_g = f[keep], k[keep], g[keep], tile_f[keep], tile_g[keep]
     on_index = np.cumsum(layout.face_tile > 0) - 1
     lx, ly = layout.x[on_index[f]], layout.y[on_index[f]]          # (E, 3) laid corners of face f
     n = np.arange(len(f))
@@ -311,38 +432,81 @@ def seam_edges(chart_set, segs, layout: AtlasLayout, corners, face_ids, cover, i
     edges = np.stack([lx[n, ends[0]], ly[n, ends[0]], lx[n, ends[1]], ly[n, ends[1]],
                       lx[n, ends[2]], ly[n, ends[2]]], axis=1)
     other = chart_set.face_chart[face_ids][g]                     # the chart across each edge
-    other_tile = layout.face_tile[g]
     src = np.zeros((len(f), 3, 2))
-    mine = other_tile > 0
-    if mine.any():
-        sx, sy = lay_footprints(chart_set, segs, corners[f[mine]], other[mine],
-                                layout.tile_segment[other_tile[mine]], s)
-        src[mine, :, 0], src[mine, :, 1] = sx, sy
-    if (~mine).any():
-        bt = cover.texels(corners[f[~mine]], chart_set.normal[other[~mine]], other[~mine])
-        src[~mine, :, 0], src[~mine, :, 1] = bt[..., 0], h - bt[..., 1]
+    laid = layout.tile_segment[tile_g] >= 0                       # across: a segment tile
+    if laid.any():
+        sx, sy = lay_footprints(chart_set, segs, corners[f[laid]], other[laid],
+                                layout.tile_segment[tile_g[laid]], s)
+        src[laid, :, 0], src[laid, :, 1] = sx, sy
+    if (~laid).any():                                             # across: the cover projection
+        bt = layout.cover.texels(corners[f[~laid]], chart_set.normal[other[~laid]], group[g[~laid]])
+        src[~laid, :, 0], src[~laid, :, 1] = bt[..., 0], h - bt[..., 1]
     # affine from the face's laid corners (rows x, y, 1) to the neighbour's image points
     a = np.stack([lx, ly, np.ones_like(lx)], axis=2)               # (E, 3, 3)
-    det = np.linalg.det(a)
-    ok = np.abs(det) > 1e-9
-    affine = np.zeros((len(f), 2, 3))
-    if ok.any():
-        affine[ok] = np.linalg.solve(a[ok], src[ok]).transpose(0, 2, 1)
-    share = np.where(mine, 0.5, 1.0)
-    tile = layout.face_tile[f]
-    return tile[ok], edges[ok], affine[ok], share[ok]
+    ok = np.abs(np.linalg.det(a)) > 1e-9
+    edges, tile_f, group_f = edges[ok], tile_f[ok], group[f[ok]]
+    affine = np.linalg.solve(a[ok], src[ok]).transpose(0, 2, 1) if ok.any() else np.zeros((0, 2, 3))
+    # an edge of a cover tile's group also bounds the texels of that group's other cover tiles near it
+    cover = group_f >= 0
+    if cover.any() and layout.cover_tiles:
+        extra_edge, extra_tile = _nearby_cover_tiles(layout, edges[cover], group_f[cover], band)
+        index = np.flatnonzero(cover)[extra_edge]
+        keep = extra_tile != tile_f[index]
+        index, extra_tile = index[keep], extra_tile[keep]
+        tile_f = np.concatenate([tile_f, extra_tile])
+        edges = np.concatenate([edges, edges[index]])
+        affine = np.concatenate([affine, affine[index]])
+    return tile_f, edges, affine
 
 
-def blend_seams(atlas, fused, layout: AtlasLayout, tile, edges, affine, share, band) -> None:
+def _nearby_cover_tiles(layout: AtlasLayout, edges, group, band):
+    """(edge, tile) pairs: the cover tiles of each edge's group whose padded window meets its band."""
+    first = layout.count - layout.cover_tiles
+    cells = layout.tile_cell[first:]
+    win = layout.window[first:]
+    reach = band + layout.pad + 1
+    # how far a cover tile's window reaches beyond its cell, in cells
+    over = np.maximum(np.maximum(cells[:, 0] * COVER_CELL - win[:, 0], win[:, 0] + win[:, 2] - (cells[:, 0] + 1)
+                                 * COVER_CELL), np.maximum(cells[:, 1] * COVER_CELL - win[:, 1],
+                                                           win[:, 1] + win[:, 3] - (cells[:, 1] + 1) * COVER_CELL))
+    spread = 1 + int(np.ceil(max(float(over.max()), 0.0) / COVER_CELL)) if len(over) else 1
+    y_lo = np.floor((np.minimum(edges[:, 1], edges[:, 3]) - reach) / COVER_CELL).astype(np.int64) - spread
+    y_hi = np.floor((np.maximum(edges[:, 1], edges[:, 3]) + reach) / COVER_CELL).astype(np.int64) + spread
+    x_lo = np.floor((np.minimum(edges[:, 0], edges[:, 2]) - reach) / COVER_CELL).astype(np.int64) - spread
+    x_hi = np.floor((np.maximum(edges[:, 0], edges[:, 2]) + reach) / COVER_CELL).astype(np.int64) + spread
+    ny, nx = y_hi - y_lo + 1, x_hi - x_lo + 1
+    count = ny * nx
+    edge = np.repeat(np.arange(len(edges)), count)
+    step = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+    cy = y_lo[edge] + step // nx[edge]
+    cx = x_lo[edge] + step % nx[edge]
+    # look the (group, cell) keys up among the cover tiles'
+    lo = min(int(cells.min()), int(cy.min())) - 1
+    span = max(int(cells.max()), int(cy.max()), int(cx.max())) - lo + 2
+    tile_key = (layout.tile_group[first:] * span + (cells[:, 0] - lo)) * span + (cells[:, 1] - lo)
+    order = np.argsort(tile_key)
+    key = (group[edge] * span + (cy - lo)) * span + (cx - lo)
+    at = np.minimum(np.searchsorted(tile_key[order], key), len(order) - 1)
+    hit = tile_key[order][at] == key
+    edge, tile = edge[hit], first + order[at[hit]]
+    # keep the tiles whose padded window meets the edge's band
+    w = layout.window[tile]
+    meets = ((w[:, 0] - reach <= np.maximum(edges[edge, 1], edges[edge, 3]))
+             & (w[:, 0] + w[:, 2] + reach >= np.minimum(edges[edge, 1], edges[edge, 3]))
+             & (w[:, 1] - reach <= np.maximum(edges[edge, 0], edges[edge, 2]))
+             & (w[:, 1] + w[:, 3] + reach >= np.minimum(edges[edge, 0], edges[edge, 2])))
+    return edge[meets], tile[meets]
+
+
+def blend_seams(atlas, fused, layout: AtlasLayout, tile, edges, affine, band) -> None:
     """Blend every tile's texels near its chart's border with the texture across it, in place.
 
     Within ``band`` texels of a border edge, a texel mixes in the fused
     texture where the neighbouring chart's mapping (extended across the
-    edge) puts it, half and half at the edge when the neighbour blends its
-    side too, all of it when the neighbour lies in tile 0: the colour is
-    continuous across the border, and fades to each chart's own texture
-    over ``band`` texels. Tile 0 (the fused texture, shared by every
-    unmatched chart) is left as it is.
+    edge) puts it, half and half at the edge (the neighbour's tile does the
+    same from its side): the colour is continuous across the border, and
+    fades to each chart's own texture over ``band`` texels. Tile 0 is left
+    as it is.
 
     Parameters
     ----------
@@ -350,7 +514,7 @@ def blend_seams(atlas, fused, layout: AtlasLayout, tile, edges, affine, share, b
         From :func:`fill_atlas`; modified.
     fused : (H, W, 3) uint8
     layout : AtlasLayout
-    tile, edges, affine, share
+    tile, edges, affine
         From :func:`seam_edges`.
     band : float
         Texels, > 0.
@@ -364,18 +528,18 @@ def blend_seams(atlas, fused, layout: AtlasLayout, tile, edges, affine, share, b
     edge_ptr = np.zeros(layout.count + 1, dtype=np.int64)
     np.cumsum(np.bincount(tile, minlength=layout.count), out=edge_ptr[1:])
     in_parallel(blend_seams_kernel, layout.count, edge_ptr, np.ascontiguousarray(edges[order]),
-                np.ascontiguousarray(affine[order]), np.ascontiguousarray(share[order]), layout.window,
+                np.ascontiguousarray(affine[order]), layout.window,
                 layout.dest, layout.pad, float(band), fused, atlas)
 
 
-def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shape, cover_scale):
-    """UVs into the atlas of the laid-out faces (step 4).
+def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shape):
+    """(N, 3, 2) UVs into the atlas of the laid-out faces (step 4).
 
     Faces on tiles 1.. get their laid corners moved into their tile. The
-    others get the fused texture (tile 0) at the cover scale: box-projected
-    along the main axis of their chart's mean normal ``chart_normal (N, 3)``,
-    ``cover_scale`` world units per texel, each chart kept inside the tile
-    (:func:`texfuse.projections.cover_texels`). v is up (SPEC 9).
+    others get the fused texture (tile 0) through ``layout.cover``: box
+    projection along the main axis of their chart's mean normal
+    ``chart_normal (N, 3)`` at the cover scale, each group kept inside the
+    tile. v is up (SPEC 9).
 
     Parameters
     ----------
@@ -386,15 +550,6 @@ def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shap
         The mean normal of each face's chart.
     image_shape : (int, int)
         Height and width of the fused texture (tile 0).
-    cover_scale : float
-
-    Returns
-    -------
-    uvs : (N, 3, 2) float64
-    cover : CoverProjection or None
-        The mapping of the unmatched charts (None when every chart is
-        matched); ``cover.fitted`` are those larger than the fused texture
-        at the cover scale, shrunk to fit (so shown at a coarser scale).
     """
     h, w = image_shape
     atlas_h, atlas_w = layout.shape
@@ -406,13 +561,12 @@ def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shap
     tex[on, :, 0] = dest[t, 1] + layout.x - window[t, 1]
     tex[on, :, 1] = dest[t, 0] + layout.y - window[t, 0]
     off = ~on
-    cover = None
     if off.any():
-        cover = cover_projection(corners[off], chart_normal[off], face_chart[off], cover_scale, h, w)
-        bt = np.clip(cover.texels(corners[off], chart_normal[off], face_chart[off]), 0.0, cover.size)
+        group = layout.chart_group[face_chart[off]]
+        bt = np.clip(layout.cover.texels(corners[off], chart_normal[off], group), 0.0, layout.cover.size)
         tex[off, :, 0] = dest[0, 1] + bt[..., 0]
         tex[off, :, 1] = dest[0, 0] + h - bt[..., 1]
     uvs = np.empty_like(tex)
     uvs[..., 0] = tex[..., 0] / atlas_w
     uvs[..., 1] = 1.0 - tex[..., 1] / atlas_h
-    return uvs, cover
+    return uvs

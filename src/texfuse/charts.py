@@ -62,6 +62,8 @@ class Charts:
     welded : (F, 3) int64 or None
         Every face's corners as welded vertex ids (vertices at one position
         share an id), so that faces across a UV seam still share their edge.
+    adjacency : (nbr_ptr, nbr_idx, nbr_corner) or None
+        The faces' edge adjacency (:func:`edge_adjacency`), when it was made.
     """
 
     face_chart: np.ndarray
@@ -80,6 +82,7 @@ class Charts:
     chart_angle: float = 30.0
     params: dict = field(default_factory=dict)
     welded: np.ndarray | None = None
+    adjacency: tuple | None = None
 
     @property
     def count(self) -> int:
@@ -114,6 +117,9 @@ def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
     -------
     nbr_ptr : (F + 1,) int64
     nbr_idx : (E,) int64
+        Neighbour ``nbr_idx[j]`` of face f (``nbr_ptr[f] <= j < nbr_ptr[f + 1]``)
+        shares f's edge from corner ``nbr_corner[j]`` to the next corner.
+    nbr_corner : (E,) int64
     """
     n_faces = welded_faces.shape[0]
     ids = np.flatnonzero(valid)
@@ -123,20 +129,22 @@ def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     n_ids = int(welded_faces.max(initial=0)) + 1
     key = lo * n_ids + hi
-    owner = np.repeat(ids, 3)
     order = np.argsort(key, kind="stable")
-    key, owner = key[order], owner[order]
+    key = key[order]
+    owner, corner = ids[order // 3], order % 3
     same = np.flatnonzero(key[1:] == key[:-1])
     src, dst = owner[same], owner[same + 1]
     keep = src != dst
-    src, dst = src[keep], dst[keep]
+    same, src, dst = same[keep], src[keep], dst[keep]
     s = np.concatenate([src, dst])
     d = np.concatenate([dst, src])
+    c = np.concatenate([corner[same], corner[same + 1]])
     order = np.argsort(s, kind="stable")
     nbr_idx = np.ascontiguousarray(d[order], dtype=np.int64)
+    nbr_corner = np.ascontiguousarray(c[order], dtype=np.int64)
     nbr_ptr = np.zeros(n_faces + 1, dtype=np.int64)
     np.cumsum(np.bincount(s, minlength=n_faces), out=nbr_ptr[1:])
-    return nbr_ptr, nbr_idx
+    return nbr_ptr, nbr_idx, nbr_corner
 
 
 def chart_borders(chart_set: Charts):
@@ -145,7 +153,7 @@ def chart_borders(chart_set: Charts):
     Parameters
     ----------
     chart_set : Charts
-        With ``welded`` (from :func:`compute_charts`).
+        From :func:`compute_charts` (its ``adjacency``, or ``welded`` to make it).
 
     Returns
     -------
@@ -153,37 +161,15 @@ def chart_borders(chart_set: Charts):
         Face ``face``'s edge from corner ``corner`` to corner ``(corner + 1) % 3``
         is shared (on welded vertices) by face ``other`` of another chart.
         Each border edge appears once from each side. On an edge of more
-        than two faces, a face's partner is the next face of another chart
-        on that edge, in face order (cyclically).
+        than two faces, the faces are linked in a chain in face order (as
+        in :func:`edge_adjacency`).
     """
-    face_chart = chart_set.face_chart
-    ids = np.flatnonzero(face_chart >= 0)
-    if ids.size == 0:
-        empty = np.zeros(0, dtype=np.int64)
-        return empty, empty, empty
-    w = chart_set.welded[ids]
-    a, b = w.ravel(), w[:, [1, 2, 0]].ravel()
-    key = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
-    edge, _ = group_rows(key)
-    face = np.repeat(ids, 3)
-    corner = np.tile(np.arange(3, dtype=np.int64), len(ids))
-    order = np.lexsort((face, edge))               # by edge, then face
-    e, f, c = edge[order], face[order], corner[order]
-    chart = face_chart[f]
-    n = len(e)
-    start = np.flatnonzero(np.r_[True, e[1:] != e[:-1]])
-    size = np.diff(np.r_[start, n])
-    group_start = np.repeat(start, size)
-    group_size = np.repeat(size, size)
-    pos = np.arange(n) - group_start
-    # the partner: the next half-edge of the same edge with another chart, cyclically
-    best = np.full(n, -1, dtype=np.int64)
-    for step in range(1, int(size.max()) if n else 1):
-        cand = group_start + (pos + step) % group_size
-        take = (best < 0) & (step < group_size) & (chart[cand] != chart)
-        best[take] = cand[take]
-    keep = best >= 0
-    return f[keep], c[keep], f[best[keep]]
+    if chart_set.adjacency is None:
+        chart_set.adjacency = edge_adjacency(chart_set.welded, chart_set.face_chart >= 0)
+    nbr_ptr, nbr_idx, nbr_corner = chart_set.adjacency
+    face = np.repeat(np.arange(len(nbr_ptr) - 1, dtype=np.int64), np.diff(nbr_ptr))
+    border = chart_set.face_chart[face] != chart_set.face_chart[nbr_idx]
+    return face[border], nbr_corner[border], nbr_idx[border]
 
 
 def check_chart_parameters(method="planar", chart_angle=30.0) -> float:
@@ -267,11 +253,13 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
 
         # allocate + kernel
         face_chart = np.full(n_faces, -1, dtype=np.int64)
+        adjacency = None
         if method == "triangles":
             face_chart[valid] = np.arange(int(valid.sum()))
             count = int(valid.sum())
         else:
-            nbr_ptr, nbr_idx = edge_adjacency(welded, valid)
+            adjacency = edge_adjacency(welded, valid)
+            nbr_ptr, nbr_idx = adjacency[:2]
             queue = np.empty(n_faces, dtype=np.int64)
             cos_limit = np.cos(np.deg2rad(chart_angle)) - 1e-12
             count = int(grow_planar_charts(nbr_ptr, nbr_idx, normals, valid, cos_limit, face_chart, queue))
@@ -279,7 +267,8 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
         features = chart_features(corners[valid], np.ascontiguousarray(cross[valid]), area[valid],
                                   face_chart[valid], count)
     return Charts(face_chart=face_chart, skipped=skipped, method=method, chart_angle=chart_angle,
-                  params={"charts": method, "chart_angle": chart_angle}, welded=welded, **features)
+                  params={"charts": method, "chart_angle": chart_angle}, welded=welded, adjacency=adjacency,
+                  **features)
 
 
 def chart_features(corners, cross, area, chart, count):

@@ -28,9 +28,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .atlas import (MAX_ATLAS_TEXELS, TILE_FIELDS, atlas_uvs, blend_seams, fill_atlas,  # noqa: F401
-                    layout_atlas, seam_edges)
-from .charts import compute_charts
+from .atlas import (MAX_ATLAS_TEXELS, TILE_FIELDS, atlas_uvs, blend_seams, cover_islands,  # noqa: F401
+                    fill_atlas, layout_atlas, seam_edges)
+from .charts import chart_borders, compute_charts
 from .errors import TexfuseError
 from .matching import EXACT_LIMIT, match_charts
 from .mesh import Mesh, TexturedMesh
@@ -65,12 +65,16 @@ class MappingReport:
         a matched segment is magnified beyond it.
     chart_paths : dict[str, int]
         How many charts took which path: ``segment`` (a matched segment's
-        tile), ``cover`` (the fused texture at the cover scale, in tile 0),
-        ``cover_fitted`` (the same, shrunk into tile 0 because the chart is
-        larger than the texture at the cover scale). Empty for ``mapping="uv"``.
+        tile), ``cover`` (the fused texture at the cover scale, in a cover
+        tile or, with ``seam_blend=0``, in tile 0), ``cover_fitted`` (the
+        same, shrunk because the chart or its island is larger than the
+        texture at the cover scale). Empty for ``mapping="uv"``.
     blended_edges : int
         Border edges (one per side) along which a tile was blended with the
         chart across (``seam_blend``).
+    cover_tiles : int
+        Tiles of the cover path (``seam_blend``): one per island of
+        neighbouring unmatched charts with one box-projection axis.
     segments, charts : int
         Numbers of segments and charts.
     matched : list of (segment, chart, area_ratio)
@@ -105,6 +109,7 @@ class MappingReport:
     cover_scale: float = 0.0
     chart_paths: dict = field(default_factory=dict)
     blended_edges: int = 0
+    cover_tiles: int = 0
     matched: list = field(default_factory=list)
     unmatched_segments: dict = field(default_factory=dict)
     unmatched_charts: dict = field(default_factory=dict)
@@ -125,6 +130,7 @@ class MappingReport:
             "magnification": float(self.texel_scale / self.cover_scale) if self.cover_scale > 0 else None,
             "chart_paths": {k: int(v) for k, v in self.chart_paths.items()},
             "blended_edges": int(self.blended_edges),
+            "cover_tiles": int(self.cover_tiles),
             "segments": int(self.segments),
             "charts": int(self.charts),
             "matched_count": len(self.matched),
@@ -248,13 +254,25 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
     (tallest first) into an atlas about as wide as the fused texture or the
     square root of the total tile area, whichever is larger.
 
-    Unmatched charts get the fused texture (tile 0) at the cover scale:
+    Unmatched charts get the fused texture at the cover scale:
     box-projected, each chart along the main axis of its mean normal, the
     mesh's bounding-box centre on the texture's centre, so neighbouring
-    charts of one projection axis are continuous; a chart that reaches
-    outside the texture is moved inside it, and one larger than the texture
-    is shrunk to fit (SPEC says box projection into tile 0 and leaves the
-    scale open; v0.1 fitted the mesh's bounding box into the texture).
+    charts of one projection axis are continuous. With ``seam_blend=0``
+    they are projected into tile 0, each chart moved inside it when it
+    reaches outside (and shrunk when larger than the texture). Otherwise
+    every island of neighbouring unmatched charts with one projection axis
+    is moved as a whole and gets a tile of its own (a "cover tile", the
+    window of the fused texture it covers), so that its border texels can
+    be blended too; tile 0 is then used by no face. SPEC says box projection
+    into tile 0 and leaves the scale open; v0.1 fitted the mesh's bounding
+    box into the texture.
+
+    Seams (``seam_blend > 0``): every tile's texels within ``seam_blend``
+    texels of its chart's border are blended with the fused texture where
+    the chart across the border maps them (its mapping extended over this
+    face by the affine map through the face's three corners, exact along
+    the shared edge), half and half at the edge on both sides, fading to
+    the tile's own texture: the colour is continuous across chart borders.
 
     References
     ----------
@@ -397,27 +415,33 @@ def _map_segments(mesh, fused, labels, fusion_result, chart_set, p, timings, pro
         t0 = time.perf_counter()
         face_chart = chart_set.face_chart[valid]
         corners = mesh.vertices[mesh.faces[valid]]                 # (N, 3, 3)
-        layout = layout_atlas(chart_set, segs, matching, corners, face_chart, (h, w), p.padding)
         outside = None if p.outside_color is None else np.rint(p.outside_color).astype(np.uint8)
         blend = p.seam_blend > 0 and outside is None
+        matched = np.zeros(chart_set.count, dtype=bool)
+        matched[matching.chart] = True
+        borders = chart_borders(chart_set) if blend else None
+        group = cover_islands(chart_set, matched, borders) if blend else None
+        layout = layout_atlas(chart_set, segs, matching, corners, face_chart, (h, w), p.padding,
+                              chart_group=group, cover_tiles=blend)
         atlas = fill_atlas(fused, labels, layout, outside, pad_from_texture=blend)
-        uvs, cover = atlas_uvs(layout, corners, face_chart, chart_set.normal[face_chart], (h, w),
-                               matching.cover_scale)
         blended = 0
-        if blend and len(matching.chart):
-            seams = seam_edges(chart_set, segs, layout, corners, np.flatnonzero(valid), cover, (h, w),
-                               matching.texel_scale)
+        if blend:
+            seams = seam_edges(chart_set, segs, layout, corners, np.flatnonzero(valid), borders, (h, w),
+                               matching.texel_scale, p.seam_blend)
             blend_seams(atlas, fused, layout, *seams, p.seam_blend)
             blended = len(seams[0])
-        fitted = np.zeros(0, np.int64) if cover is None else cover.fitted
+        uvs = atlas_uvs(layout, corners, face_chart, chart_set.normal[face_chart], (h, w))
         vertices, faces, uvs = _compact(mesh, valid, uvs)
         timings["atlas"] = time.perf_counter() - t0
 
     n_matched = len(matching.chart)
-    paths = {"segment": n_matched, "cover": chart_set.count - n_matched - len(fitted), "cover_fitted": len(fitted)}
+    fitted = 0
+    if layout.cover is not None:
+        fitted = int(np.isin(layout.chart_group, layout.cover.fitted).sum())
+    paths = {"segment": n_matched, "cover": chart_set.count - n_matched - fitted, "cover_fitted": fitted}
     report = MappingReport(mapping="segments", texel_scale=matching.texel_scale, segments=segs.count,
                            charts=chart_set.count, cover_scale=matching.cover_scale, chart_paths=paths,
-                           blended_edges=blended,
+                           blended_edges=blended, cover_tiles=layout.cover_tiles,
                            matched=matching.pairs,
                            unmatched_segments=matching.unmatched_segments,
                            unmatched_charts=matching.unmatched_charts, skipped_faces=dict(chart_set.skipped),

@@ -15,6 +15,31 @@ import numpy as np
 from .errors import TexfuseError
 
 
+def compact_ids(values: np.ndarray):
+    """The distinct values of non-negative ints ``values (N,)``, sorted, and each value's index among them.
+
+    ``np.unique(values, return_inverse=True)`` in O(N + max) instead of a sort.
+    """
+    present = np.zeros(int(values.max()) + 1 if len(values) else 0, dtype=bool)
+    present[values] = True
+    remap = np.cumsum(present) - 1
+    return np.flatnonzero(present), remap[values]
+
+
+def group_bounds(group: np.ndarray, values: np.ndarray, count: int):
+    """(count, k) minima and maxima of ``values (N, m, k)`` over the rows of each group and the m axis.
+
+    Groups without a row get +inf and -inf.
+    """
+    from ._kernels.mapping import group_bounds as group_bounds_kernel
+
+    lo = np.full((count, values.shape[2]), np.inf)
+    hi = np.full((count, values.shape[2]), -np.inf)
+    group_bounds_kernel(np.ascontiguousarray(group, dtype=np.int64), np.ascontiguousarray(values, dtype=np.float64),
+                        lo, hi)
+    return lo, hi
+
+
 def box_axes(normal: np.ndarray) -> np.ndarray:
     """(N, 2) indices of the (u, v) world axes for box projection along each normal's main axis.
 
@@ -43,12 +68,8 @@ def box_texels(corners: np.ndarray, normal: np.ndarray, lo: np.ndarray, scale: f
     and multiplied by ``scale`` texels per world unit.
     """
     axes = box_axes(normal)
-    rel = corners - lo
-    n = np.arange(len(corners))[:, None]
-    k = np.arange(3)[None, :]
-    u = rel[n, k, axes[:, 0:1]]
-    v = rel[n, k, axes[:, 1:2]]
-    return np.stack([u, v], axis=2) * scale
+    scaled = (corners - lo) * scale
+    return np.take_along_axis(scaled, np.broadcast_to(axes[:, None, :], (len(corners), 3, 2)), axis=2)
 
 
 @dataclass
@@ -92,7 +113,7 @@ class CoverProjection:
         return self.moved_lo[k][:, None, :] + (tex - self.lo[k][:, None, :]) * self.shrink[k][:, None, None]
 
 
-def cover_projection(corners, normal, chart, scale, h, w) -> CoverProjection:
+def cover_projection(corners, normal, chart, scale, h, w, texels=False):
     """Box projection at one scale, each chart kept inside an h x w texture.
 
     Every face is projected along the main axis of ``normal`` (its chart's
@@ -116,21 +137,23 @@ def cover_projection(corners, normal, chart, scale, h, w) -> CoverProjection:
     h, w : int
         The texture's size.
 
+    texels : bool
+        Also return the faces' texels.
+
     Returns
     -------
     CoverProjection
         ``.texels(corners, normal, chart)`` gives the faces' texels, in
         [0, w] x [0, h] (x right, y up).
+    texels : (N, 3, 2) float64
+        Those of ``corners``, when ``texels``.
     """
     flat = corners.reshape(-1, 3)
     centre = 0.5 * (flat.min(axis=0) + flat.max(axis=0))
     size = np.array([w, h], dtype=np.float64)
     tex = box_texels(corners, normal, centre, 1.0 / scale) + 0.5 * size
-    ids, inverse = np.unique(chart, return_inverse=True)
-    lo = np.full((len(ids), 2), np.inf)
-    hi = np.full((len(ids), 2), -np.inf)
-    np.minimum.at(lo, inverse, tex.min(axis=1))
-    np.maximum.at(hi, inverse, tex.max(axis=1))
+    ids, inverse = compact_ids(chart)
+    lo, hi = group_bounds(inverse, tex, len(ids))
     extent = hi - lo
     # per axis: inside already, unchanged (so neighbours stay continuous); else moved by whole texture
     # sizes when that brings it inside; else (across the texture's edge) moved as little as fits
@@ -138,8 +161,11 @@ def cover_projection(corners, normal, chart, scale, h, w) -> CoverProjection:
     moved_lo = np.where((lo >= 0) & (hi <= size), lo,
                         np.where(whole + extent <= size, whole, np.clip(lo, 0.0, np.maximum(size - extent, 0.0))))
     shrink = np.minimum(1.0, np.min(size / np.maximum(extent, 1e-300), axis=1))
-    return CoverProjection(centre=centre, scale=float(scale), size=size, chart=ids.astype(np.int64), lo=lo,
-                           moved_lo=moved_lo, shrink=shrink)
+    projection = CoverProjection(centre=centre, scale=float(scale), size=size, chart=ids.astype(np.int64), lo=lo,
+                                 moved_lo=moved_lo, shrink=shrink)
+    if not texels:
+        return projection
+    return projection, moved_lo[inverse][:, None, :] + (tex - lo[inverse][:, None, :]) * shrink[inverse][:, None, None]
 
 
 def cover_texels(corners, normal, chart, scale, h, w):

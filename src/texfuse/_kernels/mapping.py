@@ -126,6 +126,8 @@ def fill_atlas(lo, hi, fused, labels, window, dest, segment, outside, use_outsid
     h_img, w_img = labels.shape
     for t in range(lo, hi):
         r0, c0, h, w = window[t, 0], window[t, 1], window[t, 2], window[t, 3]
+        if h == 0 or w == 0:  # an empty tile (tile 0 when no face uses it)
+            continue
         for i in range(-pad, h + pad):
             ti = i if pad_from_texture else min(max(i, 0), h - 1)
             sr = r0 + ti
@@ -166,15 +168,48 @@ def _bilinear(image, x, y, out):
 
 
 @ngjit
-def blend_seams(lo, hi, edge_ptr, edges, affine, share, window, dest, pad, band, fused, atlas):
+def _row_span(x0, y0, x1, y1, band, y):
+    """The x interval where the horizontal line at ``y`` meets the capsule of radius ``band`` about the
+    segment (x0, y0)-(x1, y1) (empty when lo > hi). The capsule is convex, so the span is one interval:
+    the hull of the line's spans in the two end disks and in the band along the segment."""
+    lo, hi = np.inf, -np.inf
+    for cx, cy in ((x0, y0), (x1, y1)):
+        dy = y - cy
+        if dy * dy <= band * band:
+            r = np.sqrt(band * band - dy * dy)
+            lo, hi = min(lo, cx - r), max(hi, cx + r)
+    dx, dy = x1 - x0, y1 - y0
+    length = np.sqrt(dx * dx + dy * dy)
+    # along: 0 <= ((x - x0) dx + (y - y0) dy) / length^2 <= 1; across: |dx (y - y0) - dy (x - x0)| <= band length
+    s_lo, s_hi = -np.inf, np.inf
+    if dx != 0.0:
+        a = x0 - (y - y0) * dy / dx
+        b = x0 + (length * length - (y - y0) * dy) / dx
+        s_lo, s_hi = max(s_lo, min(a, b)), min(s_hi, max(a, b))
+    elif not (0.0 <= (y - y0) * dy <= length * length):
+        return lo, hi
+    if dy != 0.0:
+        a = x0 + (dx * (y - y0) - band * length) / dy
+        b = x0 + (dx * (y - y0) + band * length) / dy
+        s_lo, s_hi = max(s_lo, min(a, b)), min(s_hi, max(a, b))
+    elif abs(dx * (y - y0)) > band * length:
+        return lo, hi
+    if s_lo <= s_hi:
+        lo, hi = min(lo, s_lo), max(hi, s_hi)
+    return lo, hi
+
+
+@ngjit
+def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused, atlas):
     """Blend the texels of tiles ``lo..hi-1`` near their chart's border edges with the neighbours' texture.
 
     A texel at signed distance ``d`` from its nearest border edge (positive
     into the tile's chart, in texels) takes the weight
-    ``w = clip(share (1 - d / band), 0, 1)`` (``d - 0.5`` for ``share`` 1) of the fused texture where the
+    ``w = clip(0.5 (1 - d / band), 0, 1)`` of the fused texture where the
     neighbouring chart's mapping, extended across the edge, puts it:
-    ``(1 - w) texel + w fused(affine (x, y, 1))``. Texels up to 1.5 beyond an
-    edge (read by bilinear sampling at it) take part too.
+    ``(1 - w) texel + w fused(affine (x, y, 1))``. The neighbour's tile does
+    the same from its side, so both show half and half at the edge. Texels
+    up to 1.5 beyond an edge (read by bilinear sampling at it) take part too.
 
     Parameters
     ----------
@@ -188,9 +223,6 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, share, window, dest, pad, band,
     affine : (E, 2, 3) float64
         Image point of the tile -> image point of the fused texture where
         the neighbour's mapping puts it.
-    share : (E,) float64
-        The weight at the edge: 0.5 when the neighbour blends its side
-        too, 1 when it does not.
     window, dest : (T, 4), (T, 2) int64
         As in :func:`fill_atlas`.
     pad : int
@@ -205,11 +237,24 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, share, window, dest, pad, band,
         e0, e1 = edge_ptr[t], edge_ptr[t + 1]
         if e0 == e1:
             continue
-        r0, c0 = window[t, 0] - pad, window[t, 1] - pad
+        r0, c0 = window[t, 0] - pad, window[t, 1] - pad     # image point of the padded tile's texel (0, 0)
         th, tw = window[t, 2] + 2 * pad, window[t, 3] + 2 * pad
-        best = np.full((th, tw), np.inf)
-        signed = np.zeros((th, tw))
-        which = np.full((th, tw), -1, dtype=np.int64)
+        # the rows within the band of some edge, and their union (scratch space)
+        rows = np.empty((e1 - e0, 2), dtype=np.int64)
+        u_lo, u_hi, v_lo, v_hi = th, 0, tw, 0
+        for e in range(e0, e1):
+            y0, y1 = edges[e, 1], edges[e, 3]
+            rows[e - e0, 0] = max(int(np.floor(min(y0, y1) - band - r0)), 0)
+            rows[e - e0, 1] = min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th)
+            u_lo, u_hi = min(u_lo, rows[e - e0, 0]), max(u_hi, rows[e - e0, 1])
+            v_lo = min(v_lo, max(int(np.floor(min(edges[e, 0], edges[e, 2]) - band - c0)), 0))
+            v_hi = max(v_hi, min(int(np.ceil(max(edges[e, 0], edges[e, 2]) + band - c0)) + 1, tw))
+        if u_hi <= u_lo or v_hi <= v_lo:
+            continue
+        # pass 1: every texel's nearest edge and its signed squared distance (positive into the chart)
+        signed = np.empty((u_hi - u_lo, v_hi - v_lo), dtype=np.float32)
+        which = np.full((u_hi - u_lo, v_hi - v_lo), -1, dtype=np.int32)
+        band2 = band * band
         for e in range(e0, e1):
             x0, y0, x1, y1, x2, y2 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 4], edges[e, 5]
             dx, dy = x1 - x0, y1 - y0
@@ -217,43 +262,69 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, share, window, dest, pad, band,
             if length2 <= 0.0:
                 continue
             side = 1.0 if dx * (y2 - y0) - dy * (x2 - x0) >= 0.0 else -1.0
-            i_lo = max(int(np.floor(min(y0, y1) - band - r0)), 0)
-            i_hi = min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th)
-            j_lo = max(int(np.floor(min(x0, x1) - band - c0)), 0)
-            j_hi = min(int(np.ceil(max(x0, x1) + band - c0)) + 1, tw)
-            for i in range(i_lo, i_hi):
+            for i in range(rows[e - e0, 0], rows[e - e0, 1]):
                 y = r0 + i + 0.5
+                x_lo, x_hi = _row_span(x0, y0, x1, y1, band, y)
+                if x_lo > x_hi:  # (never an infinity to int)
+                    continue
+                j_lo = max(int(np.ceil(x_lo - c0 - 0.5)), v_lo)
+                j_hi = min(int(np.floor(x_hi - c0 - 0.5)) + 1, v_hi)
                 for j in range(j_lo, j_hi):
                     x = c0 + j + 0.5
                     along = min(max(((x - x0) * dx + (y - y0) * dy) / length2, 0.0), 1.0)
                     px, py = x - (x0 + along * dx), y - (y0 + along * dy)
-                    d = np.sqrt(px * px + py * py)
-                    if d >= band or d >= best[i, j]:
+                    d2 = px * px + py * py
+                    if d2 >= band2:
+                        continue
+                    k = which[i - u_lo, j - v_lo]
+                    if k >= 0 and d2 >= abs(signed[i - u_lo, j - v_lo]):
                         continue
                     inward = side * (dx * (y - y0) - dy * (x - x0)) >= 0.0
-                    if not inward and d > 1.5:
+                    if not inward and d2 > 2.25:
                         continue
-                    best[i, j] = d
-                    signed[i, j] = d if inward else -d
-                    which[i, j] = e
-        for i in range(th):
-            y = r0 + i + 0.5
-            for j in range(tw):
+                    signed[i - u_lo, j - v_lo] = d2 if inward else -d2
+                    which[i - u_lo, j - v_lo] = e
+        # pass 2: blend every texel that has a nearest edge with the texture across it
+        for i in range(u_hi - u_lo):
+            y = r0 + u_lo + i + 0.5
+            for j in range(v_hi - v_lo):
                 e = which[i, j]
                 if e < 0:
                     continue
-                x = c0 + j + 0.5
-                # one-sided (share 1): full weight up to half a texel inside, where bilinear sampling at
-                # the edge still reads; two-sided: half at the edge, from both sides alike
-                offset = 0.5 if share[e] >= 1.0 else 0.0
-                weight = min(max(share[e] * (1.0 - (signed[i, j] - offset) / band), 0.0), 1.0)
+                x = c0 + v_lo + j + 0.5
+                d = np.sqrt(abs(signed[i, j]))
+                d = d if signed[i, j] >= 0 else -d
+                weight = min(max(0.5 * (1.0 - d / band), 0.0), 1.0)
                 sx = affine[e, 0, 0] * x + affine[e, 0, 1] * y + affine[e, 0, 2]
                 sy = affine[e, 1, 0] * x + affine[e, 1, 1] * y + affine[e, 1, 2]
                 _bilinear(fused, sx, sy, sample)
-                ar, ac = dest[t, 0] - pad + i, dest[t, 1] - pad + j
-                for k in range(3):
-                    value = (1.0 - weight) * atlas[ar, ac, k] + weight * sample[k]
-                    atlas[ar, ac, k] = min(max(int(value + 0.5), 0), 255)
+                ar, ac = dest[t, 0] - pad + u_lo + i, dest[t, 1] - pad + v_lo + j
+                for c in range(3):
+                    value = (1.0 - weight) * atlas[ar, ac, c] + weight * sample[c]
+                    atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
+
+
+@ngjit
+def group_bounds(group, values, lo, hi):
+    """Per-group bounds: ``lo[g, k]`` and ``hi[g, k]``, the min and max of ``values[n, :, k]`` over the rows n of g.
+
+    Parameters
+    ----------
+    group : (N,) int64
+    values : (N, m, k) float64
+        For example the m = 3 corners of N faces, k = 2 coordinates each.
+    lo, hi : (G, k) float64
+        Output, filled with +inf and -inf by the caller.
+    """
+    for n in range(group.shape[0]):
+        g = group[n]
+        for c in range(values.shape[1]):
+            for k in range(values.shape[2]):
+                v = values[n, c, k]
+                if v < lo[g, k]:
+                    lo[g, k] = v
+                if v > hi[g, k]:
+                    hi[g, k] = v
 
 
 @ngjit
