@@ -436,6 +436,27 @@ def test_bricks_stay_visible_on_a_12_face_cube(bricks):
     assert views["auto"] >= 0.2 * fused_rows and views["spec"] < 0.1 * fused_rows
 
 
+def test_bricks_stay_visible_on_an_icosphere(bricks):
+    from texfuse import Camera, render
+
+    sphere = primitive("sphere")  # icosphere, 1280 faces
+    camera = Camera(eye=(0, 0, 4), target=(0, 0, 0), fov_y_deg=30)
+    crossings = {}
+    for key, limit in (("cover", 1.0), ("auto", 2.0), ("spec", 1e6)):
+        textured, report = map_texture(sphere, bricks, max_magnification=limit)
+        assert report.to_dict()["magnification"] <= limit * (1 + 1e-12)
+        gray = render(textured, camera, [], size=(256, 256), ambient=1.0)[96:160, :, 0].astype(float)
+        counts = []
+        for row in gray:  # light mortar <-> dark brick crossings on the sphere's middle rows
+            v = row[row > 0]
+            above = v > v.mean()
+            counts.append(np.count_nonzero(above[1:] != above[:-1]))
+        crossings[key] = float(np.median(counts))
+    assert report.to_dict()["magnification"] > 2.2  # SPEC's rule magnifies the bricks more
+    # the sphere's 2-unit diameter shows about 145 texels at 2 x the cover scale, 290 at the cover scale
+    assert crossings["cover"] > crossings["auto"] >= 10 > crossings["spec"]
+
+
 # --- seams ---------------------------------------------------------------------
 
 def _sample(texture, uv):

@@ -308,8 +308,10 @@ def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pa
     if off.any():
         group = chart_group[face_chart[off]]
         normal = chart_set.normal[face_chart[off]]
-        cover, bt = cover_projection(corners[off], normal, group, matching.cover_scale, h, w, texels=True)
-        if cover_tiles:
+        if not cover_tiles:
+            cover = cover_projection(corners[off], normal, group, matching.cover_scale, h, w)
+        else:
+            cover, bt = cover_projection(corners[off], normal, group, matching.cover_scale, h, w, texels=True)
             bt = np.clip(bt, 0.0, cover.size)
             x[off], y[off] = bt[..., 0], h - bt[..., 1]
             # one tile per (group, cell of the face's centroid); the centroids lie in [0, w] x [0, h]

@@ -264,11 +264,7 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
             side = 1.0 if dx * (y2 - y0) - dy * (x2 - x0) >= 0.0 else -1.0
             for i in range(rows[e - e0, 0], rows[e - e0, 1]):
                 y = r0 + i + 0.5
-                x_lo, x_hi = _row_span(x0, y0, x1, y1, band, y)
-                if x_lo > x_hi:  # (never an infinity to int)
-                    continue
-                j_lo = max(int(np.ceil(x_lo - c0 - 0.5)), v_lo)
-                j_hi = min(int(np.floor(x_hi - c0 - 0.5)) + 1, v_hi)
+                j_lo, j_hi = _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi)
                 for j in range(j_lo, j_hi):
                     x = c0 + j + 0.5
                     along = min(max(((x - x0) * dx + (y - y0) * dy) / length2, 0.0), 1.0)
@@ -284,24 +280,50 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
                         continue
                     signed[i - u_lo, j - v_lo] = d2 if inward else -d2
                     which[i - u_lo, j - v_lo] = e
-        # pass 2: blend every texel that has a nearest edge with the texture across it
-        for i in range(u_hi - u_lo):
-            y = r0 + u_lo + i + 0.5
-            for j in range(v_hi - v_lo):
-                e = which[i, j]
-                if e < 0:
-                    continue
-                x = c0 + v_lo + j + 0.5
-                d = np.sqrt(abs(signed[i, j]))
-                d = d if signed[i, j] >= 0 else -d
-                weight = min(max(0.5 * (1.0 - d / band), 0.0), 1.0)
-                sx = affine[e, 0, 0] * x + affine[e, 0, 1] * y + affine[e, 0, 2]
-                sy = affine[e, 1, 0] * x + affine[e, 1, 1] * y + affine[e, 1, 2]
-                _bilinear(fused, sx, sy, sample)
-                ar, ac = dest[t, 0] - pad + u_lo + i, dest[t, 1] - pad + v_lo + j
-                for c in range(3):
-                    value = (1.0 - weight) * atlas[ar, ac, c] + weight * sample[c]
-                    atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
+        # pass 2: blend every texel with the texture across its nearest edge (the same spans again)
+        for e in range(e0, e1):
+            x0, y0, x1, y1, x2, y2 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 4], edges[e, 5]
+            if (x1 - x0) ** 2 + (y1 - y0) ** 2 <= 0.0:
+                continue
+            side = 1.0 if (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0) >= 0.0 else -1.0
+            for i in range(rows[e - e0, 0], rows[e - e0, 1]):
+                y = r0 + i + 0.5
+                j_lo, j_hi = _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi)
+                for j in range(j_lo, j_hi):
+                    if which[i - u_lo, j - v_lo] != e:
+                        continue
+                    x = c0 + j + 0.5
+                    d = np.sqrt(abs(signed[i - u_lo, j - v_lo]))
+                    d = d if signed[i - u_lo, j - v_lo] >= 0 else -d
+                    weight = min(max(0.5 * (1.0 - d / band), 0.0), 1.0)
+                    sx = affine[e, 0, 0] * x + affine[e, 0, 1] * y + affine[e, 0, 2]
+                    sy = affine[e, 1, 0] * x + affine[e, 1, 1] * y + affine[e, 1, 2]
+                    _bilinear(fused, sx, sy, sample)
+                    ar, ac = dest[t, 0] - pad + i, dest[t, 1] - pad + j
+                    for c in range(3):
+                        value = (1.0 - weight) * atlas[ar, ac, c] + weight * sample[c]
+                        atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
+
+
+@ngjit
+def _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi):
+    """Columns ``j_lo..j_hi-1`` of the texels on row ``y`` within ``band`` of the edge (x0, y0)-(x1, y1)
+    and at most 1.5 texels outside its face (on the ``side`` of it), clipped to ``v_lo..v_hi-1``;
+    ``c0`` is the image x of column 0's left side."""
+    x_lo, x_hi = _row_span(x0, y0, x1, y1, band, y)
+    dx, dy = x1 - x0, y1 - y0
+    # side (dx (y - y0) - dy (x - x0)) >= -1.5 length
+    slope = side * dy
+    reach = 1.5 * np.sqrt(dx * dx + dy * dy) + side * dx * (y - y0)
+    if slope > 0.0:
+        x_hi = min(x_hi, x0 + reach / slope)
+    elif slope < 0.0:
+        x_lo = max(x_lo, x0 + reach / slope)
+    elif reach < 0.0:
+        return 0, 0
+    if x_lo > x_hi:  # (so never an infinity to int)
+        return 0, 0
+    return max(int(np.ceil(x_lo - c0 - 0.5)), v_lo), min(int(np.floor(x_hi - c0 - 0.5)) + 1, v_hi)
 
 
 @ngjit
