@@ -213,7 +213,8 @@ def picture(path):
             image = render(textured, camera, light, size=(400, 400), ambient=0.35,
                            shading="flat" if mesh.name == "cube" else "smooth")
             cover = np.sqrt(textured_area(mesh) / (result.fused.shape[0] * result.fused.shape[1]))
-            label = (f"{mesh.name} ({len(mesh.faces)} faces), {title}:\n{len(report.matched)} of "
+            name = "icosphere" if mesh.name == "sphere" else mesh.name
+            label = (f"{name} ({len(mesh.faces)} faces), {title}:\n{len(report.matched)} of "
                      f"{report.charts} charts take a segment, at {report.texel_scale / cover:.1f} x the cover scale")
             canvas = Image.fromarray(image)
             ImageDraw.Draw(canvas).text((8, 8), label, fill=(255, 255, 255))
