@@ -15,6 +15,9 @@ import numpy as np
 
 from .errors import TexfuseError
 
+#: zlib level of every PNG texfuse writes: 3-4 x faster to write than 6, files about a fifth larger
+PNG_LEVEL = 1
+
 
 def check_output_path(path, what="output") -> Path:
     """Return ``path`` as a Path after checking that its folder exists and is writable."""
@@ -42,7 +45,9 @@ def atomic_path(path, what="output"):
     On any exception the temporary file is removed and ``path`` is untouched.
     """
     path = check_output_path(path, what)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent or ".")
+    # the temporary name stays short, so a long output name does not become too long a temporary one
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem[:60]}.", suffix=".part" + path.suffix[:16],
+                               dir=path.parent or ".")
     os.close(fd)
     tmp = Path(tmp)
     try:
@@ -76,11 +81,17 @@ def save_image(path, image, what="output image") -> Path:
     fmt = image_format(path, what)
     options = {}
     if fmt == "PNG":
-        # zlib level 1 above a megapixel: 3-4 x faster to write, files about a fifth larger
-        options["compress_level"] = 1 if image.shape[0] * image.shape[1] > 1 << 20 else 6
+        options["compress_level"] = PNG_LEVEL
     with atomic_path(path, what) as tmp:
         Image.fromarray(np.ascontiguousarray(image)).save(tmp, format=fmt, **options)
     return path
+
+
+def save_images(items, what="output image") -> list[Path]:
+    """``save_image`` for each (path, image) of ``items``, encoded at once on the shared thread pool."""
+    from ._threads import map_tasks
+
+    return map_tasks(lambda item: save_image(item[0], item[1], what), list(items))
 
 
 def save_text(path, text: str, what="output") -> Path:

@@ -7,6 +7,7 @@ import html
 import io
 import json
 import platform
+from pathlib import Path
 
 import numpy as np
 
@@ -24,35 +25,39 @@ def versions() -> dict:
     return out
 
 
+#: the side of one panel picture, in pixels
+PANEL_CELL = 320
+
+
 def panel_figure(panels: list[tuple[str, np.ndarray]], title: str = "", columns: int = 4) -> np.ndarray:
     """Images side by side with titles, laid out like the paper's Fig. 11; (H, W, 3) uint8.
 
     ``panels`` is a list of (title, image); panels are labelled a), b), ...
+    Each image is scaled (Lanczos) to fit a ``PANEL_CELL`` square under its
+    title. Drawn with Pillow alone (no matplotlib), so it costs milliseconds.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
-
-    from PIL import Image
+    from PIL import Image, ImageDraw, ImageFont
 
     n = len(panels)
-    cols = min(columns, n)
-    rows = (n + cols - 1) // cols
-    fig = Figure(figsize=(3.2 * cols, 3.4 * rows + (0.4 if title else 0)), dpi=100)
-    for k, (name, img) in enumerate(panels):
-        ax = fig.add_subplot(rows, cols, k + 1)
-        small = Image.fromarray(np.asarray(img))
-        small.thumbnail((320, 320), Image.Resampling.LANCZOS)  # the panel's own size: no resampling in matplotlib
-        ax.imshow(np.asarray(small), cmap="gray" if small.mode == "L" else None, interpolation="nearest")
-        ax.set_title(f"{chr(ord('a') + k)}) {name}", fontsize=10)
-        ax.set_axis_off()
+    cols = max(1, min(columns, n))
+    rows = max(1, (n + cols - 1) // cols)
+    font = ImageFont.load_default(size=15)
+    pad, caption = 10, 26
+    top = 34 if title else 0
+    cell_w, cell_h = PANEL_CELL + 2 * pad, PANEL_CELL + caption + 2 * pad
+    sheet = Image.new("RGB", (cols * cell_w, top + rows * cell_h), "white")
+    draw = ImageDraw.Draw(sheet)
     if title:
-        fig.suptitle(title, fontsize=12)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    return np.asarray(Image.open(io.BytesIO(buf.getvalue())).convert("RGB"))
+        draw.text((sheet.width / 2, 8), title, fill="black", font=ImageFont.load_default(size=18), anchor="ma")
+    for k, (name, img) in enumerate(panels):
+        r, c = divmod(k, cols)
+        x0, y0 = c * cell_w, top + r * cell_h
+        draw.text((x0 + cell_w / 2, y0 + pad), f"{chr(ord('a') + k)}) {name}", fill="black", font=font, anchor="ma")
+        small = Image.fromarray(np.asarray(img)).convert("RGB")
+        small.thumbnail((PANEL_CELL, PANEL_CELL), Image.Resampling.LANCZOS)
+        sheet.paste(small, (x0 + (cell_w - small.width) // 2,
+                            y0 + pad + caption + (PANEL_CELL - small.height) // 2))
+    return np.asarray(sheet)
 
 
 def _jsonable(value):
@@ -76,15 +81,21 @@ def report_json(report: dict) -> str:
     return json.dumps(_jsonable(report), indent=2) + "\n"
 
 
-def _png_data_uri(image) -> str:
-    """A data URI of a PNG: ``image`` is the PNG's bytes or an image array."""
-    if not isinstance(image, (bytes, bytearray)):
-        from PIL import Image
+#: pictures in report.html are at most this many pixels a side (the full-size file is linked)
+THUMBNAIL = 480
 
+
+def _thumbnail_uri(image) -> str:
+    """A data URI of a PNG of ``image`` (a path or an array) at most ``THUMBNAIL`` pixels a side."""
+    from PIL import Image
+
+    im = Image.open(image) if not isinstance(image, np.ndarray) else Image.fromarray(image)
+    with im:
+        im = im.convert("RGB")
+        im.thumbnail((THUMBNAIL, THUMBNAIL), Image.Resampling.LANCZOS)
         buf = io.BytesIO()
-        Image.fromarray(np.asarray(image)).save(buf, format="PNG")
-        image = buf.getvalue()
-    return "data:image/png;base64," + base64.b64encode(image).decode("ascii")
+        im.save(buf, format="PNG", compress_level=6)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 def _table(rows) -> str:
@@ -95,12 +106,19 @@ def _table(rows) -> str:
 def report_html(report: dict, images: list) -> str:
     """A self-contained HTML page: the images inline (data URIs), the report's tables; no network request.
 
-    ``images`` is a list of (caption, PNG bytes or image array).
+    ``images`` is a list of (caption, image path or array). Each picture is
+    shown at most ``THUMBNAIL`` pixels a side, linked to its full-size file
+    next to the page when it is a path, so the page stays small.
     """
     r = _jsonable(report)
-    figures = "".join(
-        f'<figure><img src="{_png_data_uri(img)}" alt="{html.escape(name)}"><figcaption>{html.escape(name)}'
-        "</figcaption></figure>" for name, img in images)
+
+    def figure(name, img):
+        tag = f'<img src="{_thumbnail_uri(img)}" alt="{html.escape(name)}">'
+        if not isinstance(img, np.ndarray):
+            tag = f'<a href="{html.escape(Path(img).name)}">{tag}</a>'
+        return f"<figure>{tag}<figcaption>{html.escape(name)}</figcaption></figure>"
+
+    figures = "".join(figure(name, img) for name, img in images)
     sections = [
         ("Result", _table([("regions", r["fusion"]["regions"]),
                            ("regions per input", r["fusion"]["regions_per_input"]),
@@ -108,9 +126,12 @@ def report_html(report: dict, images: list) -> str:
                            ("segments not mapped", sum(len(v) for v in r["mapping"].get("unmatched_segments", {}).values())),
                            ("charts without a segment", sum(len(v) for v in r["mapping"].get("unmatched_charts", {}).values())),
                            ("faces skipped", r["mapping"].get("skipped_faces_total")),
-                           ("atlas size (h, w)", r["mapping"].get("atlas_size"))])),
+                           ("atlas size (w, h)", r["mapping"].get("atlas_size"))])),
         ("Times (s)", _table([(k, f"{v:.3f}") for k, v in r["timings"].items()])),
     ]
+    if r.get("notes"):
+        sections.insert(0, ("Notes", "<ul>" + "".join(f"<li>{html.escape(str(n))}</li>" for n in r["notes"])
+                            + "</ul>"))
     if r.get("metrics"):
         sections.append(("Fusion quality", _table([(k, f"{v:.4f}" if isinstance(v, float) else v)
                                                     for k, v in r["metrics"].items()])))
