@@ -2,7 +2,8 @@
 
 Default: times each step of ``texfuse.map_texture`` for a 100,000-face torus
 and a 2048 x 2048 fusion (median of several runs, after a warm-up that
-compiles the numba kernels), for both chart methods, with the default seam
+compiles the numba kernels; wall clock, and the process's CPU time, which a
+busy machine disturbs less), for both chart methods, with the default seam
 blending and without it (``seam_blend=0``, the work of v0.1), and, as a peer
 for the chart step, trimesh's face adjacency + coplanar facets on the same
 mesh in the same run.
@@ -82,18 +83,20 @@ def timings(args):
             map_texture(mesh, result, charts=charts, **extra)  # warm-up: numba compiles or loads its cache
             runs = []
             for _ in range(args.repeat):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 textured, report = map_texture(mesh, result, charts=charts, **extra)
-                runs.append((report.timings, time.perf_counter() - t0))
+                runs.append((report.timings, time.perf_counter() - t0, time.process_time() - c0))
             step = {k: statistics.median(r[0][k] for r in runs) for k in ("charts", "matching", "atlas")}
             total = statistics.median(r[1] for r in runs)
+            cpu = statistics.median(r[2] for r in runs)
             paths = getattr(report, "chart_paths", None)
             print(f"\ncharts={charts}, {name}: {report.charts:,} charts, {len(report.matched):,} matched "
                   f"({report.assignment}), atlas {report.atlas_size[1]} x {report.atlas_size[0]}"
                   + (f", paths {paths}" if paths else ""))
             for k, v in step.items():
                 print(f"  {k:<10} {v:7.3f} s")
-            print(f"  {'total':<10} {total:7.3f} s   (target < 2 s: {'met' if total < 2.0 else 'NOT met'})")
+            print(f"  {'total':<10} {total:7.3f} s   (target < 2 s: {'met' if total < 2.0 else 'NOT met'}); "
+                  f"CPU time {cpu:.3f} s (all threads; steadier on a busy machine)")
 
     # peer for the chart step: trimesh's face adjacency and coplanar facets
     tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
