@@ -33,7 +33,7 @@ from .atlas import (MAX_ATLAS_TEXELS, TILE_FIELDS, atlas_uvs, blend_seams, cover
 from .charts import chart_borders, compute_charts
 from .errors import TexfuseError
 from .matching import EXACT_LIMIT, match_charts
-from .mesh import Mesh, TexturedMesh
+from .mesh import Mesh, TexturedMesh, checked_arrays
 from .params import MappingParams
 from .projections import projected_uvs, resolve_projection
 from .segments import chosen_entropy, segment_features
@@ -289,6 +289,10 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
 
     if not isinstance(mesh, Mesh):
         raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
+    # its fields may have been changed since it was made: check them again, and work on that checked copy
+    arrays = checked_arrays(mesh, "`mesh`", need_uvs=False)
+    mesh = Mesh(arrays["vertices"], arrays["faces"], uvs=arrays["uvs"], texture=arrays["texture"], name=mesh.name,
+                normals=arrays["normals"])
     p = MappingParams(mapping=mapping, charts=charts, chart_angle=chart_angle, texel_scale=texel_scale, tol=tol,
                       max_magnification=max_magnification, projection=projection, padding=padding,
                       outside_color=outside_color, exact_limit=exact_limit, seam_blend=seam_blend)

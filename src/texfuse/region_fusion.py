@@ -92,7 +92,7 @@ def region_table(labels: np.ndarray, choice: np.ndarray, contrast: np.ndarray, e
         ``mapping.segment_features``), ``choice``, and ``contrast_k`` and
         ``entropy_k`` for every input k.
     """
-    from .mapping import segment_features
+    from .segments import segment_features
 
     segs = segment_features(labels)
     table = {

@@ -126,7 +126,9 @@ def report_html(report: dict, images: list) -> str:
                            ("segments not mapped", sum(len(v) for v in r["mapping"].get("unmatched_segments", {}).values())),
                            ("charts without a segment", sum(len(v) for v in r["mapping"].get("unmatched_charts", {}).values())),
                            ("faces skipped", r["mapping"].get("skipped_faces_total")),
-                           ("atlas size (w, h)", r["mapping"].get("atlas_size"))])),
+                           ("atlas size (w, h)", r["mapping"].get("atlas_size")),
+                           ("charts by path (segment / cover / cover_fitted)", r["mapping"].get("chart_paths")),
+                           ("texel scale / cover scale", r["mapping"].get("magnification"))])),
         ("Times (s)", _table([(k, f"{v:.3f}") for k, v in r["timings"].items()])),
     ]
     if r.get("notes"):
