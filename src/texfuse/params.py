@@ -409,18 +409,22 @@ class MappingParams(_Params):
                         choices=CHART_METHODS)
     chart_angle: float = param(30.0, "float", "largest angle, in degrees, between a planar chart's faces and its seed face",
                                lo=0.0, hi=180.0, metavar="DEG")
-    texel_scale: Any = param("auto", "scale", "world units per texel side: `auto` (typical charts fit typical segments), `cover` (the texture covers the mesh's area) or a number",
+    texel_scale: Any = param("auto", "scale", "world units per texel side: `auto` (typical charts fit typical segments, at most `--max-magnification` times `cover`), `cover` (the texture covers the mesh's area once) or a number",
                              choices=TEXEL_SCALES, lo=0.0, lo_open=True, metavar="SCALE")
     tol: float = param(2.0, "float", "a segment and a chart are compatible when their area ratio is within [1/tol, tol]",
                        lo=1.0, lo_open=True, hi=1e6, metavar="TOL")
+    max_magnification: float = param(2.0, "float", "`--texel-scale auto` magnifies a segment at most this many times beyond `cover`; charts that no segment fits then get the fused texture at the `cover` scale (a large number: SPEC's rule)",
+                                     lo=1.0, hi=1e6, metavar="X")
     projection: str = param("auto", "choice", "`--mapping uv`: `mesh` (its own UVs), `spherical`, `cylindrical`, `box`; `auto` uses the mesh's UVs when it has them, else box", choices=PROJECTIONS)
-    padding: int = param(4, "int", "padding around each atlas tile, edge texels repeated into it (at least 4 for `segments`)", lo=0, hi=256,
+    padding: int = param(4, "int", "padding around each atlas tile, from the fused texture around it (edge texels repeated with `--seam-blend 0`); at least 4 for `segments`", lo=0, hi=256,
                          metavar="TEXELS")
     outside_color: tuple | None = param(None, "rgb", "colour of a tile's texels outside its segment, 0..255 each",
                                         lo=0.0, hi=255.0, optional=True, none_word="none",
                                         none_means="the fused texture around it", metavar="R,G,B")
     exact_limit: int = param(10**6, "int", "the exact assignment while segments x charts is at most this, else the greedy one",
                              lo=0, hi=10**9, metavar="N")
+    seam_blend: int = param(8, "int", "`segments`: over this many texels on each side of a chart border, blend in the texture of the chart across, so colour is continuous across borders; 0 keeps the paper's hard seams",
+                            lo=0, hi=256, metavar="TEXELS")
 
     def _check_together(self) -> None:
         if self.mapping == "segments" and self.padding < 4:
