@@ -176,9 +176,8 @@ def paper_stages(stack: Stack, valid, p: FusionParams, offs, timed) -> dict:
     offsets; ``timed(name)`` records each stage's time.
     """
     with timed("pixel fusion"):
-        intermediate, source_map, if_gray = fuse_inputs(stack, p.pixel_rule, p.seed)
-        if valid is not None and p.pixel_rule == "mean":  # the mean of the inputs that cover each pixel
-            intermediate, if_gray = _masked_mean(stack.gray(), stack.colour(), valid)
+        # after alignment an input competes only where it covers the reference frame
+        intermediate, source_map, if_gray = fuse_inputs(stack, p.pixel_rule, p.seed, valid=valid)
     with timed("segmentation"):  # the IF gray is read from the stack by the source map, never stored
         seg = segment(if_gray, method=p.seg_method, smooth_passes=p.smooth_passes, levels=p.seg_levels,
                       arrow_threshold=p.arrow_threshold, dam_width=p.dam_width, min_region=p.min_region)
@@ -255,13 +254,6 @@ def covering_inputs(valid, labels, count) -> np.ndarray:
     eligible = covered >= area[None, :]
     eligible[0] = True
     return eligible
-
-
-def _masked_mean(gray, colour, valid):
-    """The ``mean`` rule over the inputs that cover each pixel: IF colour (H, W, 3) uint8 and its gray."""
-    n = valid.sum(axis=0)
-    mean = (colour * valid[..., None]).sum(axis=0, dtype=np.float64) / n[..., None]
-    return np.rint(mean).astype(np.uint8), (gray * valid).sum(axis=0) / n
 
 
 def _registration_summary(registration) -> dict | None:

@@ -302,9 +302,10 @@ def to_gray(image, out: np.ndarray | None = None) -> np.ndarray:
         if scale != 1.0:
             gray /= scale
     else:
-        from ._kernels.pixel_fusion import luma
+        from ._kernels.pixel_fusion import luma_rows
+        from ._threads import in_parallel
 
-        luma(np.ascontiguousarray(arr[:, :, :3]), scale, gray)
+        in_parallel(luma_rows, arr.shape[0], np.ascontiguousarray(arr[:, :, :3]), scale, gray, min_chunk=16)
     return gray
 
 

@@ -1,7 +1,10 @@
 """Numba kernels, one module per pipeline stage that needs one.
 
 Kernels never validate, never allocate their main output and never print: the
-public wrappers in the stage modules do that. All JIT flags live here.
+public wrappers in the stage modules do that. All JIT flags live here. There
+are no ``parallel=True`` kernels: kernels work on a range of rows, faces or
+bands and release the GIL, and ``texfuse._threads`` runs them on one shared
+thread pool (faster to compile, and robust to a busy machine).
 """
 
 import numba
@@ -11,5 +14,3 @@ ngjit = numba.njit(nogil=True, cache=True)
 #: small helpers called from other kernels with arrays: no reference counting (it costs an atomic
 #: operation per call, which doubled the shading time); they must not allocate
 leafjit = numba.njit(nogil=True, cache=True, _nrt=False)
-#: kernels with a ``numba.prange`` loop
-parjit = numba.njit(nogil=True, cache=True, parallel=True)

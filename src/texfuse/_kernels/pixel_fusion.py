@@ -378,9 +378,3 @@ def luma_rows(lo, hi, rgb, scale, out):
             v = 0.299 * np.float64(rgb[i, j, 0]) + 0.587 * np.float64(rgb[i, j, 1]) + 0.114 * np.float64(rgb[i, j, 2])
             out[i, j] = v / scale if scale != 1.0 else v
 
-
-def luma(rgb, scale, out):
-    """``luma_rows`` over every row, on the shared pool (``images.to_gray`` calls this)."""
-    from .._threads import in_parallel
-
-    in_parallel(luma_rows, rgb.shape[0], rgb, scale, out, min_chunk=16)
