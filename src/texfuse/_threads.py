@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 
 _POOL = None  # (thread count, ThreadPoolExecutor), made on first use
 _LOCK = threading.Lock()
@@ -48,11 +48,25 @@ def pool() -> ThreadPoolExecutor:
 
 
 def map_tasks(function, items) -> list:
-    """``[function(item) for item in items]``, run on the shared pool; the results in order."""
+    """``[function(item) for item in items]``, run on the shared pool; the results in order.
+
+    Every task has finished when this returns or raises (the first task's
+    exception, in order; on an interrupt, the tasks not yet started are
+    dropped), so a caller that cleans up after an error never races a task
+    still writing.
+    """
     items = list(items)
     if thread_count() == 1 or len(items) <= 1:
         return [function(item) for item in items]
-    return [future.result() for future in [pool().submit(function, item) for item in items]]
+    futures = [pool().submit(function, item) for item in items]
+    try:
+        wait(futures)
+    except BaseException:  # Ctrl-C while waiting: drop what has not started, let the running tasks end
+        for future in futures:
+            future.cancel()
+        wait(futures)
+        raise
+    return [future.result() for future in futures]
 
 
 def in_parallel(kernel, n, *args, tasks_per_thread=8, min_chunk=1) -> None:
