@@ -9,6 +9,8 @@ World-space barycentric weights of the hit are the perspective-correct ones.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import trimesh
 
@@ -244,7 +246,7 @@ def read_glb(path):
     import json
     import struct
 
-    data = open(path, "rb").read()
+    data = Path(path).read_bytes()
     magic, version, total = struct.unpack_from("<4sII", data, 0)
     assert magic == b"glTF" and version == 2 and total == len(data)
     n_json, _ = struct.unpack_from("<I4s", data, 12)

@@ -1,6 +1,7 @@
 """``texfuse map``: the files it writes, its JSON, and bad input as one line + exit 2."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ def images(tmp_path_factory):
 
 
 def test_map_primitive_writes_everything(tmp_path, images):
-    before = [open(p, "rb").read() for p in images]
+    before = [Path(p).read_bytes() for p in images]
     out = tmp_path / "out"
     assert main(["map", "--primitive", "torus", *images, "-o", str(out), "-q"]) == 0
     names = {p.name for p in out.iterdir()}
@@ -39,7 +40,7 @@ def test_map_primitive_writes_everything(tmp_path, images):
     assert len(glb.faces) == 64 * 32 * 2
     atlas = np.asarray(Image.open(out / "atlas.png"))
     assert list(atlas.shape[1::-1]) == mapping["atlas_size"]
-    assert [open(p, "rb").read() for p in images] == before  # inputs untouched
+    assert [Path(p).read_bytes() for p in images] == before  # inputs untouched
 
 
 def test_map_mesh_file_uv_and_json(tmp_path, images, capsys):
