@@ -16,11 +16,9 @@ Printed per image and in total:
     the peer, OpenCV's plain ``findTransformECC`` (MOTION_AFFINE, from the
     identity, on the full-resolution gray images);
   * PSNR (dB) of the fused colour image against I inside a 16-pixel margin, for:
-    aligned (register + warp + ``texfuse.fuse`` of the warped stack), true
-    (warp by the true T + ``texfuse.fuse``) and none (``texfuse.fuse`` of the
-    misaligned inputs). Until the mask-aware fusion is wired in, the warped
-    images are fused as they are (the pixels input B does not cover hold
-    input A's values).
+    aligned (``texfuse.fuse(align="similarity")``), true (``texfuse.fuse``
+    with the true transforms, ``transforms=``) and none (``texfuse.fuse`` of
+    the misaligned inputs).
 Then the registration time of one 1024 x 1024 and one 4096 x 4096 pair (a
 mosaic of photographs, multi-focus, moved by a similarity), texfuse against the
 peer in the same run: the median of ``--repeat`` runs each, and the ratio.
@@ -147,7 +145,7 @@ def peer_ecc(gray: np.ndarray, iterations: int = 100, eps: float = 1e-5) -> np.n
 
 def accuracy(quick: bool, skip_peer: bool) -> None:
     from texfuse import fuse
-    from texfuse.align import register, warp
+    from texfuse.align import register
 
     rng = np.random.default_rng(11)
     rows = []
@@ -176,8 +174,8 @@ def accuracy(quick: bool, skip_peer: bool) -> None:
                     except Exception:  # cv2.error: the peer did not converge
                         peer = np.inf
                 truth_t = np.stack([np.eye(3), t_true])
-                p_aligned = psnr(fuse(list(warp(gray, colour, reg.transforms)[1])).fused, truth)
-                p_true = psnr(fuse(list(warp(gray, colour, truth_t)[1])).fused, truth)
+                p_aligned = psnr(fuse(list(colour), align="similarity").fused, truth)
+                p_true = psnr(fuse(list(colour), transforms=truth_t).fused, truth)
                 p_none = psnr(fuse(list(colour)).fused, truth)
                 rows.append((name, err, peer, p_aligned, p_true, p_none, seconds))
                 print(f"{name:10s} {kind:9s} {sigma:5.1f} {err:8.4f} {peer:8.4f} {p_aligned:8.2f} {p_true:8.2f} "

@@ -128,3 +128,13 @@ def test_cli_align_and_report(tmp_path, capsys):
     cfg.write_text('[fusion]\nalign = "translation"\n')
     assert main(["fuse", str(pa), str(pb), "-o", str(tmp_path / "g.png")]) == 0  # fuse has no --config: default none
     assert texfuse.config.read_config(cfg)["align"] == "translation"
+
+
+def test_known_transforms_are_used_as_they_are():
+    _, a, moved, _ = _multifocus()
+    known = np.repeat(np.eye(3)[None], 2, axis=0)
+    known[1][:2, 2] = [2.5, 1.25]
+    r = fuse([a, moved], transforms=known)
+    assert np.array_equal(r.transforms, known) and r.registration["model"] == "given"
+    with pytest.raises(TexfuseError, match=r"`transforms` must be 2 finite 3 x 3 matrices, the first the identity"):
+        fuse([a, moved], transforms=np.eye(3)[None])

@@ -68,7 +68,7 @@ class Registration:
     Attributes
     ----------
     model : str
-        One of ``MODELS``.
+        One of ``MODELS`` ("given" for transforms passed to ``fuse(transforms=...)``).
     reference : int
         Index of the reference input (its transform is the identity).
     transforms : (K, 3, 3) float64

@@ -80,7 +80,8 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
          arrow_threshold: int = 2, dam_width: int = 1, min_region: int | None = None,
          glcm_levels: int = 256, distances=(1,), angles=(0.0,), select: str = "both",
          feather: float = 0.0, confidence: float = 32.0, blur_sigma: float | None = None, resize: bool = False,
-         allow_single: bool = False, max_pixels: int = MAX_PIXELS, names=None, progress=None) -> FusionResult:
+         allow_single: bool = False, max_pixels: int = MAX_PIXELS, transforms=None, names=None,
+         progress=None) -> FusionResult:
     """Fuse K texture images of one surface into one texture (SPEC stages 1-4).
 
     1. pixel fusion (``variance_fuse``) -> the intermediate fused (IF) image;
@@ -120,6 +121,10 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
     max_pixels : int
         Refuse images with more pixels than this (checked from a file's
         header before it is decoded).
+    transforms : (K, 3, 3) float, optional
+        Known transforms in the convention of ``FusionResult.transforms``
+        (from a calibrated rig, or an earlier registration): the inputs are
+        resampled by them instead of registered; ``align`` is then not used.
     names : sequence of str, optional
         The inputs' names for messages (default: their paths, when paths are given).
     progress : optional
@@ -154,9 +159,10 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
     with timed("prepare"):
         stack = prepare(read_inputs(images, p), allow_single=p.allow_single)  # 8-bit RGB inputs not copied
     registration, valid = None, None
-    if p.align is not None:
+    if p.align is not None or transforms is not None:
         with timed("align"):
-            registration, gray, colour, valid = align_stack(stack.gray(), stack.colour(), p.align, names, progress)
+            registration, gray, colour, valid = align_stack(stack.gray(), stack.colour(), p.align, names, progress,
+                                                            transforms)
             stack = Stack(colour, values=gray)
     stages = paper_stages if p.mode == "paper" else quality_stages
     out = stages(stack, valid, p, offs, timed)
@@ -209,8 +215,10 @@ def _are_paths(images) -> bool:
             and all(isinstance(im, (str, bytes)) or hasattr(im, "__fspath__") for im in images))
 
 
-def align_stack(gray, colour, model, names=None, progress=None):
+def align_stack(gray, colour, model, names=None, progress=None, transforms=None):
     """Register inputs 1.. to input 0 and resample them into its frame (``texfuse.align``).
+
+    With ``transforms`` (K, 3, 3) the inputs are resampled by those instead (no registration).
 
     Returns (registration, gray, colour, valid): the stacks in the reference
     frame, and ``valid`` (K, H, W) bool, False where a reference pixel falls
@@ -218,9 +226,17 @@ def align_stack(gray, colour, model, names=None, progress=None):
     (which breaks ties towards the lowest input) never takes it, and
     ``covering_inputs`` keeps it out of the regions it does not cover.
     """
-    from .align import register, warp
+    from .align import Registration, register, warp
 
-    registration = register(gray, model, names=names, progress=progress)
+    if transforms is None:
+        registration = register(gray, model, names=names, progress=progress)
+    else:
+        K = gray.shape[0]
+        t = np.asarray(transforms, dtype=np.float64)
+        if t.shape != (K, 3, 3) or not np.all(np.isfinite(t)) or not np.allclose(t[0], np.eye(3)):
+            raise TexfuseError(f"`transforms` must be {K} finite 3 x 3 matrices, the first the identity, "
+                               f"got shape {t.shape}")
+        registration = Registration("given", 0, t, np.zeros(K), np.ones(K), np.zeros(K, np.int64), np.ones(K, bool))
     gray, colour, valid = warp(gray, colour, registration.transforms)
     return registration, gray, colour, valid
 
