@@ -384,6 +384,7 @@ def plan_batch(jobs, out, force: bool = False) -> list[Planned]:
 
 _IN_POOL = False  # True in the workers of the local process pool
 _RUNNING = False  # a job is running in this process
+_STOPPING = False  # a pool worker was told to stop and is removing its job's folder
 
 
 def _thread_environment(threads: int) -> dict:
@@ -395,10 +396,32 @@ def _thread_environment(threads: int) -> dict:
 
 
 def _on_signal(signum, frame):
-    """SIGTERM, SIGINT, SIGHUP in a pool worker: abort the job (its folder is removed), or exit when idle."""
-    if _RUNNING:
+    """SIGTERM, SIGINT, SIGHUP in a pool worker: abort the job (its folder is removed), or exit when idle.
+
+    Ctrl-C reaches the workers and then the batch terminates them: a second
+    signal while the job cleans up is ignored, so the cleanup completes.
+    """
+    global _STOPPING
+    if not _RUNNING:
+        os._exit(128 + signum)
+    if not _STOPPING:
+        _STOPPING = True
         raise KeyboardInterrupt(signum)
-    os._exit(128 + signum)
+
+
+def _unraisable(info) -> None:
+    """An interrupt raised where Python can only ignore it (a ctypes callback of numba's compiler): send it again.
+
+    The signal is delivered anew once the callback has returned, so the job
+    still stops and removes its folder, and nothing is printed.
+    """
+    global _STOPPING
+    if isinstance(info.exc_value, KeyboardInterrupt):
+        _STOPPING = False
+        signum = info.exc_value.args[0] if info.exc_value.args else signal.SIGTERM
+        os.kill(os.getpid(), int(signum))
+        return
+    sys.__unraisablehook__(info)
 
 
 def _init_worker(threads: int) -> None:
@@ -413,6 +436,7 @@ def _init_worker(threads: int) -> None:
     for sig in (signal.SIGTERM, signal.SIGINT, getattr(signal, "SIGHUP", None)):
         if sig is not None:
             signal.signal(sig, _on_signal)
+    sys.unraisablehook = _unraisable
 
 
 def _peak_mib(reset: bool = False) -> float | None:
@@ -462,9 +486,11 @@ def run_one(task: dict) -> dict:
     _RUNNING = True
     try:
         from ._io import save_text
+        from .outputs import remove_leftovers
         from .pipeline import run_job
 
         job, record = task["job"], Path(task["record"])
+        remove_leftovers(Path(job.output).parent)  # a retried job: the folders of the worker that died on it
         record.unlink(missing_ok=True)  # a folder replaced without its new record must not look finished
         key = job_key(job)
         result = run_job(job, protect=task.get("protect", ()))
@@ -539,6 +565,7 @@ def _terminate(pool, timeout: float = 30.0) -> None:
             if p.is_alive():
                 p.kill()
                 p.join(5.0)
+    pool.shutdown(wait=True)  # the manager thread ends and the pool's queues and locks are released
 
 
 def _pool_rows(tasks, workers: int, threads: int, pool=None):
@@ -578,12 +605,15 @@ def _pool_rows(tasks, workers: int, threads: int, pool=None):
             for task in [*suspects, *queue]:
                 yield _lost_row(task, died)
             return
-        for task in suspects:
+        while suspects:  # one at a time, in one worker while none dies
             with process_pool(1, threads) as alone:
-                try:
-                    yield alone.submit(run_one, task).result()
-                except BrokenProcessPool:
-                    yield _lost_row(task, died)
+                while suspects:
+                    task = suspects.pop(0)
+                    try:
+                        yield alone.submit(run_one, task).result()
+                    except BrokenProcessPool:
+                        yield _lost_row(task, died)
+                        break
 
 
 def _import_distributed():
@@ -627,6 +657,9 @@ def dask_client(scheduler: str):
         with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
             cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                                dashboard_address=None, silence_logs=logging.ERROR,
+                                               # no dashboard; its HTTP server (health checks) on a free loopback port
+                                               scheduler_kwargs={"dashboard": False,
+                                                                 "dashboard_address": "127.0.0.1:0"},
                                                env=_thread_environment(threads))
         try:
             with distributed.Client(cluster) as client:
@@ -634,8 +667,8 @@ def dask_client(scheduler: str):
         finally:
             cluster.close()
         return
-    try:
-        client = distributed.Client(address, timeout="10s")
+    try:  # the connect timeout is Dask's (distributed.comm.timeouts.connect)
+        client = distributed.Client(address)
     except (OSError, TimeoutError, ValueError) as exc:
         raise TexfuseError(f"--scheduler '{address}': cannot reach the Dask scheduler ({exc})") from None
     with client:

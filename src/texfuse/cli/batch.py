@@ -72,11 +72,11 @@ def add_arguments(parser) -> None:
 class BatchBar:
     """``run_batch``'s progress: a rich bar over jobs on a terminal, one line per finished job."""
 
-    def __init__(self, quiet: bool = False):
+    def __init__(self, quiet: bool = False, console=None):
         from rich.console import Console
 
         self.quiet = quiet
-        self.console = Console(file=sys.stderr, highlight=False)
+        self.console = console or Console(file=sys.stderr, highlight=False)
         self.bar = self.task = None
         if not quiet and self.console.is_terminal:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
