@@ -205,6 +205,25 @@ def test_a_changed_image_or_parameter_is_redone_a_touched_one_is_not(folder, tmp
     assert json.loads((out / "coffee" / "report.json").read_text())["parameters"]["fusion"]["select"] == "entropy"
 
 
+def test_a_changed_file_the_mesh_reads_changes_the_key(tmp_path):
+    from texfuse.batch import job_key
+
+    (tmp_path / "in").mkdir()
+    for k in range(2):
+        Image.fromarray(np.full((8, 8, 3), 40 * k, np.uint8)).save(tmp_path / "in" / f"astronaut{k}.png")
+    (tmp_path / "m.obj").write_text("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    (tmp_path / "m.mtl").write_text("newmtl a\nmap_Kd t.png\n")
+    Image.fromarray(np.zeros((4, 4, 3), np.uint8)).save(tmp_path / "t.png")
+    manifest = write_manifest(tmp_path, "m.toml", toml_job("a", "astronaut", 'mesh = "m.obj"'), defaults="")
+    key = job_key(read_manifest(manifest)[0].job)
+    assert len(key["mesh"]) == 3 and len(key["images"]) == 2
+    Image.fromarray(np.ones((4, 4, 3), np.uint8)).save(tmp_path / "t.png")
+    assert job_key(read_manifest(manifest)[0].job)["mesh"][:2] == key["mesh"][:2]
+    assert job_key(read_manifest(manifest)[0].job)["mesh"][2] != key["mesh"][2]
+    os.utime(tmp_path / "in" / "astronaut0.png", (1, 1))  # only the time: the same key
+    assert job_key(read_manifest(manifest)[0].job)["images"] == key["images"]
+
+
 def test_a_record_is_needed_to_skip(folder, tmp_path, pool):
     jobs = read_manifest(write_manifest(folder, "rec.toml", toml_job("astro", "astronaut")))
     out = tmp_path / "out"

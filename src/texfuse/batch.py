@@ -322,12 +322,25 @@ def sha256(path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
+def mesh_files(job) -> list:
+    """The mesh file of a job and the files it reads (an OBJ's MTL and maps, a glTF's buffers), those that exist."""
+    from .outputs import referenced_files
+
+    if job.mesh.mesh is None:
+        return []
+    return [Path(job.mesh.mesh), *(p for p in referenced_files(job.mesh.mesh) if p.is_file())]
+
+
 def job_key(job) -> dict:
-    """What a finished job must match to be skipped: input and mesh digests, and every parameter."""
+    """What a finished job must match to be skipped: input and mesh digests, and every parameter.
+
+    Files count by their content (sha256), not their path or time: a moved
+    or touched input does not make a job run again.
+    """
     parameters = job.parameters()
-    parameters["mesh"] = dict(parameters["mesh"], mesh=None)  # the file by its content, not its path
+    parameters["mesh"] = dict(parameters["mesh"], mesh=None)
     return {"images": [sha256(p) for p in job.images],
-            "mesh": None if job.mesh.mesh is None else sha256(job.mesh.mesh),
+            "mesh": [sha256(p) for p in mesh_files(job)] or None,
             "parameters": json.loads(json.dumps(parameters))}
 
 
@@ -774,13 +787,13 @@ def check_batch_output(out, jobs, protect=()) -> Path:
     parent = out.parent if str(out.parent) else Path(".")
     if not out.exists() and not parent.is_dir():
         raise TexfuseError(f"output folder '{out}': its parent '{parent}' does not exist")
-    inputs = [*protect, *(p for bj in jobs for p in (*bj.job.images, bj.job.mesh.mesh) if p is not None)]
+    inputs = [*protect, *(p for bj in jobs for p in (*bj.job.images, *mesh_files(bj.job)))]
     for name in RESERVED:
         refuse_overwriting_inputs(out / name, inputs, name)
     # jobs run in any order and replace their folders: no input may be inside one
     folders = {(out / bj.name).resolve(): bj.name for bj in jobs}
     for bj in jobs:
-        for key, p in [*(("images", p) for p in bj.job.images), ("mesh", bj.job.mesh.mesh),
+        for key, p in [*(("images", p) for p in bj.job.images), *(("mesh", p) for p in mesh_files(bj.job)),
                        *(("manifest", p) for p in protect)]:
             if p is None:
                 continue
