@@ -6,7 +6,9 @@ them onto a torus with run's defaults (768 x 768 renders, two lights). The
 inputs are written once to a temporary folder. Timed, each into a fresh batch
 folder, worker start-up included (what ``texfuse batch`` costs): the local
 pool with 1 and with 2 workers, a LocalCluster on 127.0.0.1 with 1 and with 2
-workers. The numba cache is warmed first. The configurations alternate in
+workers, and, for reference, the pool with 1 worker of 1 numba thread (a
+single worker runs cores // workers threads, here all of them). The numba
+cache is warmed first. The configurations alternate in
 order across repeats; medians are printed.
 
 Targets: at least 1.7 x from 1 to 2 workers on the pool and on Dask; the
@@ -56,12 +58,16 @@ def write_manifest(folder: Path, inputs: dict, jobs: int) -> Path:
     return path
 
 
-def one_run(jobs, out: Path, **backend):
-    from texfuse.batch import run_batch
+def one_run(jobs, out: Path, threads=None, **backend):
+    """(wall seconds, rows) of one batch into a fresh folder; ``threads``: a pool of workers with that many each."""
+    import contextlib
+
+    from texfuse.batch import process_pool, run_batch
 
     shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
-    result = run_batch(jobs, out, **backend)
+    with process_pool(backend.pop("workers"), threads) if threads else contextlib.nullcontext() as pool:
+        result = run_batch(jobs, out, pool=pool, **backend)
     wall = time.perf_counter() - t0
     bad = [r for r in result.rows if r["status"] != "done"]
     if bad:
@@ -79,7 +85,8 @@ def main():
     from texfuse.batch import cores, read_manifest
 
     configs = [("local pool", 1, {"workers": 1}), ("local pool", 2, {"workers": 2}),
-               ("Dask LocalCluster", 1, {"scheduler": "local:1"}), ("Dask LocalCluster", 2, {"scheduler": "local:2"})]
+               ("Dask LocalCluster", 1, {"scheduler": "local:1"}), ("Dask LocalCluster", 2, {"scheduler": "local:2"}),
+               ("pool, 1 thread", 1, {"workers": 1, "threads": 1})]
     walls = collections.defaultdict(list)
     rows_of = collections.defaultdict(list)
     with tempfile.TemporaryDirectory() as tmp:
@@ -89,7 +96,7 @@ def main():
         for rep in range(args.repeat):
             order = configs if rep % 2 == 0 else configs[::-1]
             for label, n, backend in order:
-                wall, rows = one_run(jobs, tmp / "out", **backend)
+                wall, rows = one_run(jobs, tmp / "out", **dict(backend))
                 walls[label, n].append(wall)
                 rows_of[label, n].append(rows)
                 print(f"  run {rep + 1}: {label:<18} {n} worker{'s' if n > 1 else ' '}  {wall:7.1f} s", flush=True)
@@ -99,21 +106,28 @@ def main():
     print(f"texfuse batch: {args.jobs} jobs of three {args.size}x{args.size} inputs on a torus (768x768 renders, "
           f"2 lights), {cores()} cores, worker start-up included; medians of {args.repeat} runs.")
     print("The machine was shared with other engineers and busy: the numbers are noisy.")
-    print(f"{'backend':<18} {'workers':>7} {'wall s':>8} {'job s':>7} {'numba threads':>14}   runs (s)")
+    print("job s: median wall time of a job in its worker; CPU share: the jobs' CPU time (all threads) over "
+          "wall x cores, what the batch got of the machine.")
+    print(f"{'backend':<18} {'workers':>7} {'wall s':>8} {'job s':>7} {'threads':>7} {'CPU share':>9}   runs (s)")
     for label, n, _ in configs:
         rows = [r for run in rows_of[label, n] for r in run]
         job_s = statistics.median(r["seconds"] for r in rows)
         threads = sorted({r["numba_threads"] for r in rows})
-        print(f"{label:<18} {n:>7} {med[label, n]:8.1f} {job_s:7.1f} {','.join(map(str, threads)):>14}   "
-              + ", ".join(f"{w:.1f}" for w in walls[label, n]))
+        share = statistics.median(sum(r["cpu_seconds"] for r in run) / (w * cores())
+                                  for run, w in zip(rows_of[label, n], walls[label, n]))
+        print(f"{label:<18} {n:>7} {med[label, n]:8.1f} {job_s:7.1f} {','.join(map(str, threads)):>7} "
+              f"{100 * share:8.0f}%   " + ", ".join(f"{w:.1f}" for w in walls[label, n]))
     for label in ("local pool", "Dask LocalCluster"):
         print(f"speed-up 1 -> 2 workers, {label}: {med[label, 1] / med[label, 2]:.2f} x   (target >= 1.7 x)")
+    print(f"speed-up 1 worker of 1 thread -> 2 workers, local pool: "
+          f"{med['pool, 1 thread', 1] / med['local pool', 2]:.2f} x   (the process scaling alone; a single worker "
+          f"runs {cores()} threads by default)")
     for n in (1, 2):
         extra = med["Dask LocalCluster", n] - med["local pool", n]
         print(f"Dask over the pool, {n} worker{'s' if n > 1 else ''}: {extra * n / args.jobs:+.2f} s per job "
               f"({100 * extra / med['local pool', n]:+.1f} %)   (target < 10 %)")
     print("peak memory per worker process (VmHWM, MiB; reset at each job's start, the largest over its jobs):")
-    for label, n, _ in configs:
+    for label, n, _ in configs[:4]:
         per_worker = collections.defaultdict(float)
         for r in rows_of[label, n][-1]:
             per_worker[r["worker"].rsplit(":", 1)[1]] = max(per_worker[r["worker"].rsplit(":", 1)[1]],

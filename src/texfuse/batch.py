@@ -492,7 +492,7 @@ def run_one(task: dict) -> dict:
     ``error``; nothing but an interrupt leaves this function as an exception.
     """
     global _RUNNING
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     _peak_mib(reset=True)
     row = {"name": task["name"], "status": "failed", "seconds": 0.0, "regions": None, "mapped_segments": None,
            "error": ""}
@@ -515,15 +515,14 @@ def run_one(task: dict) -> dict:
         if _IN_POOL:  # the staged folder is gone by now; leave without the pool's traceback
             os._exit(130)
         raise
-    except Exception as exc:  # noqa: BLE001 - a failing job is a row, never the end of the batch
-        row["error"] = _one_line(exc)
-    except MemoryError as exc:
+    except Exception as exc:  # noqa: BLE001 - a failing job (MemoryError too) is a row, never the end of the batch
         row["error"] = _one_line(exc)
     finally:
         _RUNNING = False
     import numba
 
     row["seconds"] = round(time.perf_counter() - t0, 3)
+    row["cpu_seconds"] = round(time.process_time() - cpu0, 3)  # all threads of the worker
     row["peak_rss_mib"] = _peak_mib()
     row["numba_threads"] = int(numba.get_num_threads())
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"

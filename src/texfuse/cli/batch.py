@@ -46,6 +46,9 @@ A re-run skips the jobs that finished with the same inputs (sha256), mesh and
 parameters; --force redoes them. Exit status 0 when every job is done or
 skipped, 1 when some failed, 2 for a bad manifest, 130 when interrupted
 (finished jobs stay; no half-written folder is left).
+
+With --scheduler, only paths travel to the workers: every Dask worker must see
+the same files under the same paths, and have texfuse installed.
 """
 
 from __future__ import annotations
