@@ -430,9 +430,12 @@ def _unraisable(info) -> None:
     """
     global _STOPPING
     if isinstance(info.exc_value, KeyboardInterrupt):
+        import threading
+
         _STOPPING = False
         signum = info.exc_value.args[0] if info.exc_value.args else signal.SIGTERM
-        os.kill(os.getpid(), int(signum))
+        # from another thread, a moment later: sent from here, it would be raised in this hook, and ignored again
+        threading.Timer(0.05, os.kill, (os.getpid(), int(signum))).start()
         return
     sys.__unraisablehook__(info)
 

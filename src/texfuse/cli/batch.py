@@ -144,12 +144,20 @@ def run(args) -> int:
                 print(f"{p.job.name:<{width}}  {p.action:<4}  {p.reason}")
         return 0
     bar = BatchBar(quiet=args.quiet or args.json)
+    stopped = None
     try:
         t0 = time.perf_counter()
         result = run_batch(jobs, out, workers=args.workers, scheduler=args.scheduler, force=args.force,
                            protect=[args.manifest], progress=bar, info={"manifest": str(args.manifest)})
+    except KeyboardInterrupt as exc:
+        stopped = exc.with_traceback(None)  # let go of the frames that hold the stopped pool
     finally:
         bar.close()
+    if stopped is not None:
+        import gc
+
+        gc.collect()  # the pool's queues and locks are released now: the CLI leaves by os._exit
+        raise stopped
     if args.json:
         import json
 
