@@ -52,7 +52,8 @@ def write_manifest(folder: Path, inputs: dict, jobs: int) -> Path:
         name = names[k % len(names)]
         seed = ("max", "min")[(k // len(names)) % 2]
         images = ", ".join(f'"{p.name}"' for p in inputs[name])
-        lines.append(f'[[job]]\nname = "job{k:02d}-{name}-{seed}"\nimages = [{images}]\n[job.fusion]\nseed = "{seed}"\n')
+        lines.append(f'[[job]]\nname = "job{k:02d}-{name}-{seed}"\nimages = [{images}]\n'
+                     f'[job.fusion]\nseed = "{seed}"\n')
     path = folder / "bench.toml"
     path.write_text("\n".join(lines))
     return path

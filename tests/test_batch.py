@@ -122,6 +122,11 @@ def test_pool_and_dask_give_the_same_folders_counts_and_textures(folder, tmp_pat
     for r in [*la.values(), *lb.values()]:
         assert r["numba_threads"] == max(1, cores() // 2) and r["peak_rss_mib"] > 50
     assert len({r["worker"] for r in la.values()}) <= 2
+    # Dask's default MALLOC_TRIM_THRESHOLD_ (1.5 x slower jobs) is not given to the workers; its thread limits are
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
+        assert set(client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_")).values()) == {None}
+    assert set(client.run(lambda: os.environ.get("OMP_NUM_THREADS")).values()) == {
+        os.environ.get("OMP_NUM_THREADS", str(max(1, cores() // 2)))}
 
 
 def test_a_job_is_exactly_texfuse_run(folder, tmp_path, pool):
@@ -263,8 +268,10 @@ def test_cli_batch_on_a_local_cluster(folder, tmp_path, capsys):
     pytest.importorskip("distributed")
     manifest = write_manifest(folder, "cluster.toml", toml_job("astro", "astronaut") + toml_job("cat", "chelsea"))
     out = tmp_path / "out"
+    environ = dict(os.environ)
     assert main(["batch", str(manifest), "-o", str(out), "--scheduler", "local:1", "-q"]) == 0
     assert capsys.readouterr().err == ""
+    assert dict(os.environ) == environ  # the nanny's pre-spawn variables did not stay in this process
     rows = rows_of(out)
     assert [r["status"] for r in rows.values()] == ["done", "done"]
     assert {r["numba_threads"] for r in rows.values()} == {cores()} and len({r["worker"] for r in rows.values()}) == 1
@@ -273,7 +280,8 @@ def test_cli_batch_on_a_local_cluster(folder, tmp_path, capsys):
 
 def test_a_killed_worker_fails_no_other_job(folder, tmp_path):
     """SIGKILL a worker in the middle of a job: the jobs in flight run again alone, and all finish."""
-    jobs = read_manifest(write_manifest(folder, "kill.toml", toml_job("astro", "astronaut") + toml_job("cat", "chelsea")))
+    body = toml_job("astro", "astronaut") + toml_job("cat", "chelsea")
+    jobs = read_manifest(write_manifest(folder, "kill.toml", body))
     out = tmp_path / "out"
     killed = []
 
@@ -407,7 +415,8 @@ BAD_TOML = [
     (toml_job("a", "astronaut", "colour = 3"), DEFAULTS, r"job 'a': unknown key 'colour'"),
     (toml_job("a", "astronaut", "[job.fusion]\ncolour = 3"), DEFAULTS, r"job 'a': unknown key \[fusion\] 'colour'"),
     (toml_job("a", "astronaut", "[job.paint]\nx = 1"), DEFAULTS, r"job 'a': unknown section \[paint\]"),
-    (toml_job("a", "astronaut", "[job.render]\nmin_region = 3"), DEFAULTS, r"job 'a': key 'min_region' belongs in \[fusion\]"),
+    (toml_job("a", "astronaut", "[job.render]\nmin_region = 3"), DEFAULTS,
+     r"job 'a': key 'min_region' belongs in \[fusion\]"),
     (toml_job("a", "astronaut", "[job.fusion]\nmin_region = -1"), DEFAULTS, r"job 'a': `min_region` must be"),
     (toml_job("a", "astronaut", 'seed = "middle"'), DEFAULTS, r"job 'a': `seed` must be one of max, min"),
     (toml_job("a", "astronaut", "[job.render]\nsize = 5.5"), DEFAULTS, r"job 'a': `size` must be"),
@@ -444,7 +453,7 @@ BAD_TOML = [
     (toml_job("a", "astronaut", 'primitive_size = ["radius"]'), DEFAULTS, r"job 'a': key 'primitive_size'"),
     ('[job]\nname = "a"\n', DEFAULTS, r"'job' must be an array of tables: write \[\[job\]\]"),
     ("", DEFAULTS, r"has no jobs"),
-    (toml_job("a", "astronaut"), DEFAULTS + '[extra]\nx = 1\n', r"job 'a': unknown section \[extra\]|unknown top-level"),
+    (toml_job("a", "astronaut"), DEFAULTS + '[extra]\nx = 1\n', r"unknown top-level key 'extra'"),
     (toml_job("a", "astronaut") + "jobs = 1\n", DEFAULTS, r"unknown key 'jobs'"),
     ('[[job]]\nname = "a"\nimages = [1, 2]\n', DEFAULTS, r"job 'a': `images` must be a list of strings"),
     ("[[job]\nname = ", DEFAULTS, r"manifest '.*' is not valid TOML"),
@@ -477,7 +486,8 @@ BAD_CSV = [
     ("name,images,primitive\na,in/astronaut0.png;in/astronaut1.png,cube,extra\n", r"line 2: 4 cells, but the header"),
     ("name,images,primitive\n,in/astronaut0.png;in/astronaut1.png,cube\n", r"job 1 \(line 2\): no 'name'"),
     ("name,images,primitive\n", r"has no jobs"),
-    ("name,images,mesh,primitive\na,in/astronaut0.png;in/astronaut1.png,m.obj,cube\n", r"job 'a' \(line 2\): give one of"),
+    ("name,images,mesh,primitive\na,in/astronaut0.png;in/astronaut1.png,m.obj,cube\n",
+     r"job 'a' \(line 2\): give one of"),
 ]
 
 

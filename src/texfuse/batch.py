@@ -46,7 +46,8 @@ from pathlib import Path
 
 from .errors import TexfuseError
 
-__all__ = ["BatchJob", "BatchResult", "read_manifest", "plan_batch", "run_batch", "run_one", "cores", "process_pool", "dask_client",
+__all__ = ["BatchJob", "BatchResult", "read_manifest", "plan_batch", "run_batch", "run_one", "cores", "process_pool",
+           "dask_client",
            "STATUSES", "CSV_COLUMNS"]
 
 #: a job's status in batch.csv
@@ -395,6 +396,8 @@ def plan_batch(jobs, out, force: bool = False) -> list[Planned]:
 # ---------------------------------------------------------------------------
 # one job, in a worker
 
+#: the environment this process started with (Dask's nanny adds to os.environ)
+_USER_ENVIRON = dict(os.environ)
 _IN_POOL = False  # True in the workers of the local process pool
 _RUNNING = False  # a job is running in this process
 _STOPPING = False  # a pool worker was told to stop and is removing its job's folder
@@ -669,13 +672,24 @@ def dask_client(scheduler: str):
     address, n = parse_scheduler(scheduler)
     if address == "local":
         threads = max(1, cores() // n)
-        with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
-            cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                               dashboard_address=None, silence_logs=logging.ERROR,
-                                               # no dashboard; its HTTP server (health checks) on a free loopback port
-                                               scheduler_kwargs={"dashboard": False,
-                                                                 "dashboard_address": "127.0.0.1:0"},
-                                               env=_thread_environment(threads))
+        saved = dict(os.environ)  # the nanny puts its pre-spawn variables into this process's environment
+        # Dask's default MALLOC_TRIM_THRESHOLD_=65536 makes a texfuse job about 1.5 x slower (bench/batch.py):
+        # the workers keep glibc's default, as the local pool's do
+        with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
+                              "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+            try:
+                if "MALLOC_TRIM_THRESHOLD_" not in _USER_ENVIRON:
+                    os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+                cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                                   dashboard_address=None, silence_logs=logging.ERROR,
+                                                   # no dashboard; its HTTP server (health checks): a free
+                                                   # port on the loopback
+                                                   scheduler_kwargs={"dashboard": False,
+                                                                     "dashboard_address": "127.0.0.1:0"},
+                                                   env=_thread_environment(threads))
+            finally:
+                os.environ.clear()
+                os.environ.update(saved)
         try:
             with distributed.Client(cluster) as client:
                 yield client
