@@ -107,17 +107,20 @@ def main():
     print(f"texfuse batch: {args.jobs} jobs of three {args.size}x{args.size} inputs on a torus (768x768 renders, "
           f"2 lights), {cores()} cores, worker start-up included; medians of {args.repeat} runs.")
     print("The machine was shared with other engineers and busy: the numbers are noisy.")
-    print("job s: median wall time of a job in its worker; CPU share: the jobs' CPU time (all threads) over "
-          "wall x cores, what the batch got of the machine.")
-    print(f"{'backend':<18} {'workers':>7} {'wall s':>8} {'job s':>7} {'threads':>7} {'CPU share':>9}   runs (s)")
+    print("job s, job CPU s: median wall and CPU time (all threads) of a job in its worker; CPU share: the jobs'")
+    print("CPU time over wall x cores, what the batch got of the machine (100 % on an idle one).")
+    print(f"{'backend':<18} {'workers':>7} {'wall s':>8} {'job s':>7} {'job CPU s':>9} {'threads':>7} {'CPU share':>9}"
+          "   runs (s)")
+    cpu = {}
     for label, n, _ in configs:
         rows = [r for run in rows_of[label, n] for r in run]
         job_s = statistics.median(r["seconds"] for r in rows)
+        cpu[label, n] = statistics.median(r["cpu_seconds"] for r in rows)
         threads = sorted({r["numba_threads"] for r in rows})
         share = statistics.median(sum(r["cpu_seconds"] for r in run) / (w * cores())
                                   for run, w in zip(rows_of[label, n], walls[label, n]))
-        print(f"{label:<18} {n:>7} {med[label, n]:8.1f} {job_s:7.1f} {','.join(map(str, threads)):>7} "
-              f"{100 * share:8.0f}%   " + ", ".join(f"{w:.1f}" for w in walls[label, n]))
+        print(f"{label:<18} {n:>7} {med[label, n]:8.1f} {job_s:7.1f} {cpu[label, n]:9.2f} "
+              f"{','.join(map(str, threads)):>7} {100 * share:8.0f}%   " + ", ".join(f"{w:.1f}" for w in walls[label, n]))
     for label in ("local pool", "Dask LocalCluster"):
         print(f"speed-up 1 -> 2 workers, {label}: {med[label, 1] / med[label, 2]:.2f} x   (target >= 1.7 x)")
     print(f"speed-up 1 worker of 1 thread -> 2 workers, local pool: "
@@ -127,6 +130,9 @@ def main():
         extra = med["Dask LocalCluster", n] - med["local pool", n]
         print(f"Dask over the pool, {n} worker{'s' if n > 1 else ''}: {extra * n / args.jobs:+.2f} s per job "
               f"({100 * extra / med['local pool', n]:+.1f} %)   (target < 10 %)")
+    for n in (1, 2):
+        print(f"Dask over the pool in a job's own CPU time, {n} worker{'s' if n > 1 else ''}: "
+              f"{100 * (cpu['Dask LocalCluster', n] / cpu['local pool', n] - 1):+.1f} %   (independent of the load)")
     print("peak memory per worker process (VmHWM, MiB; reset at each job's start, the largest over its jobs):")
     for label, n, _ in configs[:4]:
         per_worker = collections.defaultdict(float)

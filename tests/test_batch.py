@@ -121,6 +121,10 @@ def test_pool_and_dask_give_the_same_folders_counts_and_textures(folder, tmp_pat
     # workers x numba threads <= cores, set in each worker before it imported numba
     for r in [*la.values(), *lb.values()]:
         assert r["numba_threads"] == max(1, cores() // 2) and r["peak_rss_mib"] > 50
+    # numba read NUMBA_NUM_THREADS when the worker imported it (its config holds the value, not the cores)
+    threads = max(1, cores() // 2)
+    assert pool.submit(eval, "__import__('numba').config.NUMBA_NUM_THREADS").result() == threads
+    assert set(client.run(eval, "__import__('numba').config.NUMBA_NUM_THREADS").values()) == {threads}
     assert len({r["worker"] for r in la.values()}) <= 2
     # Dask's default MALLOC_TRIM_THRESHOLD_ (1.5 x slower jobs) is not given to the workers; its thread limits are
     if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
