@@ -120,7 +120,8 @@ def main():
         share = statistics.median(sum(r["cpu_seconds"] for r in run) / (w * cores())
                                   for run, w in zip(rows_of[label, n], walls[label, n]))
         print(f"{label:<18} {n:>7} {med[label, n]:8.1f} {job_s:7.1f} {cpu[label, n]:9.2f} "
-              f"{','.join(map(str, threads)):>7} {100 * share:8.0f}%   " + ", ".join(f"{w:.1f}" for w in walls[label, n]))
+              f"{','.join(map(str, threads)):>7} {100 * share:8.0f}%   "
+              + ", ".join(f"{w:.1f}" for w in walls[label, n]))
     for label in ("local pool", "Dask LocalCluster"):
         print(f"speed-up 1 -> 2 workers, {label}: {med[label, 1] / med[label, 2]:.2f} x   (target >= 1.7 x)")
     print(f"speed-up 1 worker of 1 thread -> 2 workers, local pool: "

@@ -7,9 +7,13 @@ Scenes (issue 4):
 For each, texfuse's whole ``render`` call (normals, projection, clipping,
 z-buffer, shading) and llvmpipe's draw + finish + readback (buffers uploaded
 beforehand) are timed in the same run, interleaved, ``--repeat`` times; the
-medians and their ratio are printed, with the share of pixels within 2 levels.
+medians and their ratio are printed, with the share of pixels within 2 levels,
+and the CPU time of both (all threads, ``time.process_time``: llvmpipe's
+threads run in this process), which a busy machine disturbs less.
 Also the time of a cold first call (numba compiling, empty cache) in a fresh
-process.
+process, and (issue 9) ``render_per_light`` on the demo's model: the 512-px
+astronaut fused and mapped onto the default torus, 768 x 768, the two default
+lights of a run (three images: light 1, light 2, all).
 
 Run:  python bench/render.py [--repeat 7] [--no-cold]
 """
@@ -75,21 +79,23 @@ def bench(name, mesh, size, repeat):
         from _gl_peer import GLPeer
 
         peer = GLPeer()
-        scene = peer.upload(mesh, "smooth")
+        scene = peer.upload(mesh, "smooth", crease_angle=180)  # these scenes have no crease: the plain average
         peer.set_state(scene, camera, lights, size, sampling="bilinear")
         theirs, covered = peer.draw(scene, size)
     except Exception as exc:
         print(f"  llvmpipe unavailable: {type(exc).__name__}: {exc}")
         peer = None
-    t_ours, t_gl = [], []
+    t_ours, t_gl, c_ours, c_gl = [], [], [], []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         render(mesh, camera, lights, size=size, **kw)
         t_ours.append(time.perf_counter() - t)
+        c_ours.append(time.process_time() - c)
         if peer is not None:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             peer.draw(scene, size)
             t_gl.append(time.perf_counter() - t)
+            c_gl.append(time.process_time() - c)  # llvmpipe's threads run in this process
     mo = statistics.median(t_ours)
     print(f"{name}: {len(mesh.faces):,} faces, {size[0]} x {size[1]}, texture "
           f"{mesh.texture.shape[1]} x {mesh.texture.shape[0]}, smooth, bilinear, 2 directional lights")
@@ -101,7 +107,28 @@ def bench(name, mesh, size, repeat):
         print(f"  llvmpipe median {mg * 1e3:8.1f} ms   (min {min(t_gl) * 1e3:.1f}, max {max(t_gl) * 1e3:.1f}, "
               f"{peer.renderer})")
         print(f"  ratio texfuse / llvmpipe = {mo / mg:.2f}   (pixels within 2 levels: {np.mean(d <= 2) * 100:.3f} %)")
+        co, cg = statistics.median(c_ours), statistics.median(c_gl)
+        print(f"  CPU time (all threads; steadier on a busy machine): texfuse {co * 1e3:.1f} ms, llvmpipe "
+              f"{cg * 1e3:.1f} ms, ratio {co / cg:.2f}")
         peer.release(scene)
+
+
+def bench_per_light(repeat):
+    from texfuse import fuse, map_texture, primitive
+    from texfuse.data import demo_images
+    from texfuse.pipeline import DEFAULT_LIGHTS
+    from texfuse.raster import render_per_light
+
+    textured, _ = map_texture(primitive("torus"), fuse(demo_images(512, 3)))
+    render_per_light(textured, None, DEFAULT_LIGHTS, size=(768, 768))  # warm
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        render_per_light(textured, None, DEFAULT_LIGHTS, size=(768, 768))
+        times.append(time.perf_counter() - t)
+    print(f"C demo render_per_light: {len(textured.faces):,} faces, 768 x 768, lights {', '.join(DEFAULT_LIGHTS)}")
+    print(f"  texfuse  median {statistics.median(times) * 1e3:8.1f} ms   (min {min(times) * 1e3:.1f}, "
+          f"max {max(times) * 1e3:.1f}, n={repeat}; 3 images)")
 
 
 def cold_call():
@@ -120,13 +147,18 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--no-cold", action="store_true")
     parser.add_argument("--no-big", action="store_true")
+    parser.add_argument("--only-per-light", action="store_true", help="only the demo's render_per_light")
     args = parser.parse_args(argv)
     import numba
 
     print(f"{os.cpu_count()} CPUs, numba {numba.__version__} with {numba.get_num_threads()} threads")
+    if args.only_per_light:
+        bench_per_light(args.repeat)
+        return
     bench("A icosphere", scene_sphere(), (1024, 1024), args.repeat)
     if not args.no_big:
         bench("B torus", scene_torus(), (2048, 2048), max(3, args.repeat // 2))
+    bench_per_light(args.repeat)
     if not args.no_cold:
         cold_call()
 
