@@ -337,7 +337,7 @@ def test_interrupt_keeps_finished_jobs_and_leaves_no_partial_folder(folder, tmp_
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == (143 if how.startswith("SIGTERM") else 130), err
-    assert err.strip() == "texfuse: interrupted; no partial output was left"
+    assert err.strip() == "texfuse: interrupted; no partial output was left", err
     with pytest.raises(ProcessLookupError):  # the workers are gone too
         for _ in range(100):
             os.killpg(proc.pid, 0)
