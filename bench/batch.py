@@ -76,6 +76,26 @@ def one_run(jobs, out: Path, threads=None, **backend):
     return wall, result.rows
 
 
+def _burn(seconds: float) -> float:
+    """Spin for ``seconds`` of wall time; return the CPU time this process got."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    while time.perf_counter() - t0 < seconds:
+        pass
+    return time.process_time() - c0
+
+
+def machine_share(seconds: float = 3.0) -> tuple[float, float]:
+    """Cores the machine gives us now: CPU time of 1, then of 2, spinning processes over their wall time."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    out = []
+    for n in (1, 2):
+        with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) as pool:
+            out.append(sum(pool.map(_burn, [seconds] * n)) / seconds)
+    return out[0], out[1]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -88,6 +108,7 @@ def main():
     configs = [("local pool", 1, {"workers": 1}), ("local pool", 2, {"workers": 2}),
                ("Dask LocalCluster", 1, {"scheduler": "local:1"}), ("Dask LocalCluster", 2, {"scheduler": "local:2"}),
                ("pool, 1 thread", 1, {"workers": 1, "threads": 1})]
+    share_before = machine_share()
     walls = collections.defaultdict(list)
     rows_of = collections.defaultdict(list)
     with tempfile.TemporaryDirectory() as tmp:
@@ -102,11 +123,15 @@ def main():
                 rows_of[label, n].append(rows)
                 print(f"  run {rep + 1}: {label:<18} {n} worker{'s' if n > 1 else ' '}  {wall:7.1f} s", flush=True)
 
+    share_after = machine_share()
     med = {key: statistics.median(v) for key, v in walls.items()}
     print()
     print(f"texfuse batch: {args.jobs} jobs of three {args.size}x{args.size} inputs on a torus (768x768 renders, "
           f"2 lights), {cores()} cores, worker start-up included; medians of {args.repeat} runs.")
     print("The machine was shared with other engineers and busy: the numbers are noisy.")
+    print(f"Cores the machine gave to 1 and to 2 spinning processes: {share_before[0]:.2f} and {share_before[1]:.2f} "
+          f"before the runs, {share_after[0]:.2f} and {share_after[1]:.2f} after (2.00 for 2 on an idle machine: "
+          "the most 2 workers can gain here).")
     print("job s, job CPU s: median wall and CPU time (all threads) of a job in its worker; CPU share: the jobs'")
     print("CPU time over wall x cores, what the batch got of the machine (100 % on an idle one).")
     print(f"{'backend':<18} {'workers':>7} {'wall s':>8} {'job s':>7} {'job CPU s':>9} {'threads':>7} {'CPU share':>9}"
