@@ -9,7 +9,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 from skimage import data, segmentation
 
-from naive_mapping import naive_greedy, naive_segment_features, naive_tile
+from naive_mapping import naive_box_uvs, naive_greedy, naive_segment_features, naive_tile
 from texfuse import TexfuseError
 from texfuse.charts import compute_charts
 from texfuse.fusion import FusionResult
@@ -167,12 +167,15 @@ def test_matched_charts_lie_in_their_tiles(astronaut, name):
     assert len(report.matched) > 0
     tex = _texel_coords(textured.uvs, textured.texture.shape)
     tiles = report.tiles
-    assert tiles[0].tolist()[:2] == [-1, -1] and tiles[0, 4:6].tolist() == list(astronaut.fused.shape[:2])
+    # tile 0 (the fused texture) is empty: the charts without a segment have cover tiles of their own
+    assert tiles[0].tolist()[:2] == [-1, -1] and tiles[0, 4:6].tolist() == [0, 0]
     bbox = segment_features(astronaut.labels).bbox
     for seg, chart, r, c, h, w, sr, sc in tiles[1:]:
         p = tex[charts.face_chart == chart].reshape(-1, 2)
         assert np.all((p[:, 0] >= c - 1e-9) & (p[:, 0] <= c + w + 1e-9))
         assert np.all((p[:, 1] >= r - 1e-9) & (p[:, 1] <= r + h + 1e-9))
+        if seg < 0:  # a cover tile: charts without a segment (its lowest chart above)
+            continue
         # the segment's bounding box patch is inside the window, the footprint too
         bb = bbox[seg]
         assert sr <= bb[0] and sc <= bb[1] and sr + h >= bb[2] and sc + w >= bb[3]
@@ -182,8 +185,26 @@ def test_matched_charts_lie_in_their_tiles(astronaut, name):
     assert len({m[0] for m in report.matched}) == len({m[1] for m in report.matched}) == len(report.matched)
 
 
+@pytest.mark.parametrize("pad_from_texture", [False, True])
+def test_fill_atlas_matches_naive(astronaut, pad_from_texture):
+    from texfuse.atlas import AtlasLayout, fill_atlas
+
+    _, report = map_texture(primitive("torus"), astronaut, padding=5)
+    t = report.tiles
+    layout = AtlasLayout(window=np.ascontiguousarray(t[:, [6, 7, 4, 5]]), dest=np.ascontiguousarray(t[:, 2:4]),
+                         shape=report.atlas_size, pad=5, tile_segment=t[:, 0].copy(), tile_chart=t[:, 1].copy(),
+                         face_tile=np.zeros(0, np.int64), x=np.zeros((0, 3)), y=np.zeros((0, 3)))
+    for outside in (None, np.array([255, 0, 255], np.uint8)):
+        atlas = fill_atlas(astronaut.fused, astronaut.labels.astype(np.int32), layout, outside, pad_from_texture)
+        assert t[0, 4] == t[0, 5] == 0 and len(t) > 1 + len(report.matched)  # tile 0 empty, cover tiles
+        for seg, chart, r, c, h, w, sr, sc in t[1:]:
+            expected = naive_tile(astronaut.fused, astronaut.labels, (sr, sc, h, w), seg, outside, 5,
+                                  pad_from_texture)
+            assert np.array_equal(atlas[r - 5:r + h + 5, c - 5:c + w + 5], expected)
+
+
 def test_tiles_hold_the_fused_texels_with_padding(astronaut):
-    textured, report = map_texture(primitive("torus"), astronaut, padding=4)
+    textured, report = map_texture(primitive("torus"), astronaut, padding=4, seam_blend=0)
     atlas, pad = textured.texture, 4
     for seg, chart, r, c, h, w, sr, sc in report.tiles:
         got = atlas[r - pad:r + h + pad, c - pad:c + w + pad]
@@ -254,7 +275,7 @@ def test_footprint_axis_follows_segment_axis():
 
 def test_unmatched_charts_are_box_projected_into_tile_0(astronaut):
     mesh = primitive("sphere", subdivisions=3)
-    textured, report = map_texture(mesh, astronaut, charts="triangles", tol=1.05)
+    textured, report = map_texture(mesh, astronaut, charts="triangles", tol=1.05, seam_blend=0)
     matched_charts = {m[1] for m in report.matched}
     tex = _texel_coords(textured.uvs, textured.texture.shape)
     off = np.array([f not in matched_charts for f in range(len(mesh.faces))])
@@ -300,8 +321,10 @@ def test_tiny_and_odd_fusions():
     for seg, chart, r, c, h, w, sr, sc in report.tiles:
         assert np.all(textured.texture[r - 4:r + h + 4, c - 4:c + w + 4] == 7)
     gray = fusion_of(np.arange(64, dtype=np.uint8).reshape(8, 8), np.arange(64).reshape(8, 8) // 16)
-    textured, report = map_texture(primitive("cube"), gray)
+    textured, report = map_texture(primitive("cube"), gray, seam_blend=0)
     assert textured.texture.shape[2] == 3 and len(report.matched) == 4
+    r, c = report.tiles[0, 2:4]  # tile 0: the gray texture in three equal channels
+    assert np.array_equal(textured.texture[r:r + 8, c:c + 8], np.repeat(gray.fused[:, :, None], 3, axis=2))
     labels = np.zeros((8, 8), int)
     labels[4:] = 2
     _, report = map_texture(primitive("cube"), fusion_of(np.zeros((8, 8, 3), np.uint8), labels))
@@ -323,9 +346,222 @@ def test_texel_scale_options(astronaut):
     assert cover.texel_scale == pytest.approx(np.sqrt(24.0 / (256 * 256)))
     _, fixed = map_texture(mesh, astronaut, texel_scale=0.01)
     assert fixed.texel_scale == 0.01
-    _, auto = map_texture(mesh, astronaut)
     areas = np.bincount(astronaut.labels.ravel())
-    assert auto.texel_scale == pytest.approx(np.sqrt(4.0 / np.median(areas)))
+    _, spec = map_texture(mesh, astronaut, max_magnification=1e6)  # SPEC's rule, no limit
+    assert spec.texel_scale == pytest.approx(np.sqrt(4.0 / np.median(areas)))
+    _, auto = map_texture(mesh, astronaut)  # at most 2 x the cover scale
+    assert spec.texel_scale > 2 * cover.texel_scale
+    assert auto.texel_scale == pytest.approx(2 * cover.texel_scale) and auto.cover_scale == cover.texel_scale
+    _, loose = map_texture(mesh, astronaut, max_magnification=30)
+    assert loose.texel_scale == spec.texel_scale
+
+
+# --- texel scale and the cover path ---------------------------------------------
+
+def _face_texel_scale(textured, mesh_faces_area):
+    """World units per texel side of every face: sqrt(world area / atlas texel area)."""
+    h, w = textured.texture.shape[:2]
+    tex = _texel_coords(textured.uvs, textured.texture.shape)
+    return np.sqrt(mesh_faces_area / np.abs(_signed_area(tex)))
+
+
+def _face_areas(mesh):
+    tri = mesh.vertices[mesh.faces]
+    return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+@pytest.fixture(scope="module")
+def bricks():
+    """Three differently focused captures of scikit-image's brick wall, fused (about 170 regions)."""
+    from texfuse import fuse
+    from texfuse.data import focus_stack
+
+    brick = np.repeat(data.brick()[:, :, None], 3, axis=2)
+    return fuse(focus_stack(brick, 3))
+
+
+@pytest.mark.parametrize("name", ["cube", "sphere", "torus", "cylinder"])
+def test_auto_never_magnifies_beyond_the_limit(bricks, astronaut, name):
+    mesh = primitive(name)
+    for fr in (bricks, astronaut):
+        for limit in (1.0, 2.0, 3.0):
+            textured, report = map_texture(mesh, fr, max_magnification=limit)
+            d = report.to_dict()
+            assert d["magnification"] <= limit * (1 + 1e-12) and d["cover_scale"] == pytest.approx(
+                np.sqrt(_face_areas(mesh).sum() / fr.fused.shape[0] / fr.fused.shape[1]))
+            assert sum(d["chart_paths"].values()) == d["charts"] and d["chart_paths"]["segment"] == d["matched_count"]
+            assert d["chart_paths"]["cover_fitted"] == 0  # compact meshes fit into the texture at the cover scale
+            # on the surface: a matched face at the texel scale on its chart's mean plane, the others at the
+            # cover scale on the plane of the box projection (the main axis of their chart's normal)
+            charts = compute_charts(mesh)
+            tri = mesh.vertices[mesh.faces]
+            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            n /= np.linalg.norm(n, axis=1, keepdims=True)
+            chart_n = charts.normal[charts.face_chart]
+            box_n = np.eye(3)[np.argmax(np.abs(chart_n), axis=1)]
+            scale = _face_texel_scale(textured, _face_areas(mesh))
+            on = np.isin(charts.face_chart, [m[1] for m in report.matched])
+            expected = np.where(on, report.texel_scale / np.sqrt(np.abs((n * chart_n).sum(axis=1))),
+                                report.cover_scale / np.sqrt(np.abs((n * box_n).sum(axis=1))))
+            assert np.allclose(scale, expected, rtol=1e-6)
+
+
+def _scanline_transitions(gray):
+    """Median over rows of the number of crossings of the row's mean (light mortar <-> dark brick)."""
+    above = gray > gray.mean(axis=1, keepdims=True)
+    return float(np.median(np.count_nonzero(above[:, 1:] != above[:, :-1], axis=1)))
+
+
+def test_bricks_stay_visible_on_a_12_face_cube(bricks):
+    """Issue 12: SPEC's auto scale stretched 6 segments of about 40 x 40 pixels over whole faces."""
+    from texfuse import Camera, render
+
+    cube = primitive("cube")  # 12 faces, 6 planar charts of area 4
+    assert len(cube.faces) == 12
+    textured, report = map_texture(cube, bricks)
+    _, spec = map_texture(cube, bricks, max_magnification=1e6)
+    assert spec.chart_paths == {"segment": 6, "cover": 0, "cover_fitted": 0} and spec.to_dict()["magnification"] > 5
+    assert report.to_dict()["magnification"] <= 2.0 + 1e-12
+    assert report.chart_paths["segment"] + report.chart_paths["cover"] == 6
+    assert np.all(_face_texel_scale(textured, _face_areas(cube)) <= 2.0 * report.cover_scale * (1 + 1e-9))
+    # the front side (z = +1) seen head-on fills the picture: bricks run across it, several on each row
+    camera = Camera(eye=(0, 0, 1 + 1 / np.tan(np.deg2rad(15))), target=(0, 0, 1), fov_y_deg=30)
+    fused_rows = _scanline_transitions(bricks.fused[..., 0].astype(float))
+    views = {}
+    for key, tm in (("auto", textured), ("spec", map_texture(cube, bricks, max_magnification=1e6)[0])):
+        image = render(tm, camera, [], size=(256, 256), ambient=1.0)
+        views[key] = _scanline_transitions(image[..., 0].astype(float))
+    # the fused texture has about 30 crossings on a 512-pixel row; the cube's side shows 209 of its texels
+    # per row at the cover scale (about 12 crossings), or half as many for a segment at twice that scale
+    assert views["auto"] >= 0.2 * fused_rows and views["spec"] < 0.1 * fused_rows
+
+
+def test_bricks_stay_visible_on_an_icosphere(bricks):
+    from texfuse import Camera, render
+
+    sphere = primitive("sphere")  # icosphere, 1280 faces
+    camera = Camera(eye=(0, 0, 4), target=(0, 0, 0), fov_y_deg=30)
+    crossings = {}
+    for key, limit in (("cover", 1.0), ("auto", 2.0), ("spec", 1e6)):
+        textured, report = map_texture(sphere, bricks, max_magnification=limit)
+        assert report.to_dict()["magnification"] <= limit * (1 + 1e-12)
+        gray = render(textured, camera, [], size=(256, 256), ambient=1.0)[96:160, :, 0].astype(float)
+        counts = []
+        for row in gray:  # light mortar <-> dark brick crossings on the sphere's middle rows
+            v = row[row > 0]
+            above = v > v.mean()
+            counts.append(np.count_nonzero(above[1:] != above[:-1]))
+        crossings[key] = float(np.median(counts))
+    assert report.to_dict()["magnification"] > 2.2  # SPEC's rule magnifies the bricks more
+    # the sphere's 2-unit diameter shows about 145 texels at 2 x the cover scale, 290 at the cover scale
+    assert crossings["cover"] > crossings["auto"] >= 10 > crossings["spec"]
+
+
+# --- seams ---------------------------------------------------------------------
+
+def _sample(texture, uv):
+    """Bilinear samples (N, 3) of ``texture`` at UVs (N, 2), clamped (SPEC section 9)."""
+    h, w = texture.shape[:2]
+    x = np.clip(uv[:, 0] * w - 0.5, 0, w - 1)
+    y = np.clip((1 - uv[:, 1]) * h - 0.5, 0, h - 1)
+    j0, i0 = np.minimum(x.astype(int), w - 2), np.minimum(y.astype(int), h - 2)
+    fx, fy = (x - j0)[:, None], (y - i0)[:, None]
+    t = texture.astype(float)
+    top = t[i0, j0] * (1 - fx) + t[i0, j0 + 1] * fx
+    bottom = t[i0 + 1, j0] * (1 - fx) + t[i0 + 1, j0 + 1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def _border_jumps(mesh, textured):
+    """Colour differences (per channel) at points along every chart border edge, sampled from each side."""
+    from texfuse.charts import chart_borders
+
+    charts = compute_charts(mesh)
+    f, k, g = chart_borders(charts)
+    t = np.linspace(0.1, 0.9, 9)
+    out = []
+    for a, ka, b in zip(f, k, g):
+        va, vb = mesh.faces[a][ka], mesh.faces[a][(ka + 1) % 3]
+        pa = textured.uvs[a][[ka, (ka + 1) % 3]]
+        kb = [list(mesh.faces[b]).index(v) for v in (va, vb)]  # the same vertices in the other face
+        pb = textured.uvs[b][kb]
+        ua = pa[0] + t[:, None] * (pa[1] - pa[0])
+        ub = pb[0] + t[:, None] * (pb[1] - pb[0])
+        out.append(np.abs(_sample(textured.texture, ua) - _sample(textured.texture, ub)))
+    return np.concatenate(out)
+
+
+def test_blended_seams_are_continuous():
+    fr = grid_fusion()  # a smooth colour ramp in 24 rectangles; each cube side gets one, far apart
+    cube = primitive("cube", size=2.0)
+    hard, hard_report = map_texture(cube, fr, texel_scale=0.125, seam_blend=0)
+    soft, report = map_texture(cube, fr, texel_scale=0.125)
+    assert report.chart_paths["segment"] == hard_report.chart_paths["segment"] == 6
+    assert report.blended_edges == 24 and hard_report.blended_edges == 0  # 12 cube edges, from both sides
+    assert np.array_equal(soft.uvs, hard.uvs)
+    assert _border_jumps(cube, hard).mean() > 20
+    jumps = _border_jumps(cube, soft)
+    assert jumps.mean() < 2 and jumps.max() < 8
+    # away from the borders the tiles keep their own texels
+    for seg, chart, r, c, h, w, sr, sc in report.tiles[1:]:
+        inner = (slice(r + 8 + 1, r + h - 8 - 1), slice(c + 8 + 1, c + w - 8 - 1))
+        assert np.array_equal(soft.texture[inner], hard.texture[inner])
+
+
+def test_seams_blend_with_a_chart_on_the_cover_path():
+    # two unit squares at a right angle and one 16 x 16 region (the rest of the image one large region):
+    # at 1/16 world unit per texel one square takes the region, the other the fused texture at the
+    # cover scale, in a cover tile of its own (tile 0 with seam_blend=0)
+    fr = grid_fusion()
+    labels = np.ones(fr.labels.shape, np.int32)
+    labels[20:36, 40:56] = 0
+    fr = fusion_of(fr.fused, labels)
+    mesh = Mesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [1, 0, 1], [1, 1, 1]],
+                [[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
+    textured, report = map_texture(mesh, fr, texel_scale=1 / 16)
+    hard, _ = map_texture(mesh, fr, texel_scale=1 / 16, seam_blend=0)
+    assert report.chart_paths == {"segment": 1, "cover": 1, "cover_fitted": 0}
+    assert report.blended_edges == 2 and report.cover_tiles == 1 and len(report.tiles) == 3
+    assert _border_jumps(mesh, hard).mean() > 10
+    assert _border_jumps(mesh, textured).mean() < 1.5
+
+
+def test_cover_islands():
+    from texfuse.atlas import cover_islands
+    from texfuse.charts import chart_borders
+
+    cube = compute_charts(primitive("cube"))  # six sides, six axes: six islands
+    islands = cover_islands(cube, np.zeros(6, bool), chart_borders(cube))
+    assert sorted(islands.tolist()) == list(range(6)) and islands[0] == 0
+    matched = np.zeros(6, bool)
+    matched[2] = True
+    assert cover_islands(cube, matched, chart_borders(cube)).tolist() == [0, 1, -1, 2, 3, 4]
+    sphere = compute_charts(primitive("sphere", subdivisions=3), chart_angle=10)  # many small charts
+    islands = cover_islands(sphere, np.zeros(sphere.count, bool), chart_borders(sphere))
+    axis = np.argmax(np.abs(sphere.normal), axis=1) * 2 + (sphere.normal[np.arange(sphere.count),
+                                                           np.argmax(np.abs(sphere.normal), axis=1)] >= 0)
+    assert islands.max() + 1 == 6  # each axis's cap of the sphere is connected
+    assert all(len(set(axis[islands == k])) == 1 for k in range(6))
+
+
+@pytest.mark.parametrize("name", ["cube", "sphere"])
+def test_cover_tiles_hold_the_fused_texture(name):
+    fr = grid_fusion()
+    mesh = primitive(name, **({"subdivisions": 2} if name == "sphere" else {}))
+    textured, report = map_texture(mesh, fr, texel_scale=10.0)  # no segment fits: every chart on the cover path
+    plain, plain_report = map_texture(mesh, fr, texel_scale=10.0, seam_blend=0)
+    assert report.chart_paths["segment"] == 0 and report.chart_paths["cover"] == report.charts
+    assert report.tiles[0, 4:6].tolist() == [0, 0] and report.cover_tiles >= 6  # tile 0 empty
+    assert plain_report.cover_tiles == 0 and plain_report.tiles[0, 4:6].tolist() == [64, 96]
+    # the same texture at the face centroids, in a cover tile or in tile 0 (the cube's centroids lie 10
+    # texels from the sides' borders, beyond the 8 of the blend)
+    a = _sample(textured.texture, textured.uvs.mean(axis=1))
+    b = _sample(plain.texture, plain.uvs.mean(axis=1))
+    if name == "cube":
+        assert np.allclose(a, b)
+    else:
+        assert np.median(np.abs(a - b)) < 1.0
+    assert report.blended_edges > 0 and _border_jumps(mesh, textured).mean() < 0.3 * _border_jumps(mesh, plain).mean()
 
 
 # --- mapping="uv" -------------------------------------------------------------
@@ -358,11 +594,92 @@ def test_uv_mode_seam_is_split(projection):
                                                                          & (textured.uvs[..., 1] <= 1))
 
 
-def test_uv_mode_box():
+@pytest.mark.parametrize("name", ["torus", "cube", "sphere"])
+def test_uv_mode_box(name):
+    fr = grid_fusion()  # 64 x 96: the mesh's bounding box fits into 64 x 64 texels
+    mesh = primitive(name)
+    textured, report = map_texture(mesh, fr, mapping="uv")
+    assert report.projection == "box" and report.mapping == "uv"
+    assert np.array_equal(textured.texture, fr.fused) and np.array_equal(textured.faces, mesh.faces)
+    assert np.allclose(textured.uvs, naive_box_uvs(mesh.vertices, mesh.faces, 64, 96), atol=1e-12)
+    # inside the fused texture's 64 x 64 left part; every face of the cube spans all of it
+    u, v = textured.uvs[..., 0], textured.uvs[..., 1]
+    assert u.min() >= -1e-12 and v.min() >= -1e-12 and v.max() <= 1 + 1e-12 and u.max() <= 64 / 96 + 1e-12
+    if name == "cube":
+        corners = (textured.uvs * [96, 64]).round(9)
+        side = np.argmax(np.abs(np.cross(*(mesh.vertices[mesh.faces[:, 1:]]
+                                          - mesh.vertices[mesh.faces[:, :1]]).transpose(1, 0, 2))), axis=1)
+        for axis in range(3):  # each side's two triangles make up the whole 64 x 64 square
+            assert np.array_equal(np.unique(corners[side == axis].reshape(-1, 2), axis=0),
+                                  [[0, 0], [0, 64], [64, 0], [64, 64]])
+    # front faces stay counter-clockwise, and a face's UV area is its area projected on its main axis
+    tex = textured.uvs * [96, 64]
+    a, b, c = tex[:, 0], tex[:, 1], tex[:, 2]
+    uv_area = 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    tri = mesh.vertices[mesh.faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    scale = 64 / np.ptp(mesh.vertices, axis=0).max()
+    assert np.all(uv_area > 0)
+    assert np.allclose(uv_area, 0.5 * np.abs(cross).max(axis=1) * scale ** 2)
+
+
+@pytest.mark.parametrize("projection, has_uvs, used", [
+    ("auto", True, "mesh"), ("auto", False, "box"), ("mesh", True, "mesh"), ("box", True, "box"),
+    ("spherical", False, "spherical"), ("cylindrical", True, "cylindrical")])
+def test_uv_mode_reports_the_projection_it_used(projection, has_uvs, used):
     fr = grid_fusion()
-    textured, report = map_texture(primitive("torus"), fr, mapping="uv")
-    assert report.projection == "box"
-    assert textured.uvs.min() >= 0 and textured.uvs.max() <= 1 + 1e-12
+    plane = primitive("plane", segments=2)
+    mesh = plane if has_uvs else Mesh(plane.vertices, plane.faces)
+    textured, report = map_texture(mesh, fr, mapping="uv", projection=projection)
+    d = json.loads(json.dumps(report.to_dict()))
+    assert d["projection"] == report.projection == used and d["params"]["projection"] == projection
+    if used == "mesh":
+        assert np.array_equal(textured.uvs, plane.uvs)
+    elif used == "box":
+        assert np.allclose(textured.uvs, naive_box_uvs(mesh.vertices, mesh.faces, 64, 96))
+
+
+def _textured_mesh_with_normals():
+    """A TexturedMesh that takes per-corner normals, as texfuse.mesh's will."""
+    import dataclasses
+
+    from texfuse.mesh import TexturedMesh
+
+    if "normals" in {f.name for f in dataclasses.fields(TexturedMesh)}:
+        return TexturedMesh
+
+    @dataclasses.dataclass
+    class WithNormals(TexturedMesh):
+        normals: np.ndarray | None = None
+
+    return WithNormals
+
+
+@pytest.mark.parametrize("mapping", ["uv", "segments"])
+def test_uv_mode_keeps_the_mesh_normals(monkeypatch, mapping):
+    import texfuse.mapping
+
+    monkeypatch.setattr(texfuse.mapping, "TexturedMesh", _textured_mesh_with_normals())
+    sphere = primitive("sphere", subdivisions=1)
+    v = np.vstack([sphere.vertices, [[np.nan, 0, 0]]])
+    mesh = Mesh(v, np.vstack([sphere.faces, [[0, 1, len(v) - 1]]]), name="ball")  # the last face is skipped
+    rng = np.random.default_rng(3)
+    normals = rng.normal(size=(len(mesh.faces), 3, 3))
+    mesh.normals = normals
+    textured, report = map_texture(mesh, grid_fusion(), mapping=mapping)
+    if mapping == "uv":
+        assert report.skipped_faces["non_finite"] == 1
+        assert np.array_equal(textured.normals, normals[:-1])
+    else:
+        assert textured.normals is None
+    mesh.normals = None
+    assert map_texture(mesh, grid_fusion(), mapping="uv")[0].normals is None
+
+
+def test_uv_mode_without_normals_in_the_textured_mesh():
+    # works whether or not texfuse.mesh.TexturedMesh takes normals yet
+    textured, _ = map_texture(primitive("torus"), grid_fusion(), mapping="uv")
+    assert getattr(textured, "normals", None) is None
 
 
 # --- bad input ----------------------------------------------------------------

@@ -11,7 +11,7 @@ from .errors import TexfuseError
 from .glcm import RegionIndex, offsets, quantise_gray
 from .images import load_images
 from .params import MAX_PIXELS, FusionParams
-from .pixel_fusion import _prepare, fuse_stack
+from .pixel_fusion import Stack, fuse_inputs, prepare
 from .progress import ensure
 from .progress import timed as timed_stage
 from .region_fusion import choose_regions, fused_texture
@@ -152,53 +152,56 @@ def fuse(images, mode: str = "paper", *, align: str | None = None, pixel_rule: s
     if names is None and _are_paths(images):
         names = [str(im) for im in images]
     with timed("prepare"):
-        gray, colour = _prepare(read_inputs(images, p), allow_single=p.allow_single)
+        stack = prepare(read_inputs(images, p), allow_single=p.allow_single)  # 8-bit RGB inputs not copied
     registration, valid = None, None
     if p.align is not None:
         with timed("align"):
-            registration, gray, colour, valid = align_stack(gray, colour, p.align, names, progress)
+            registration, gray, colour, valid = align_stack(stack.gray(), stack.colour(), p.align, names, progress)
+            stack = Stack(colour, values=gray)
     stages = paper_stages if p.mode == "paper" else quality_stages
-    out = stages(gray, colour, valid, p, offs, timed)
+    out = stages(stack, valid, p, offs, timed)
     timings["total"] = sum(timings.values())
-    K = colour.shape[0]
+    K = stack.shape[0]
     transforms = np.repeat(np.eye(3)[None], K, axis=0) if registration is None else registration.transforms
     return FusionResult(**out, transforms=transforms, registration=_registration_summary(registration),
                         timings=timings, params=p.asdict())
 
 
-def paper_stages(gray, colour, valid, p: FusionParams, offs, timed) -> dict:
+def paper_stages(stack: Stack, valid, p: FusionParams, offs, timed) -> dict:
     """SPEC stages 1-4, the paper's method: the FusionResult's arrays.
 
-    gray : (K, H, W) float64; colour : (K, H, W, 3) uint8; valid : (K, H, W)
-    bool or None (after alignment); ``offs`` the GLCM offsets; ``timed(name)``
-    records each stage's time.
+    stack : the inputs (``pixel_fusion.Stack``: for 8-bit inputs no float64
+    gray stack, the gray values are read from the colours where a stage needs
+    them); valid : (K, H, W) bool or None (after alignment); ``offs`` the GLCM
+    offsets; ``timed(name)`` records each stage's time.
     """
     with timed("pixel fusion"):
-        intermediate, source_map, if_gray = fuse_stack(gray, colour, p.pixel_rule, p.seed)
-        if valid is not None and p.pixel_rule == "mean":  # the mean of the inputs that cover each pixel
-            intermediate, if_gray = _masked_mean(gray, colour, valid)
-    with timed("segmentation"):
+        # after alignment an input competes only where it covers the reference frame
+        intermediate, source_map, if_gray = fuse_inputs(stack, p.pixel_rule, p.seed, valid=valid)
+    with timed("segmentation"):  # the IF gray is read from the stack by the source map, never stored
         seg = segment(if_gray, method=p.seg_method, smooth_passes=p.smooth_passes, levels=p.seg_levels,
                       arrow_threshold=p.arrow_threshold, dam_width=p.dam_width, min_region=p.min_region)
-        del if_gray
-        labels, count = seg.labels, seg.count
+        labels, count, dams = seg.labels, seg.count, seg.dams
+        del if_gray, seg  # the reduced image is not kept
         if valid is not None:  # a region that an input covers only in part becomes two
             labels, count = split_by_coverage(labels, count, valid)
     with timed("glcm"):
-        contrast, entropy = RegionIndex(labels).features(quantise_gray(gray, p.glcm_levels), p.glcm_levels, offs)
+        levels = quantise_gray(stack, p.glcm_levels)  # from the inputs' colours for 8-bit inputs
+        contrast, entropy = RegionIndex(labels).features(levels, p.glcm_levels, offs)
+        del levels
     with timed("region choice"):
         eligible = None if valid is None else covering_inputs(valid, labels, count)
         choice = choose_regions(contrast, entropy, p.select, eligible)
-        fused = fused_texture(colour, labels, choice, p.feather)
-    return dict(intermediate=intermediate, source_map=source_map, labels=labels, dams=seg.dams, choice=choice,
+        fused = fused_texture(stack.colours, labels, choice, p.feather)
+    return dict(intermediate=intermediate, source_map=source_map, labels=labels, dams=dams, choice=choice,
                 contrast=contrast, entropy=entropy, fused=fused)
 
 
-def quality_stages(gray, colour, valid, p: FusionParams, offs, timed) -> dict:
+def quality_stages(stack: Stack, valid, p: FusionParams, offs, timed) -> dict:
     """``mode="quality"``: a focus decision, split watershed regions (``texfuse.quality``); the same arrays."""
     from .quality import fuse_quality
 
-    return fuse_quality(gray, colour, valid, options=p.kwargs(), timed=timed)
+    return fuse_quality(stack.gray(), stack.colour(), valid, options=p.kwargs(), timed=timed)
 
 
 def _are_paths(images) -> bool:
@@ -251,13 +254,6 @@ def covering_inputs(valid, labels, count) -> np.ndarray:
     eligible = covered >= area[None, :]
     eligible[0] = True
     return eligible
-
-
-def _masked_mean(gray, colour, valid):
-    """The ``mean`` rule over the inputs that cover each pixel: IF colour (H, W, 3) uint8 and its gray."""
-    n = valid.sum(axis=0)
-    mean = (colour * valid[..., None]).sum(axis=0, dtype=np.float64) / n[..., None]
-    return np.rint(mean).astype(np.uint8), (gray * valid).sum(axis=0) / n
 
 
 def _registration_summary(registration) -> dict | None:

@@ -1,9 +1,9 @@
-"""Kernels of stage 6: greedy segment -> chart matching, tile packing, atlas filling."""
+"""Kernels of stage 6: segment moments, greedy segment -> chart matching, tile packing, atlas
+filling and seam blending."""
 
-import numba
 import numpy as np
 
-from . import ngjit, parjit
+from . import ngjit
 
 
 @ngjit
@@ -94,12 +94,14 @@ def shelf_pack(heights, widths, atlas_width, dest):
     return y + shelf
 
 
-@parjit
-def fill_atlas(fused, labels, window, dest, segment, outside, use_outside, pad, atlas):
-    """Copy every tile's texels from the fused texture into the atlas, padding included.
+@ngjit
+def fill_atlas(lo, hi, fused, labels, window, dest, segment, outside, use_outside, pad, pad_from_texture, atlas):
+    """Copy the texels of tiles ``lo..hi-1`` from the fused texture into the atlas, padding included.
 
     Parameters
     ----------
+    lo, hi : int
+        The range of tiles.
     fused : (H, W, 3) uint8
     labels : (H, W) int32
     window : (T, 4) int64
@@ -113,22 +115,27 @@ def fill_atlas(fused, labels, window, dest, segment, outside, use_outside, pad, 
         Colour of texels outside the segment when ``use_outside``.
     use_outside : bool
     pad : int
-        Texels of padding around each tile; the tile's edge texels are
-        repeated into it.
+        Texels of padding around each tile.
+    pad_from_texture : bool
+        True: the padding continues the fused texture around the window;
+        False: it repeats the tile's edge texels. Either way clamped at the
+        image border.
     atlas : (Ha, Wa, 3) uint8
         Output.
     """
     h_img, w_img = labels.shape
-    for t in numba.prange(window.shape[0]):
+    for t in range(lo, hi):
         r0, c0, h, w = window[t, 0], window[t, 1], window[t, 2], window[t, 3]
+        if h == 0 or w == 0:  # an empty tile (tile 0 when no face uses it)
+            continue
         for i in range(-pad, h + pad):
-            ti = min(max(i, 0), h - 1)
+            ti = i if pad_from_texture else min(max(i, 0), h - 1)
             sr = r0 + ti
             inside_r = 0 <= sr < h_img
             sr = min(max(sr, 0), h_img - 1)
             ar = dest[t, 0] + i
             for j in range(-pad, w + pad):
-                tj = min(max(j, 0), w - 1)
+                tj = j if pad_from_texture else min(max(j, 0), w - 1)
                 sc = c0 + tj
                 inside = inside_r and 0 <= sc < w_img
                 sc = min(max(sc, 0), w_img - 1)
@@ -139,6 +146,207 @@ def fill_atlas(fused, labels, window, dest, segment, outside, use_outside, pad, 
                 else:
                     for k in range(3):
                         atlas[ar, ac, k] = fused[sr, sc, k]
+
+
+@ngjit
+def _bilinear(image, x, y, out):
+    """``out (3,)``: ``image (H, W, 3)`` sampled bilinearly at image point (x right, y down; texel
+    centres at +0.5), clamped at the border."""
+    h, w = image.shape[0], image.shape[1]
+    u = min(max(x - 0.5, 0.0), w - 1.0)
+    v = min(max(y - 0.5, 0.0), h - 1.0)
+    j0 = min(int(u), w - 1)
+    i0 = min(int(v), h - 1)
+    j1 = min(j0 + 1, w - 1)
+    i1 = min(i0 + 1, h - 1)
+    fu = u - j0
+    fv = v - i0
+    for k in range(3):
+        top = image[i0, j0, k] * (1.0 - fu) + image[i0, j1, k] * fu
+        bottom = image[i1, j0, k] * (1.0 - fu) + image[i1, j1, k] * fu
+        out[k] = top * (1.0 - fv) + bottom * fv
+
+
+@ngjit
+def _row_span(x0, y0, x1, y1, band, y):
+    """The x interval where the horizontal line at ``y`` meets the capsule of radius ``band`` about the
+    segment (x0, y0)-(x1, y1) (empty when lo > hi). The capsule is convex, so the span is one interval:
+    the hull of the line's spans in the two end disks and in the band along the segment."""
+    lo, hi = np.inf, -np.inf
+    for cx, cy in ((x0, y0), (x1, y1)):
+        dy = y - cy
+        if dy * dy <= band * band:
+            r = np.sqrt(band * band - dy * dy)
+            lo, hi = min(lo, cx - r), max(hi, cx + r)
+    dx, dy = x1 - x0, y1 - y0
+    length = np.sqrt(dx * dx + dy * dy)
+    # along: 0 <= ((x - x0) dx + (y - y0) dy) / length^2 <= 1; across: |dx (y - y0) - dy (x - x0)| <= band length
+    s_lo, s_hi = -np.inf, np.inf
+    if dx != 0.0:
+        a = x0 - (y - y0) * dy / dx
+        b = x0 + (length * length - (y - y0) * dy) / dx
+        s_lo, s_hi = max(s_lo, min(a, b)), min(s_hi, max(a, b))
+    elif not (0.0 <= (y - y0) * dy <= length * length):
+        return lo, hi
+    if dy != 0.0:
+        a = x0 + (dx * (y - y0) - band * length) / dy
+        b = x0 + (dx * (y - y0) + band * length) / dy
+        s_lo, s_hi = max(s_lo, min(a, b)), min(s_hi, max(a, b))
+    elif abs(dx * (y - y0)) > band * length:
+        return lo, hi
+    if s_lo <= s_hi:
+        lo, hi = min(lo, s_lo), max(hi, s_hi)
+    return lo, hi
+
+
+@ngjit
+def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused, atlas):
+    """Blend the texels of tiles ``lo..hi-1`` near their chart's border edges with the neighbours' texture.
+
+    A texel at signed distance ``d`` from its nearest border edge (positive
+    into the tile's chart, in texels) takes the weight
+    ``w = clip(0.5 (1 - d / band), 0, 1)`` of the fused texture where the
+    neighbouring chart's mapping, extended across the edge, puts it:
+    ``(1 - w) texel + w fused(affine (x, y, 1))``. The neighbour's tile does
+    the same from its side, so both show half and half at the edge. Texels
+    up to 1.5 beyond an edge (read by bilinear sampling at it) take part too.
+
+    Parameters
+    ----------
+    lo, hi : int
+        The range of tiles.
+    edge_ptr : (T + 1,) int64
+        CSR pointers: the border edges of tile t are ``edge_ptr[t]..edge_ptr[t + 1]-1``.
+    edges : (E, 6) float64
+        Each edge's ends (x0, y0, x1, y1) and a point inside its face (x2,
+        y2), in image coordinates of the tile's window (x right, y down).
+    affine : (E, 2, 3) float64
+        Image point of the tile -> image point of the fused texture where
+        the neighbour's mapping puts it.
+    window, dest : (T, 4), (T, 2) int64
+        As in :func:`fill_atlas`.
+    pad : int
+    band : float
+        Texels.
+    fused : (H, W, 3) uint8
+    atlas : (Ha, Wa, 3) uint8
+        Input and output.
+    """
+    sample = np.empty(3)
+    for t in range(lo, hi):
+        e0, e1 = edge_ptr[t], edge_ptr[t + 1]
+        if e0 == e1:
+            continue
+        r0, c0 = window[t, 0] - pad, window[t, 1] - pad     # image point of the padded tile's texel (0, 0)
+        th, tw = window[t, 2] + 2 * pad, window[t, 3] + 2 * pad
+        # the rows within the band of some edge, and their union (scratch space)
+        rows = np.empty((e1 - e0, 2), dtype=np.int64)
+        u_lo, u_hi, v_lo, v_hi = th, 0, tw, 0
+        for e in range(e0, e1):
+            y0, y1 = edges[e, 1], edges[e, 3]
+            rows[e - e0, 0] = max(int(np.floor(min(y0, y1) - band - r0)), 0)
+            rows[e - e0, 1] = min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th)
+            u_lo, u_hi = min(u_lo, rows[e - e0, 0]), max(u_hi, rows[e - e0, 1])
+            v_lo = min(v_lo, max(int(np.floor(min(edges[e, 0], edges[e, 2]) - band - c0)), 0))
+            v_hi = max(v_hi, min(int(np.ceil(max(edges[e, 0], edges[e, 2]) + band - c0)) + 1, tw))
+        if u_hi <= u_lo or v_hi <= v_lo:
+            continue
+        # pass 1: every texel's nearest edge and its signed squared distance (positive into the chart)
+        signed = np.empty((u_hi - u_lo, v_hi - v_lo), dtype=np.float32)
+        which = np.full((u_hi - u_lo, v_hi - v_lo), -1, dtype=np.int32)
+        band2 = band * band
+        for e in range(e0, e1):
+            x0, y0, x1, y1, x2, y2 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 4], edges[e, 5]
+            dx, dy = x1 - x0, y1 - y0
+            length2 = dx * dx + dy * dy
+            if length2 <= 0.0:
+                continue
+            side = 1.0 if dx * (y2 - y0) - dy * (x2 - x0) >= 0.0 else -1.0
+            for i in range(rows[e - e0, 0], rows[e - e0, 1]):
+                y = r0 + i + 0.5
+                j_lo, j_hi = _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi)
+                for j in range(j_lo, j_hi):
+                    x = c0 + j + 0.5
+                    along = min(max(((x - x0) * dx + (y - y0) * dy) / length2, 0.0), 1.0)
+                    px, py = x - (x0 + along * dx), y - (y0 + along * dy)
+                    d2 = px * px + py * py
+                    if d2 >= band2:
+                        continue
+                    k = which[i - u_lo, j - v_lo]
+                    if k >= 0 and d2 >= abs(signed[i - u_lo, j - v_lo]):
+                        continue
+                    inward = side * (dx * (y - y0) - dy * (x - x0)) >= 0.0
+                    if not inward and d2 > 2.25:
+                        continue
+                    signed[i - u_lo, j - v_lo] = d2 if inward else -d2
+                    which[i - u_lo, j - v_lo] = e
+        # pass 2: blend every texel with the texture across its nearest edge (the same spans again)
+        for e in range(e0, e1):
+            x0, y0, x1, y1, x2, y2 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 4], edges[e, 5]
+            if (x1 - x0) ** 2 + (y1 - y0) ** 2 <= 0.0:
+                continue
+            side = 1.0 if (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0) >= 0.0 else -1.0
+            for i in range(rows[e - e0, 0], rows[e - e0, 1]):
+                y = r0 + i + 0.5
+                j_lo, j_hi = _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi)
+                for j in range(j_lo, j_hi):
+                    if which[i - u_lo, j - v_lo] != e:
+                        continue
+                    x = c0 + j + 0.5
+                    d = np.sqrt(abs(signed[i - u_lo, j - v_lo]))
+                    d = d if signed[i - u_lo, j - v_lo] >= 0 else -d
+                    weight = min(max(0.5 * (1.0 - d / band), 0.0), 1.0)
+                    sx = affine[e, 0, 0] * x + affine[e, 0, 1] * y + affine[e, 0, 2]
+                    sy = affine[e, 1, 0] * x + affine[e, 1, 1] * y + affine[e, 1, 2]
+                    _bilinear(fused, sx, sy, sample)
+                    ar, ac = dest[t, 0] - pad + i, dest[t, 1] - pad + j
+                    for c in range(3):
+                        value = (1.0 - weight) * atlas[ar, ac, c] + weight * sample[c]
+                        atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
+
+
+@ngjit
+def _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi):
+    """Columns ``j_lo..j_hi-1`` of the texels on row ``y`` within ``band`` of the edge (x0, y0)-(x1, y1)
+    and at most 1.5 texels outside its face (on the ``side`` of it), clipped to ``v_lo..v_hi-1``;
+    ``c0`` is the image x of column 0's left side."""
+    x_lo, x_hi = _row_span(x0, y0, x1, y1, band, y)
+    dx, dy = x1 - x0, y1 - y0
+    # side (dx (y - y0) - dy (x - x0)) >= -1.5 length
+    slope = side * dy
+    reach = 1.5 * np.sqrt(dx * dx + dy * dy) + side * dx * (y - y0)
+    if slope > 0.0:
+        x_hi = min(x_hi, x0 + reach / slope)
+    elif slope < 0.0:
+        x_lo = max(x_lo, x0 + reach / slope)
+    elif reach < 0.0:
+        return 0, 0
+    if x_lo > x_hi:  # (so never an infinity to int)
+        return 0, 0
+    return max(int(np.ceil(x_lo - c0 - 0.5)), v_lo), min(int(np.floor(x_hi - c0 - 0.5)) + 1, v_hi)
+
+
+@ngjit
+def group_bounds(group, values, lo, hi):
+    """Per-group bounds: ``lo[g, k]`` and ``hi[g, k]``, the min and max of ``values[n, :, k]`` over the rows n of g.
+
+    Parameters
+    ----------
+    group : (N,) int64
+    values : (N, m, k) float64
+        For example the m = 3 corners of N faces, k = 2 coordinates each.
+    lo, hi : (G, k) float64
+        Output, filled with +inf and -inf by the caller.
+    """
+    for n in range(group.shape[0]):
+        g = group[n]
+        for c in range(values.shape[1]):
+            for k in range(values.shape[2]):
+                v = values[n, c, k]
+                if v < lo[g, k]:
+                    lo[g, k] = v
+                if v > hi[g, k]:
+                    hi[g, k] = v
 
 
 @ngjit
