@@ -50,6 +50,8 @@ _API = {
     "MappingParams": "params",
     "RenderParams": "params",
     "fusion_metrics": "metrics",
+    "run_batch": "batch",
+    "read_manifest": "batch",
 }
 
 #: submodules reachable as attributes after ``import texfuse`` (``texfuse.metrics.qabf``)

@@ -66,6 +66,9 @@ WRITE_INTERVAL = 5.0
 BATCH_KEYS = {"output": "the job's folder is OUT/<name>",
               "overwrite": "batch redoes a job when its inputs change, or with --force"}
 
+#: a manifest larger than this is refused unread (64 MiB: hundreds of thousands of jobs)
+MAX_MANIFEST_BYTES = 64 << 20
+
 
 def cores() -> int:
     """The cores this process may run on."""
@@ -119,10 +122,7 @@ def _toml_tables(path: Path):
     """(defaults table, [(index, job table)]) of a TOML manifest."""
     from .config import read_toml
 
-    try:
-        data = read_toml(path)
-    except TexfuseError as exc:
-        raise TexfuseError(str(exc).replace(f"config '{path}'", f"manifest '{path}'", 1)) from None
+    data = read_toml(path, "manifest", MAX_MANIFEST_BYTES)
     unknown = sorted(set(data) - {"defaults", "job"})
     if unknown:
         raise TexfuseError(f"manifest '{path}': unknown top-level key '{unknown[0]}' "

@@ -53,26 +53,29 @@ def schema() -> dict:
     return out
 
 
-def read_toml(path) -> dict:
-    """The parsed TOML file at ``path``; a TexfuseError naming it when it cannot be read."""
+def read_toml(path, what: str = "config", max_bytes: int = MAX_CONFIG_BYTES) -> dict:
+    """The parsed TOML file at ``path``; a TexfuseError naming it (as ``what``) when it cannot be read.
+
+    A file larger than ``max_bytes``, or one that is not a regular file (``/dev/zero``), is refused unread.
+    """
     path = Path(path)
+    label = f"{what} '{path}'"
     try:
         if not path.is_file():
-            raise TexfuseError(f"config '{path}' " + ("does not exist" if not path.exists()
-                                                       else "is not a regular file"))
-        if path.stat().st_size > MAX_CONFIG_BYTES:
-            raise TexfuseError(f"config '{path}' is larger than {MAX_CONFIG_BYTES} bytes; is it a config?")
+            raise TexfuseError(f"{label} " + ("does not exist" if not path.exists() else "is not a regular file"))
+        if path.stat().st_size > max_bytes:
+            raise TexfuseError(f"{label} is larger than {max_bytes} bytes; is it a {what}?")
         with open(path, "rb") as f:
-            data = f.read(MAX_CONFIG_BYTES + 1)
+            data = f.read(max_bytes + 1)
         return tomllib.loads(data.decode("utf-8"))
     except TexfuseError:
         raise
     except UnicodeDecodeError:
-        raise TexfuseError(f"config '{path}' is not UTF-8 text") from None
+        raise TexfuseError(f"{label} is not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
-        raise TexfuseError(f"config '{path}' is not valid TOML: {exc}") from None
+        raise TexfuseError(f"{label} is not valid TOML: {exc}") from None
     except OSError as exc:
-        raise TexfuseError(f"config '{path}' could not be read: {exc.strerror or exc}") from None
+        raise TexfuseError(f"{label} could not be read: {exc.strerror or exc}") from None
 
 
 def _resolve(value, base: Path):

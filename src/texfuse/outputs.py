@@ -26,6 +26,8 @@ import contextlib
 import json
 import os
 import shutil
+import signal
+import socket
 import tempfile
 import time
 from pathlib import Path
@@ -62,8 +64,8 @@ def _process_start(pid: int) -> str | None:
 
 def _alive(owner: dict) -> bool:
     pid = owner.get("pid")
-    if not isinstance(pid, int):
-        return True  # not ours to judge
+    if not isinstance(pid, int) or owner.get("host", socket.gethostname()) != socket.gethostname():
+        return True  # not ours to judge: no pid, or a process on another machine sharing this folder
     start = _process_start(pid)
     return start is not None and (start == "?" or owner.get("start") in (None, "?", start))
 
@@ -219,7 +221,8 @@ def remove_leftovers(parent: Path) -> list[Path]:
 
 def _write_owner(tmp: Path, reserved: str | None) -> None:
     pid = os.getpid()
-    info = {"pid": pid, "start": _process_start(pid), "reserved": reserved, "time": time.time()}
+    info = {"pid": pid, "start": _process_start(pid), "host": socket.gethostname(), "reserved": reserved,
+            "time": time.time()}
     (tmp / OWNER).write_text(json.dumps(info), encoding="utf-8")
 
 
@@ -258,16 +261,33 @@ def staged_folder(output, overwrite: bool = False):
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; give the folder the usual mode
         _write_owner(tmp, reserved)
         yield tmp
-        (tmp / OWNER).unlink()
         write_stamp(tmp)
-        _finish(tmp, output, reserved is not None)
-        done = True
+        with _signals_held():  # the renames below run whole: no old folder is left half moved
+            (tmp / OWNER).unlink()
+            _finish(tmp, output, reserved is not None)
+            done = True
     finally:
         if not done:
-            shutil.rmtree(tmp, ignore_errors=True)
-            if reserved:
+            if reserved:  # first the reservation, so a kill now leaves the owned temporary folder to clean up
                 with contextlib.suppress(OSError):
                     output.rmdir()  # only when still empty
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT, SIGTERM and SIGHUP (delivered when the block ends) in the main thread."""
+    held = {signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", signal.SIGTERM)}
+    import threading
+
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _finish(tmp: Path, output: Path, reserved: bool) -> None:
