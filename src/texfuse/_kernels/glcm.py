@@ -8,10 +8,23 @@ and releases the GIL; ``texfuse.glcm`` runs them on the shared pool.
 
 import numpy as np
 
-from . import ngjit
+from . import leafjit, ngjit
 
 #: counts below this have their entropy term p ln p computed once per region
 TERM_CACHE = 256
+
+
+@leafjit
+def _p_ln_p(count, n_pairs, r, term, term_of):
+    """p ln p of a cell holding ``count`` of ``n_pairs`` pairs; small counts' terms are kept for region r."""
+    if count < TERM_CACHE:
+        if term_of[count] != r:
+            pr = count / n_pairs
+            term[count] = pr * np.log(pr)
+            term_of[count] = r
+        return term[count]
+    pr = count / n_pairs
+    return pr * np.log(pr)
 
 
 @ngjit
@@ -132,29 +145,13 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
                     count = hist[k, cell]
                     if count > 0:
                         hist[k, cell] = 0
-                        if count < TERM_CACHE:  # p ln p, once per count and region
-                            if term_of[count] != r:
-                                pr = count / n_pairs
-                                term[count] = pr * np.log(pr)
-                                term_of[count] = r
-                            e -= term[count]
-                        else:
-                            pr = count / n_pairs
-                            e -= pr * np.log(pr)
+                        e -= _p_ln_p(count, n_pairs, r, term, term_of)
             else:
                 for s in range(n_touched[k]):
                     cell = touched[k, s]
                     count = hist[k, cell]
                     hist[k, cell] = 0
-                    if count < TERM_CACHE:  # p ln p, once per count and region
-                        if term_of[count] != r:
-                            pr = count / n_pairs
-                            term[count] = pr * np.log(pr)
-                            term_of[count] = r
-                        e -= term[count]
-                    else:
-                        pr = count / n_pairs
-                        e -= pr * np.log(pr)
+                    e -= _p_ln_p(count, n_pairs, r, term, term_of)
             contrast[k, r] = csum[k] / n_pairs if n_pairs > 0 else 0.0
             entropy[k, r] = e
 
