@@ -25,6 +25,23 @@ def pair(tmp_path_factory):
     return paths
 
 
+@pytest.fixture(scope="module")
+def model(tmp_path_factory):
+    """A small textured model file (OBJ + MTL + PNG) to render."""
+    from texfuse import TexturedMesh, export_obj, primitive
+
+    cube = primitive("cube")
+    tm = TexturedMesh(cube.vertices, cube.faces, cube.vertices[cube.faces][:, :, :2] * 0.25 + 0.5,
+                      np.full((4, 4, 3), 150, np.uint8))
+    return export_obj(tm, tmp_path_factory.mktemp("model") / "cube.obj")
+
+
+def test_long_output_names_work(tmp_path, pair):
+    name = "x" * 246 + ".png"  # 250 bytes: a legal name, whose temporary name must not be longer than 255
+    assert main(["fuse", *map(str, pair), "-o", str(tmp_path / name), "-q"]) == 0
+    assert (tmp_path / name).exists() and sorted(p.name for p in tmp_path.iterdir()) == [name]
+
+
 def _one_line(capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err, err
@@ -80,9 +97,9 @@ def test_the_pixel_limit_is_checked_from_the_header_and_can_be_raised(tmp_path, 
 
 @pytest.mark.parametrize("code, words", [(errno.ENOSPC, "no space left"), (errno.EROFS, "read-only"),
                                          (errno.ENAMETOOLONG, "too long")])
-@pytest.mark.parametrize("command", ["run", "fuse", "map"])
+@pytest.mark.parametrize("command", ["run", "fuse", "map", "render"])
 def test_file_system_faults_are_one_line_and_leave_nothing(tmp_path, pair, capsys, monkeypatch, code, words,
-                                                           command):
+                                                           command, model):
     import os
 
     import texfuse._io
@@ -95,9 +112,11 @@ def test_file_system_faults_are_one_line_and_leave_nothing(tmp_path, pair, capsy
         return real(src, dst)
 
     monkeypatch.setattr(texfuse._io.os, "replace", full)
-    out = tmp_path / ("f.png" if command == "fuse" else "out")
-    args = {"run": ["--primitive", "cube", "--size", "16x16"], "map": ["--primitive", "cube"], "fuse": []}[command]
-    assert main([command, *map(str, pair), "-o", str(out), "-q", *args]) == 2
+    out = tmp_path / ("f.png" if command in ("fuse", "render") else "out")
+    args = {"run": ["--primitive", "cube", "--size", "16x16"], "map": ["--primitive", "cube"], "fuse": [],
+            "render": ["--size", "16x16"]}[command]
+    inputs = [model] if command == "render" else pair
+    assert main([command, *map(str, inputs), "-o", str(out), "-q", *args]) == 2
     assert words in _one_line(capsys)
     assert list(tmp_path.iterdir()) == []  # nothing partial: no temp file, no staged folder, no reservation
 
