@@ -12,7 +12,6 @@ PHOTOS = ("astronaut", "coffee", "chelsea", "rocket", "brick", "grass", "gravel"
 def photo(name: str = "astronaut", size: int | None = 512) -> np.ndarray:
     """A bundled scikit-image photograph as (size, size, 3) uint8 (centre crop, resized)."""
     from skimage import data
-    from skimage.transform import resize
 
     if name not in PHOTOS:
         raise TexfuseError(f"`name` must be one of {', '.join(PHOTOS)}, got {name!r}")
@@ -23,6 +22,8 @@ def photo(name: str = "astronaut", size: int | None = 512) -> np.ndarray:
     side = min(h, w)
     img = img[(h - side) // 2:(h - side) // 2 + side, (w - side) // 2:(w - side) // 2 + side, :3]
     if size is not None and size != side:
+        from skimage.transform import resize  # 0.7 s of imports: only when a resize is needed
+
         img = np.clip(np.rint(resize(img, (size, size), order=1, anti_aliasing=True, preserve_range=True)),
                       0, 255).astype(np.uint8)
     return np.ascontiguousarray(img)
