@@ -32,6 +32,19 @@ def test_primitive_sizes():
     assert np.ptp(primitive("cylinder", height=5.0).vertices[:, 2]) == pytest.approx(5.0)
 
 
+@pytest.mark.parametrize("size", [{}, dict(major_radius=2.0, minor_radius=0.5, major_sections=7, minor_sections=5),
+                                  dict(major_radius=1.0, minor_radius=0.9, major_sections=3, minor_sections=3),
+                                  dict(major_radius=3.0, minor_radius=1.0, major_sections=200, minor_sections=3),
+                                  dict(minor_radius=0.2, major_sections=5, minor_sections=100)])
+def test_torus_equals_trimesh(size):
+    """texfuse builds its torus itself (no trimesh import at start-up), bit for bit as trimesh does."""
+    p = {"major_radius": 1.0, "minor_radius": 0.35, "major_sections": 64, "minor_sections": 32, **size}
+    ours = primitive("torus", **size)
+    theirs = trimesh.creation.torus(**p)
+    assert np.array_equal(ours.vertices, theirs.vertices)
+    assert np.array_equal(ours.faces, theirs.faces)
+
+
 @pytest.mark.parametrize("name, size", [("cone", {}), ("cube", {"radius": 1}), ("sphere", {"radius": -1}),
                                         ("torus", {"major_sections": 2}), ("sphere", {"subdivisions": 1.5}),
                                         ("plane", {"size": float("nan")})])

@@ -9,13 +9,36 @@ from .errors import TexfuseError
 PHOTOS = ("astronaut", "coffee", "chelsea", "rocket", "brick", "grass", "gravel")
 
 
+def _bundled_png(name: str) -> np.ndarray | None:
+    """scikit-image's bundled ``data/NAME.png`` read with Pillow, or None where it is not a PNG file there.
+
+    The same pixels as ``skimage.data.NAME()`` (tested), without importing
+    ``skimage.data``, which costs the demo's start-up 0.2-0.4 s.
+    """
+    import importlib.util
+    import os
+
+    spec = importlib.util.find_spec("skimage")
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    path = os.path.join(list(spec.submodule_search_locations)[0], "data", name + ".png")
+    if not os.path.isfile(path):
+        return None
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return np.asarray(im)
+
+
 def photo(name: str = "astronaut", size: int | None = 512) -> np.ndarray:
     """A bundled scikit-image photograph as (size, size, 3) uint8 (centre crop, resized)."""
-    from skimage import data
-
     if name not in PHOTOS:
         raise TexfuseError(f"`name` must be one of {', '.join(PHOTOS)}, got {name!r}")
-    img = getattr(data, name)()
+    img = _bundled_png(name)
+    if img is None:
+        from skimage import data
+
+        img = getattr(data, name)()
     if img.ndim == 2:
         img = np.repeat(img[:, :, None], 3, axis=2)
     h, w = img.shape[:2]

@@ -545,6 +545,29 @@ def _plane(size=2.0, segments=1):
     return vertices, faces, uv[faces]
 
 
+def _torus(major_radius, minor_radius, major_sections, minor_sections):
+    """A torus around z, made as ``trimesh.creation.torus`` makes it, without importing trimesh.
+
+    The same vertices, bit for bit, in the same order, and the same faces
+    (``tests/test_mesh.py`` compares them): vertex ``i * N + j`` is at angle
+    ``2 pi i / M`` around z and ``2 pi j / N`` around the tube, and each
+    (i, j) cell is two triangles. Importing trimesh would cost the demo's
+    start-up 0.3-0.4 s.
+    """
+    M, N = int(major_sections), int(minor_sections)
+    phi = np.linspace(0, 2 * np.pi, N + 1)[:N]
+    radius = minor_radius * np.cos(phi) + major_radius
+    height = minor_radius * np.sin(phi)
+    theta = np.linspace(0, 2 * np.pi, M + 1)[:M]
+    vertices = np.column_stack([(np.cos(theta)[:, None] * radius).ravel(),
+                                (np.sin(theta)[:, None] * radius).ravel(), np.tile(height, M)])
+    i, j = np.arange(M)[:, None], np.arange(N)[None, :]
+    a, a1 = i * N + j, i * N + (j + 1) % N  # this ring, and the next point around the tube
+    b, b1 = (i + 1) % M * N + j, (i + 1) % M * N + (j + 1) % N  # the same on the next ring
+    faces = np.stack([np.stack([a, b, a1], -1), np.stack([a1, b, b1], -1)], 2).reshape(-1, 3)
+    return vertices, faces.astype(np.int64)
+
+
 #: a primitive with more faces than this is refused (about 2 GB of mesh arrays)
 MAX_PRIMITIVE_FACES = 20_000_000
 
@@ -578,8 +601,6 @@ def primitive(name: str, **size) -> Mesh:
     >>> primitive("sphere", subdivisions=1).faces.shape
     (80, 3)
     """
-    import trimesh.creation as creation
-
     defaults = {
         "sphere": {"radius": 1.0, "subdivisions": 3},
         "torus": {"major_radius": 1.0, "minor_radius": 0.35, "major_sections": 64, "minor_sections": 32},
@@ -611,17 +632,19 @@ def primitive(name: str, **size) -> Mesh:
         sizes = ", ".join(f"{k}={v}" for k, v in size.items())
         raise TexfuseError(f"primitive '{name}' with {sizes} would have {faces} faces, more than "
                            f"{MAX_PRIMITIVE_FACES}; use smaller sizes")
-    uvs = None
-    if name == "sphere":
-        tm = creation.icosphere(subdivisions=int(p["subdivisions"]), radius=float(p["radius"]))
-    elif name == "torus":
-        tm = creation.torus(major_radius=float(p["major_radius"]), minor_radius=float(p["minor_radius"]),
-                            major_sections=int(p["major_sections"]), minor_sections=int(p["minor_sections"]))
-    elif name == "cube":
-        tm = creation.box(extents=(float(p["size"]),) * 3)
-    elif name == "cylinder":
-        tm = creation.cylinder(radius=float(p["radius"]), height=float(p["height"]), sections=int(p["sections"]))
-    else:
+    if name == "torus":
+        vertices, faces = _torus(float(p["major_radius"]), float(p["minor_radius"]),
+                                 p["major_sections"], p["minor_sections"])
+        return Mesh(vertices, faces, name=name)
+    if name == "plane":
         vertices, faces, uvs = _plane(p["size"], int(p["segments"]))
         return Mesh(vertices, faces, uvs=uvs, name="plane")
+    import trimesh.creation as creation
+
+    if name == "sphere":
+        tm = creation.icosphere(subdivisions=int(p["subdivisions"]), radius=float(p["radius"]))
+    elif name == "cube":
+        tm = creation.box(extents=(float(p["size"]),) * 3)
+    else:
+        tm = creation.cylinder(radius=float(p["radius"]), height=float(p["height"]), sections=int(p["sections"]))
     return Mesh(np.asarray(tm.vertices, dtype=np.float64), np.asarray(tm.faces), name=name)
