@@ -231,30 +231,37 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
     fused : (H, W, 3) uint8
     atlas : (Ha, Wa, 3) uint8
         Input and output.
+
+    Notes
+    -----
+    Two passes per tile over the texels within the band of its edges: the
+    first finds every texel's nearest edge, the second blends the texels it
+    found (each once). The scratch space, as large as the largest tile's
+    edge area of the range, is made once per call: ``which`` holds an edge
+    index, valid only within the current tile's ``e0..e1-1``, so it needs
+    no clearing between tiles.
     """
+    # the texel area of each tile's edges (the union of their bounding boxes, band included); the largest
+    size = 0
+    for t in range(lo, hi):
+        u_lo, u_hi, v_lo, v_hi = _edge_area(edges, edge_ptr[t], edge_ptr[t + 1], window[t], pad, band)
+        if u_hi > u_lo and v_hi > v_lo:
+            size = max(size, (u_hi - u_lo) * (v_hi - v_lo))
+    signed = np.empty(size, dtype=np.float32)   # squared distance to the nearest edge, negative outside
+    which = np.full(size, -1, dtype=np.int64)   # the nearest edge
+    touched = np.empty(size, dtype=np.int64)    # the texels with an edge, in the order found
     sample = np.empty(3)
+    band2 = band * band
     for t in range(lo, hi):
         e0, e1 = edge_ptr[t], edge_ptr[t + 1]
-        if e0 == e1:
-            continue
-        r0, c0 = window[t, 0] - pad, window[t, 1] - pad     # image point of the padded tile's texel (0, 0)
-        th, tw = window[t, 2] + 2 * pad, window[t, 3] + 2 * pad
-        # the rows within the band of some edge, and their union (scratch space)
-        rows = np.empty((e1 - e0, 2), dtype=np.int64)
-        u_lo, u_hi, v_lo, v_hi = th, 0, tw, 0
-        for e in range(e0, e1):
-            y0, y1 = edges[e, 1], edges[e, 3]
-            rows[e - e0, 0] = max(int(np.floor(min(y0, y1) - band - r0)), 0)
-            rows[e - e0, 1] = min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th)
-            u_lo, u_hi = min(u_lo, rows[e - e0, 0]), max(u_hi, rows[e - e0, 1])
-            v_lo = min(v_lo, max(int(np.floor(min(edges[e, 0], edges[e, 2]) - band - c0)), 0))
-            v_hi = max(v_hi, min(int(np.ceil(max(edges[e, 0], edges[e, 2]) + band - c0)) + 1, tw))
+        u_lo, u_hi, v_lo, v_hi = _edge_area(edges, e0, e1, window[t], pad, band)
         if u_hi <= u_lo or v_hi <= v_lo:
             continue
+        r0, c0 = window[t, 0] - pad, window[t, 1] - pad     # image point of the padded tile's texel (0, 0)
+        th = window[t, 2] + 2 * pad
+        width = v_hi - v_lo
+        count = 0
         # pass 1: every texel's nearest edge and its signed squared distance (positive into the chart)
-        signed = np.empty((u_hi - u_lo, v_hi - v_lo), dtype=np.float32)
-        which = np.full((u_hi - u_lo, v_hi - v_lo), -1, dtype=np.int32)
-        band2 = band * band
         for e in range(e0, e1):
             x0, y0, x1, y1, x2, y2 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 4], edges[e, 5]
             dx, dy = x1 - x0, y1 - y0
@@ -262,7 +269,9 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
             if length2 <= 0.0:
                 continue
             side = 1.0 if dx * (y2 - y0) - dy * (x2 - x0) >= 0.0 else -1.0
-            for i in range(rows[e - e0, 0], rows[e - e0, 1]):
+            i_lo = max(int(np.floor(min(y0, y1) - band - r0)), 0)
+            i_hi = min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th)
+            for i in range(i_lo, i_hi):
                 y = r0 + i + 0.5
                 j_lo, j_hi = _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi)
                 for j in range(j_lo, j_hi):
@@ -272,37 +281,51 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
                     d2 = px * px + py * py
                     if d2 >= band2:
                         continue
-                    k = which[i - u_lo, j - v_lo]
-                    if k >= 0 and d2 >= abs(signed[i - u_lo, j - v_lo]):
+                    n = (i - u_lo) * width + j - v_lo
+                    k = which[n]
+                    seen = e0 <= k < e1
+                    if seen and d2 >= abs(signed[n]):
                         continue
                     inward = side * (dx * (y - y0) - dy * (x - x0)) >= 0.0
                     if not inward and d2 > 2.25:
                         continue
-                    signed[i - u_lo, j - v_lo] = d2 if inward else -d2
-                    which[i - u_lo, j - v_lo] = e
-        # pass 2: blend every texel with the texture across its nearest edge (the same spans again)
-        for e in range(e0, e1):
-            x0, y0, x1, y1, x2, y2 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 4], edges[e, 5]
-            if (x1 - x0) ** 2 + (y1 - y0) ** 2 <= 0.0:
-                continue
-            side = 1.0 if (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0) >= 0.0 else -1.0
-            for i in range(rows[e - e0, 0], rows[e - e0, 1]):
-                y = r0 + i + 0.5
-                j_lo, j_hi = _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi)
-                for j in range(j_lo, j_hi):
-                    if which[i - u_lo, j - v_lo] != e:
-                        continue
-                    x = c0 + j + 0.5
-                    d = np.sqrt(abs(signed[i - u_lo, j - v_lo]))
-                    d = d if signed[i - u_lo, j - v_lo] >= 0 else -d
-                    weight = min(max(0.5 * (1.0 - d / band), 0.0), 1.0)
-                    sx = affine[e, 0, 0] * x + affine[e, 0, 1] * y + affine[e, 0, 2]
-                    sy = affine[e, 1, 0] * x + affine[e, 1, 1] * y + affine[e, 1, 2]
-                    _bilinear(fused, sx, sy, sample)
-                    ar, ac = dest[t, 0] - pad + i, dest[t, 1] - pad + j
-                    for c in range(3):
-                        value = (1.0 - weight) * atlas[ar, ac, c] + weight * sample[c]
-                        atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
+                    signed[n] = d2 if inward else -d2
+                    which[n] = e
+                    if not seen:
+                        touched[count] = n
+                        count += 1
+        # pass 2: blend every texel found with the texture across its nearest edge
+        for m in range(count):
+            n = touched[m]
+            e = which[n]
+            i, j = u_lo + n // width, v_lo + n % width
+            x, y = c0 + j + 0.5, r0 + i + 0.5
+            d = np.sqrt(abs(signed[n]))
+            d = d if signed[n] >= 0 else -d
+            weight = min(max(0.5 * (1.0 - d / band), 0.0), 1.0)
+            sx = affine[e, 0, 0] * x + affine[e, 0, 1] * y + affine[e, 0, 2]
+            sy = affine[e, 1, 0] * x + affine[e, 1, 1] * y + affine[e, 1, 2]
+            _bilinear(fused, sx, sy, sample)
+            ar, ac = dest[t, 0] - pad + i, dest[t, 1] - pad + j
+            for c in range(3):
+                value = (1.0 - weight) * atlas[ar, ac, c] + weight * sample[c]
+                atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
+
+
+@ngjit
+def _edge_area(edges, e0, e1, window, pad, band):
+    """Rows ``u_lo..u_hi-1`` and columns ``v_lo..v_hi-1`` of a padded tile (``window``: row, column,
+    height, width) within ``band`` of the bounding box of some edge ``e0..e1-1``."""
+    r0, c0 = window[0] - pad, window[1] - pad
+    th, tw = window[2] + 2 * pad, window[3] + 2 * pad
+    u_lo, u_hi, v_lo, v_hi = th, 0, tw, 0
+    for e in range(e0, e1):
+        y0, y1 = edges[e, 1], edges[e, 3]
+        u_lo = min(u_lo, max(int(np.floor(min(y0, y1) - band - r0)), 0))
+        u_hi = max(u_hi, min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th))
+        v_lo = min(v_lo, max(int(np.floor(min(edges[e, 0], edges[e, 2]) - band - c0)), 0))
+        v_hi = max(v_hi, min(int(np.ceil(max(edges[e, 0], edges[e, 2]) + band - c0)) + 1, tw))
+    return u_lo, u_hi, v_lo, v_hi
 
 
 @ngjit
