@@ -388,22 +388,36 @@ def segment_moments(labels, area, sums, bbox):
     bbox : (R, 4) int64
         Output, filled by the caller with (H, W, 0, 0): row0, col0, row1,
         col1 (end exclusive).
+
+    Notes
+    -----
+    Each run of one label along a row is added at once, from the closed
+    forms of the sums over its columns; every sum is an integer below
+    2^53, so the float64 sums are exact and the same in any order.
     """
     h, w = labels.shape
     for i in range(h):
-        for j in range(w):
-            r = labels[i, j]
-            area[r] += 1
-            sums[r, 0] += j
-            sums[r, 1] += i
-            sums[r, 2] += j * j
-            sums[r, 3] += i * i
-            sums[r, 4] += i * j
+        j0 = 0
+        while j0 < w:
+            r = labels[i, j0]
+            j1 = j0 + 1
+            while j1 < w and labels[i, j1] == r:
+                j1 += 1
+            n = j1 - j0  # columns j0..j1-1
+            s1 = (j0 + j1 - 1) * n // 2
+            s2 = ((j1 - 1) * j1 * (2 * j1 - 1) - (j0 - 1) * j0 * (2 * j0 - 1)) // 6
+            area[r] += n
+            sums[r, 0] += s1
+            sums[r, 1] += i * n
+            sums[r, 2] += s2
+            sums[r, 3] += i * i * n
+            sums[r, 4] += i * s1
             if i < bbox[r, 0]:
                 bbox[r, 0] = i
-            if j < bbox[r, 1]:
-                bbox[r, 1] = j
+            if j0 < bbox[r, 1]:
+                bbox[r, 1] = j0
             if i + 1 > bbox[r, 2]:
                 bbox[r, 2] = i + 1
-            if j + 1 > bbox[r, 3]:
-                bbox[r, 3] = j + 1
+            if j1 > bbox[r, 3]:
+                bbox[r, 3] = j1
+            j0 = j1
