@@ -70,3 +70,19 @@ def test_cover_texels_of_compact_meshes_fit_unchanged(name):
     centre = 0.5 * (flat.min(axis=0) + flat.max(axis=0))
     assert fitted.size == 0
     assert np.allclose(tex, box_texels(corners, normal, centre, 1 / scale) + 128)
+
+
+def test_box_texels_equal_numpy_reference():
+    """The kernel equals the plain numpy projection, bit for bit, ties of normal components included."""
+    rng = np.random.default_rng(3)
+    corners = rng.normal(size=(500, 3, 3))
+    normal = rng.normal(size=(500, 3))
+    normal[:60] = rng.choice([-1.0, 0.0, 1.0], size=(60, 3))  # equal components: the first is the main axis
+    lo, scale = np.array([-0.5, 0.25, 1.0]), 3.7
+    main = np.argmax(np.abs(normal), axis=1)
+    positive = normal[np.arange(len(normal)), main] >= 0
+    table = np.array([[[2, 1], [1, 2]], [[0, 2], [2, 0]], [[1, 0], [0, 1]]])  # [axis][positive]
+    axes = table[main, positive.astype(int)]
+    ref = np.take_along_axis((corners - lo) * scale, np.broadcast_to(axes[:, None, :], (500, 3, 2)), axis=2)
+    assert np.array_equal(box_texels(corners, normal, lo, scale), ref)
+    assert np.array_equal(box_texels(corners, normal, lo, scale, np.array([2.5, -1.0])), ref + [2.5, -1.0])

@@ -35,7 +35,7 @@ from .errors import TexfuseError
 from .matching import EXACT_LIMIT, match_charts
 from .mesh import Mesh, TexturedMesh, checked_arrays
 from .params import MappingParams
-from .projections import projected_uvs, resolve_projection
+from .projections import compact_ids, projected_uvs, resolve_projection
 from .segments import chosen_entropy, segment_features
 
 # the names of v0.1 stay importable from here: MAX_ATLAS_TEXELS above and these
@@ -356,7 +356,7 @@ def _mesh_charts(mesh, p, progress, timings):
 def _compact(mesh, valid, uvs):
     """The TexturedMesh parts of the valid faces only, unused vertices removed."""
     faces = mesh.faces[valid]
-    used, inverse = np.unique(faces, return_inverse=True)
+    used, inverse = compact_ids(faces.ravel())
     return mesh.vertices[used], inverse.reshape(faces.shape), uvs
 
 

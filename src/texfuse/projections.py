@@ -40,36 +40,40 @@ def group_bounds(group: np.ndarray, values: np.ndarray, count: int):
     return lo, hi
 
 
-def box_axes(normal: np.ndarray) -> np.ndarray:
-    """(N, 2) indices of the (u, v) world axes for box projection along each normal's main axis.
+def corner_bounds(corners: np.ndarray):
+    """(3,) minima and maxima of triangle ``corners (N, 3, 3)`` over all corners (+inf and -inf for none)."""
+    from ._kernels.mapping import point_bounds
 
-    The pairs keep the projected triangles counter-clockwise seen from the
-    front: +x (y, z), -x (z, y), +y (z, x), -y (x, z), +z (x, y), -z (y, x).
-    """
-    main = np.argmax(np.abs(normal), axis=1)
-    positive = normal[np.arange(len(normal)), main] >= 0
-    table = np.array([[[2, 1], [1, 2]], [[0, 2], [2, 0]], [[1, 0], [0, 1]]])  # [axis][positive]
-    return table[main, positive.astype(int)]
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    point_bounds(np.asarray(corners, dtype=np.float64), lo, hi)
+    return lo, hi
 
 
 def box_frame(corners: np.ndarray, h: int, w: int):
     """Origin (3,) and texels per world unit that fit the bounding box of ``corners`` into an h x w tile."""
-    flat = corners.reshape(-1, 3)
-    lo = flat.min(axis=0)
-    extent = float(np.max(flat.max(axis=0) - lo))
+    lo, hi = corner_bounds(corners)
+    extent = float(np.max(hi - lo))
     return lo, min(h, w) / max(extent, 1e-300)
 
 
-def box_texels(corners: np.ndarray, normal: np.ndarray, lo: np.ndarray, scale: float) -> np.ndarray:
+def box_texels(corners: np.ndarray, normal: np.ndarray, lo: np.ndarray, scale: float, offset=None) -> np.ndarray:
     """Box projection: (N, 3, 2) texel coordinates (x right, y up) of triangle ``corners (N, 3, 3)``.
 
     Each face (or chart, through ``normal (N, 3)``) is projected along the
-    main axis of its normal; world coordinates are taken from ``lo (3,)``
-    and multiplied by ``scale`` texels per world unit.
+    main axis of its normal, keeping the projected triangles counter-clockwise
+    seen from the front: +x (y, z), -x (z, y), +y (z, x), -y (x, z), +z (x, y),
+    -z (y, x) (the first of equal largest components is the main axis); world
+    coordinates are taken from ``lo (3,)``, multiplied by ``scale`` texels
+    per world unit, and moved by ``offset (2,)`` when given.
     """
-    axes = box_axes(normal)
-    scaled = (corners - lo) * scale
-    return np.take_along_axis(scaled, np.broadcast_to(axes[:, None, :], (len(corners), 3, 2)), axis=2)
+    from ._kernels.mapping import box_texels as box_texels_kernel
+
+    out = np.empty((len(corners), 3, 2))
+    use_offset = offset is not None
+    box_texels_kernel(np.asarray(corners, dtype=np.float64), np.asarray(normal, dtype=np.float64),
+                      np.asarray(lo, dtype=np.float64), float(scale),
+                      np.asarray(offset if use_offset else (0.0, 0.0), dtype=np.float64), use_offset, out)
+    return out
 
 
 @dataclass
@@ -108,9 +112,12 @@ class CoverProjection:
     def texels(self, corners, normal, chart) -> np.ndarray:
         """(N, 3, 2) texels (x right, y up) of ``corners (N, 3, 3)`` projected as chart ``chart (N,)``
         (one of ``self.chart``) is, along ``normal (N, 3)``; any points, not only the chart's own."""
-        k = np.searchsorted(self.chart, chart)
-        tex = box_texels(corners, normal, self.centre, 1.0 / self.scale) + 0.5 * self.size
-        return self.moved_lo[k][:, None, :] + (tex - self.lo[k][:, None, :]) * self.shrink[k][:, None, None]
+        from ._kernels.mapping import move_groups
+
+        k = np.searchsorted(self.chart, chart).astype(np.int64)
+        tex = box_texels(corners, normal, self.centre, 1.0 / self.scale, 0.5 * self.size)
+        move_groups(tex, k, self.lo, self.moved_lo, self.shrink)
+        return tex
 
 
 def cover_projection(corners, normal, chart, scale, h, w, texels=False):
@@ -148,10 +155,12 @@ def cover_projection(corners, normal, chart, scale, h, w, texels=False):
     texels : (N, 3, 2) float64
         Those of ``corners``, when ``texels``.
     """
-    flat = corners.reshape(-1, 3)
-    centre = 0.5 * (flat.min(axis=0) + flat.max(axis=0))
+    from ._kernels.mapping import move_groups
+
+    lo, hi = corner_bounds(corners)
+    centre = 0.5 * (lo + hi)
     size = np.array([w, h], dtype=np.float64)
-    tex = box_texels(corners, normal, centre, 1.0 / scale) + 0.5 * size
+    tex = box_texels(corners, normal, centre, 1.0 / scale, 0.5 * size)
     ids, inverse = compact_ids(chart)
     lo, hi = group_bounds(inverse, tex, len(ids))
     extent = hi - lo
@@ -165,7 +174,8 @@ def cover_projection(corners, normal, chart, scale, h, w, texels=False):
                                  moved_lo=moved_lo, shrink=shrink)
     if not texels:
         return projection
-    return projection, moved_lo[inverse][:, None, :] + (tex - lo[inverse][:, None, :]) * shrink[inverse][:, None, None]
+    move_groups(tex, inverse, lo, moved_lo, shrink)
+    return projection, tex
 
 
 def cover_texels(corners, normal, chart, scale, h, w):

@@ -421,3 +421,80 @@ def segment_moments(labels, area, sums, bbox):
             if j1 > bbox[r, 3]:
                 bbox[r, 3] = j1
             j0 = j1
+
+
+@ngjit
+def point_bounds(points, lo, hi):
+    """``lo[k]``, ``hi[k]``: the min and max of ``points[..., k]`` over all points (N, m, k).
+
+    ``lo`` and ``hi`` are filled with +inf and -inf by the caller.
+    """
+    for n in range(points.shape[0]):
+        for c in range(points.shape[1]):
+            for k in range(points.shape[2]):
+                v = points[n, c, k]
+                if v < lo[k]:
+                    lo[k] = v
+                if v > hi[k]:
+                    hi[k] = v
+
+
+@ngjit
+def box_texels(corners, normal, lo, scale, offset, use_offset, out):
+    """Box projection of triangle corners: ``out[n, c] = (corners[n, c, (a, b)] - lo[(a, b)]) * scale``
+    (``+ offset`` when ``use_offset``), (a, b) the world axes of the main axis of ``normal[n]``.
+
+    The main axis is the first of the largest ``|normal[n, k]|``; the axes
+    pairs are, by main axis and sign: +x (y, z), -x (z, y), +y (z, x),
+    -y (x, z), +z (x, y), -z (y, x).
+
+    Parameters
+    ----------
+    corners : (N, 3, 3) float64
+    normal : (N, 3) float64
+    lo : (3,) float64
+    scale : float
+    offset : (2,) float64
+    use_offset : bool
+    out : (N, 3, 2) float64
+        Output.
+    """
+    for n in range(corners.shape[0]):
+        main = 0
+        best = abs(normal[n, 0])
+        for k in range(1, 3):
+            if abs(normal[n, k]) > best:
+                main, best = k, abs(normal[n, k])
+        positive = normal[n, main] >= 0
+        if main == 0:
+            a, b = (1, 2) if positive else (2, 1)
+        elif main == 1:
+            a, b = (2, 0) if positive else (0, 2)
+        else:
+            a, b = (0, 1) if positive else (1, 0)
+        for c in range(3):
+            x = (corners[n, c, a] - lo[a]) * scale
+            y = (corners[n, c, b] - lo[b]) * scale
+            if use_offset:
+                x += offset[0]
+                y += offset[1]
+            out[n, c, 0] = x
+            out[n, c, 1] = y
+
+
+@ngjit
+def move_groups(tex, group, lo, moved_lo, shrink):
+    """In place: ``tex[n, c] = moved_lo[g] + (tex[n, c] - lo[g]) * shrink[g]`` with g = ``group[n]``.
+
+    Parameters
+    ----------
+    tex : (N, 3, 2) float64
+    group : (N,) int64
+    lo, moved_lo : (G, 2) float64
+    shrink : (G,) float64
+    """
+    for n in range(tex.shape[0]):
+        g = group[n]
+        for c in range(tex.shape[1]):
+            for k in range(2):
+                tex[n, c, k] = moved_lo[g, k] + (tex[n, c, k] - lo[g, k]) * shrink[g]
