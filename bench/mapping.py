@@ -18,10 +18,14 @@ are border pairs; pairs inside one chart give the texture's own variation.
 three brick captures (issue 12): SPEC's texel scale and hard seams above,
 the defaults below.
 
-    python bench/mapping.py [--repeat 5] [--seams] [--picture docs/assets_cube_sphere.png]
+    python bench/mapping.py [--repeat 5] [--compare ../v0.1/src] [--seams] [--picture docs/assets_cube_sphere.png]
 
-Run it with another checkout's ``src`` on ``PYTHONPATH`` (for example v0.1)
-to get that version's figures: options it does not know are left out.
+``--compare SRC``: another checkout's ``src`` folder (for example v0.1's)
+maps the same fusion in a child process, its runs interleaved with ours, so
+that both see the same load; the medians and the ratios ours / peer are
+printed (wall clock and CPU time). Run the whole script with another
+checkout's ``src`` on ``PYTHONPATH`` to get that version's figures alone:
+options it does not know are left out.
 """
 
 from __future__ import annotations
@@ -58,34 +62,112 @@ def median_time(fn, repeat):
 
 def known_options(**options) -> dict:
     """The mapping options this texfuse knows (an older checkout lacks the newer ones)."""
-    from texfuse.params import MappingParams
+    import inspect
 
-    fields = MappingParams.__dataclass_fields__
-    return {k: v for k, v in options.items() if k in fields}
+    from texfuse import map_texture
+
+    names = inspect.signature(map_texture).parameters
+    return {k: v for k, v in options.items() if k in names}
+
+
+def bench_mesh():
+    from texfuse import primitive
+
+    return primitive("torus", major_sections=400, minor_sections=125)  # 100,000 faces
+
+
+def one_run(mesh, result, options):
+    """One timed ``map_texture``: (step timings, wall seconds, CPU seconds of the process, report)."""
+    from texfuse import map_texture
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    _, report = map_texture(mesh, result, **options)
+    return report.timings, time.perf_counter() - t0, time.process_time() - c0, report
+
+
+def worker(path):
+    """``--worker FUSION.npz``: time ``map_texture`` runs asked for on stdin (one JSON options dict a
+    line; the first run of each is a warm-up), answering one JSON line each, for :class:`Peer`."""
+    import json
+    import sys
+    import types
+
+    with np.load(path) as z:
+        result = types.SimpleNamespace(**{k: z[k] for k in z.files})
+    mesh = bench_mesh()
+    warm = set()
+    for line in sys.stdin:
+        options = known_options(**json.loads(line))
+        key = json.dumps(options, sort_keys=True)
+        if key not in warm:
+            one_run(mesh, result, options)
+            warm.add(key)
+        step, wall, cpu, _ = one_run(mesh, result, options)
+        print(json.dumps({"step": step, "wall": wall, "cpu": cpu}), flush=True)
+
+
+class Peer:
+    """Another checkout (its ``src`` folder, for example v0.1's) timing the same runs in a child process."""
+
+    def __init__(self, src, result):
+        import os
+        import subprocess
+        import sys
+        import tempfile
+
+        self.src = src
+        self.folder = tempfile.TemporaryDirectory()
+        path = os.path.join(self.folder.name, "fusion.npz")
+        np.savez(path, fused=result.fused, labels=result.labels, choice=np.asarray(result.choice),
+                 entropy=np.asarray(result.entropy))
+        env = dict(os.environ, PYTHONPATH=src)
+        self.process = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--worker", path], env=env,
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+    def run(self, options):
+        import json
+
+        self.process.stdin.write(json.dumps(options) + "\n")
+        self.process.stdin.flush()
+        line = self.process.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the peer checkout {self.src} stopped")
+        answer = json.loads(line)
+        return answer["step"], answer["wall"], answer["cpu"]
+
+    def close(self):
+        self.process.stdin.close()
+        self.process.wait()
+        self.folder.cleanup()
 
 
 def timings(args):
     import trimesh
 
-    from texfuse import map_texture, primitive
     from texfuse.charts import compute_charts
 
-    mesh = primitive("torus", major_sections=400, minor_sections=125)  # 100,000 faces
+    mesh = bench_mesh()
     result, t_fuse = fusion_2048()
     print(f"mesh: torus, {len(mesh.faces):,} faces; fusion: {result.fused.shape[1]} x {result.fused.shape[0]}, "
           f"{result.count:,} segments (fuse took {t_fuse:.1f} s, not counted)")
+    peer = Peer(args.compare, result) if args.compare else None
+    if peer:
+        print(f"peer: {args.compare} (its map_texture on the same fusion, in a child process, runs interleaved "
+              f"with ours; a peer without seam blending runs its default for both variants)")
 
     variants = [("default", {})]
     if known_options(seam_blend=0):
         variants.append(("seam_blend=0", {"seam_blend": 0}))
     for charts in ("planar", "triangles"):
         for name, extra in variants:
-            map_texture(mesh, result, charts=charts, **extra)  # warm-up: numba compiles or loads its cache
-            runs = []
+            options = {"charts": charts, **extra}
+            one_run(mesh, result, options)  # warm-up: numba compiles or loads its cache
+            runs, peer_runs = [], []
             for _ in range(args.repeat):
-                t0, c0 = time.perf_counter(), time.process_time()
-                textured, report = map_texture(mesh, result, charts=charts, **extra)
-                runs.append((report.timings, time.perf_counter() - t0, time.process_time() - c0))
+                step, wall, cpu, report = one_run(mesh, result, options)
+                runs.append((step, wall, cpu))
+                if peer:
+                    peer_runs.append(peer.run(options))
             step = {k: statistics.median(r[0][k] for r in runs) for k in ("charts", "matching", "atlas")}
             total = statistics.median(r[1] for r in runs)
             cpu = statistics.median(r[2] for r in runs)
@@ -97,16 +179,26 @@ def timings(args):
                 print(f"  {k:<10} {v:7.3f} s")
             print(f"  {'total':<10} {total:7.3f} s   (target < 2 s: {'met' if total < 2.0 else 'NOT met'}); "
                   f"CPU time {cpu:.3f} s (all threads; steadier on a busy machine)")
+            if peer:
+                p_step = {k: statistics.median(r[0].get(k, 0.0) for r in peer_runs) for k in step}
+                p_total = statistics.median(r[1] for r in peer_runs)
+                p_cpu = statistics.median(r[2] for r in peer_runs)
+                print("  peer      " + ", ".join(f"{k} {v:.3f} s" for k, v in p_step.items())
+                      + f"; total {p_total:.3f} s, CPU time {p_cpu:.3f} s")
+                print(f"  ratio ours / peer (medians of {args.repeat}, interleaved): wall {total / p_total:.2f}, "
+                      f"CPU {cpu / p_cpu:.2f}")
+    if peer:
+        peer.close()
 
     # peer for the chart step: trimesh's face adjacency and coplanar facets
     tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
 
-    def peer():
+    def trimesh_peer():
         t = trimesh.Trimesh(tm.vertices, tm.faces, process=False)  # fresh: trimesh caches
         return t.face_adjacency, t.facets
 
     ours = median_time(lambda: compute_charts(mesh, "planar", 30.0), args.repeat)
-    theirs = median_time(peer, args.repeat)
+    theirs = median_time(trimesh_peer, args.repeat)
     print(f"\nchart step, median of {args.repeat}: texfuse planar charts (weld + adjacency + BFS + features) "
           f"{ours:.3f} s; trimesh face_adjacency + facets {theirs:.3f} s; ratio texfuse / trimesh = "
           f"{ours / theirs:.2f}")
@@ -237,7 +329,12 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--seams", action="store_true", help="measure the colour jump across chart borders")
     parser.add_argument("--picture", metavar="PATH", help="write the cube and icosphere picture here")
+    parser.add_argument("--compare", metavar="SRC", help="another checkout's src folder (for example v0.1's): "
+                        "time its map_texture on the same fusion, interleaved with ours, and print the ratios")
+    parser.add_argument("--worker", metavar="FUSION", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.worker:
+        return worker(args.worker)
     if args.picture:
         picture(args.picture)
     if args.seams:
