@@ -172,3 +172,38 @@ def test_chart_borders_match_naive(name):
         assert got == expected
     if name == "cube":
         assert len(got) == 24  # 12 edges, from both sides
+
+
+def _edge_adjacency_reference(welded_faces, valid):
+    """The plain numpy adjacency (two stable argsorts), for the kernels' check."""
+    n_faces = welded_faces.shape[0]
+    ids = np.flatnonzero(valid)
+    f = welded_faces[ids]
+    a, b = f[:, [0, 1, 2]].ravel(), f[:, [1, 2, 0]].ravel()
+    key = np.minimum(a, b) * (int(welded_faces.max(initial=0)) + 1) + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    owner, corner = ids[order // 3], order % 3
+    same = np.flatnonzero(key[1:] == key[:-1])
+    src, dst = owner[same], owner[same + 1]
+    keep = src != dst
+    same, src, dst = same[keep], src[keep], dst[keep]
+    s = np.concatenate([src, dst])
+    order = np.argsort(s, kind="stable")
+    nbr_ptr = np.zeros(n_faces + 1, dtype=np.int64)
+    np.cumsum(np.bincount(s, minlength=n_faces), out=nbr_ptr[1:])
+    return (nbr_ptr, np.concatenate([dst, src])[order],
+            np.concatenate([corner[same], corner[same + 1]])[order])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_edge_adjacency_equals_the_sorting_reference(seed):
+    """Non-manifold edges (many faces on few vertices), repeated faces and invalid faces: the same CSR."""
+    from texfuse.charts import edge_adjacency
+
+    rng = np.random.default_rng(seed)
+    faces = rng.integers(0, 25, (600, 3))
+    valid = rng.random(600) < 0.8
+    for v in (np.ones(600, bool), valid):
+        got, want = edge_adjacency(faces, v), _edge_adjacency_reference(faces, v)
+        assert all(g.dtype == np.int64 and np.array_equal(g, w) for g, w in zip(got, want))

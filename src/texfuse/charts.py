@@ -121,29 +121,18 @@ def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
         shares f's edge from corner ``nbr_corner[j]`` to the next corner.
     nbr_corner : (E,) int64
     """
+    from ._kernels.charts import link_edges, sort_edges
+
+    welded_faces = np.ascontiguousarray(welded_faces, dtype=np.int64)
     n_faces = welded_faces.shape[0]
-    ids = np.flatnonzero(valid)
-    f = welded_faces[ids]
-    a = f[:, [0, 1, 2]].ravel()
-    b = f[:, [1, 2, 0]].ravel()
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    ids = np.flatnonzero(valid).astype(np.int64)
     n_ids = int(welded_faces.max(initial=0)) + 1
-    key = lo * n_ids + hi
-    order = np.argsort(key, kind="stable")
-    key = key[order]
-    owner, corner = ids[order // 3], order % 3
-    same = np.flatnonzero(key[1:] == key[:-1])
-    src, dst = owner[same], owner[same + 1]
-    keep = src != dst
-    same, src, dst = same[keep], src[keep], dst[keep]
-    s = np.concatenate([src, dst])
-    d = np.concatenate([dst, src])
-    c = np.concatenate([corner[same], corner[same + 1]])
-    order = np.argsort(s, kind="stable")
-    nbr_idx = np.ascontiguousarray(d[order], dtype=np.int64)
-    nbr_corner = np.ascontiguousarray(c[order], dtype=np.int64)
+    order, lower, higher = (np.empty(3 * len(ids), dtype=np.int64) for _ in range(3))
+    shared = sort_edges(welded_faces, ids, n_ids, np.zeros(n_ids + 1, dtype=np.int64), order, lower, higher)
     nbr_ptr = np.zeros(n_faces + 1, dtype=np.int64)
-    np.cumsum(np.bincount(s, minlength=n_faces), out=nbr_ptr[1:])
+    nbr_idx = np.empty(2 * shared, dtype=np.int64)
+    nbr_corner = np.empty(2 * shared, dtype=np.int64)
+    link_edges(ids, order, lower, higher, nbr_ptr, nbr_idx, nbr_corner)
     return nbr_ptr, nbr_idx, nbr_corner
 
 

@@ -168,3 +168,101 @@ def footprint_bounds(corners, chart, origin, e1, e2, lo, hi):
             lo[c, 1] = min(lo[c, 1], b)
             hi[c, 0] = max(hi[c, 0], a)
             hi[c, 1] = max(hi[c, 1], b)
+
+
+@ngjit
+def sort_edges(welded_faces, ids, n_ids, count, order, lower, higher):
+    """The edges of faces ``ids`` in order of their (lower, higher) welded vertex ids; return the number of
+    edges shared by two different faces (each pair of neighbours along the order once).
+
+    Edge 3 n + k of face ``ids[n]`` runs from its corner k to corner k + 1.
+    A counting sort by the lower id, then an insertion sort by the higher
+    one within each (short) run: the order of ``argsort(lower * n_ids +
+    higher, kind="stable")``, in O(edges + n_ids).
+
+    Parameters
+    ----------
+    welded_faces : (F, 3) int64
+    ids : (N,) int64
+    n_ids : int
+        More than every welded id.
+    count : (n_ids + 1,) int64
+        Work space, zeros from the caller.
+    order : (3 N,) int64
+        Output: the edges, sorted.
+    lower, higher : (3 N,) int64
+        Output: the sorted edges' lower and higher welded ids.
+    """
+    m = 3 * ids.shape[0]
+    for n in range(ids.shape[0]):
+        for k in range(3):
+            a, b = welded_faces[ids[n], k], welded_faces[ids[n], (k + 1) % 3]
+            count[min(a, b) + 1] += 1
+    for v in range(n_ids):
+        count[v + 1] += count[v]
+    for n in range(ids.shape[0]):
+        for k in range(3):
+            a, b = welded_faces[ids[n], k], welded_faces[ids[n], (k + 1) % 3]
+            t = count[min(a, b)]
+            order[t] = 3 * n + k
+            lower[t] = min(a, b)
+            higher[t] = max(a, b)
+            count[min(a, b)] += 1
+    # within each run of one lower id, by the higher id, stably
+    for t in range(1, m):
+        e, hi = order[t], higher[t]
+        u = t
+        while u > 0 and lower[u - 1] == lower[t] and higher[u - 1] > hi:
+            order[u], higher[u] = order[u - 1], higher[u - 1]
+            u -= 1
+        order[u], higher[u] = e, hi
+    shared = 0
+    for t in range(m - 1):
+        if lower[t] == lower[t + 1] and higher[t] == higher[t + 1] and order[t] // 3 != order[t + 1] // 3:
+            shared += 1
+    return shared
+
+
+@ngjit
+def link_edges(ids, order, lower, higher, nbr_ptr, nbr_idx, nbr_corner):
+    """The CSR adjacency of faces along the edges sorted by :func:`sort_edges`.
+
+    Every two neighbours along ``order`` with the same edge and different
+    faces f, g link f -> g and g -> f; each face's links are in the order of
+    ``argsort(concatenate([src, dst]), kind="stable")`` over the pairs in
+    order (a stable counting sort by face).
+
+    Parameters
+    ----------
+    ids : (N,) int64
+    order, lower, higher : (3 N,) int64
+        From :func:`sort_edges`.
+    nbr_ptr : (F + 1,) int64
+        Output, zeros from the caller.
+    nbr_idx, nbr_corner : (2 P,) int64
+        Output, P the count :func:`sort_edges` returned.
+    """
+    m = order.shape[0]
+    for sweep in range(3):  # 0: count the links of each face, 1: place the src -> dst, 2: the dst -> src links
+        for t in range(m - 1):
+            if lower[t] != lower[t + 1] or higher[t] != higher[t + 1] or order[t] // 3 == order[t + 1] // 3:
+                continue
+            fe, ke = ids[order[t] // 3], order[t] % 3
+            fg, kg = ids[order[t + 1] // 3], order[t + 1] % 3
+            if sweep == 0:
+                nbr_ptr[fe + 1] += 1
+                nbr_ptr[fg + 1] += 1
+            elif sweep == 1:
+                nbr_idx[nbr_ptr[fe]] = fg
+                nbr_corner[nbr_ptr[fe]] = ke
+                nbr_ptr[fe] += 1
+            else:
+                nbr_idx[nbr_ptr[fg]] = fe
+                nbr_corner[nbr_ptr[fg]] = kg
+                nbr_ptr[fg] += 1
+        if sweep == 0:  # nbr_ptr[f]: the start of face f's links, then (a cursor) the end after the sweeps
+            for f in range(nbr_ptr.shape[0] - 1):
+                nbr_ptr[f + 1] += nbr_ptr[f]
+    for f in range(nbr_ptr.shape[0] - 1, 0, -1):  # back to the starts
+        nbr_ptr[f] = nbr_ptr[f - 1]
+    nbr_ptr[0] = 0
