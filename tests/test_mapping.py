@@ -544,6 +544,33 @@ def test_cover_islands():
     assert all(len(set(axis[islands == k])) == 1 for k in range(6))
 
 
+
+def test_cover_islands_equal_connected_components():
+    """The kernel's islands are scipy's connected components, numbered by their lowest chart."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from texfuse.atlas import cover_islands
+    from texfuse.charts import chart_borders
+
+    charts = compute_charts(primitive("sphere", subdivisions=3), "triangles")
+    matched = np.random.default_rng(0).random(charts.count) < 0.2
+    borders = chart_borders(charts)
+    main = np.argmax(np.abs(charts.normal), axis=1)
+    axis = 2 * main + (charts.normal[np.arange(charts.count), main] >= 0)
+    a, b = charts.face_chart[borders[0]], charts.face_chart[borders[2]]
+    keep = ~matched[a] & ~matched[b] & (axis[a] == axis[b])
+    graph = coo_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(charts.count, charts.count))
+    component = connected_components(graph, directed=False)[1]
+    free = np.flatnonzero(~matched)
+    _, first, inverse = np.unique(component[free], return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    want = np.full(charts.count, -1)
+    want[free] = rank[inverse]
+    assert np.array_equal(cover_islands(charts, matched, borders), want)
+
+
 @pytest.mark.parametrize("name", ["cube", "sphere"])
 def test_cover_tiles_hold_the_fused_texture(name):
     fr = grid_fusion()

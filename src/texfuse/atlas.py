@@ -227,23 +227,13 @@ def cover_islands(chart_set, matched, borders) -> np.ndarray:
     borders : (face, corner, other) int64 arrays
         From :func:`texfuse.charts.chart_borders`.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from ._kernels.mapping import cover_islands as cover_islands_kernel
 
     n = chart_set.count
-    main = np.argmax(np.abs(chart_set.normal), axis=1)
-    axis = 2 * main + (chart_set.normal[np.arange(n), main] >= 0)
-    a, b = chart_set.face_chart[borders[0]], chart_set.face_chart[borders[2]]
-    keep = ~matched[a] & ~matched[b] & (axis[a] == axis[b])
-    graph = coo_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
-    _, component = connected_components(graph, directed=False)
     island = np.full(n, -1, dtype=np.int64)
-    free = np.flatnonzero(~matched)
-    if free.size:
-        _, first, inverse = np.unique(component[free], return_index=True, return_inverse=True)
-        rank = np.empty(len(first), dtype=np.int64)
-        rank[np.argsort(first, kind="stable")] = np.arange(len(first))  # by lowest chart
-        island[free] = rank[inverse]
+    cover_islands_kernel(chart_set.face_chart, borders[0], borders[2], np.ascontiguousarray(matched, dtype=bool),
+                         np.ascontiguousarray(chart_set.normal, dtype=np.float64), np.arange(n, dtype=np.int64),
+                         island)
     return island
 
 

@@ -498,3 +498,53 @@ def move_groups(tex, group, lo, moved_lo, shrink):
         for c in range(tex.shape[1]):
             for k in range(2):
                 tex[n, c, k] = moved_lo[g, k] + (tex[n, c, k] - lo[g, k]) * shrink[g]
+
+
+@ngjit
+def cover_islands(face_chart, face, other, matched, normal, link, island):
+    """Number the islands of unmatched charts in order of their lowest chart (see ``atlas.cover_islands``).
+
+    Two unmatched charts are joined across a border (face ``face[b]`` of one,
+    ``other[b]`` of the other) when their normals have the same main axis
+    (the first largest ``|normal[c, k]|``) and sign.
+
+    Parameters
+    ----------
+    face_chart : (F,) int64
+    face, other : (B,) int64
+        The border edges' faces on either side.
+    matched : (C,) bool
+    normal : (C, 3) float64
+    link : (C,) int64
+        Work space (union-find parents), ``arange(C)`` from the caller.
+    island : (C,) int64
+        Output, -1 from the caller: the island of every unmatched chart.
+    """
+    for b in range(face.shape[0]):
+        p, q = face_chart[face[b]], face_chart[other[b]]
+        if matched[p] or matched[q] or _box_axis(normal, p) != _box_axis(normal, q):
+            continue
+        p, q = _find_root(link, p), _find_root(link, q)
+        if p != q:
+            link[max(p, q)] = min(p, q)
+    count = 0
+    for c in range(link.shape[0]):  # a root is its island's lowest chart: roots come first in chart order
+        if matched[c]:
+            continue
+        r = _find_root(link, c)
+        if r == c:
+            island[c] = count
+            count += 1
+        else:
+            island[c] = island[r]
+
+
+@ngjit
+def _box_axis(normal, c):
+    """2 main + (normal[c, main] >= 0), main the first of the largest ``|normal[c, k]|``."""
+    main = 0
+    best = abs(normal[c, 0])
+    for k in range(1, 3):
+        if abs(normal[c, k]) > best:
+            main, best = k, abs(normal[c, k])
+    return 2 * main + (1 if normal[c, main] >= 0 else 0)
