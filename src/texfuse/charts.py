@@ -278,7 +278,7 @@ def chart_features(corners, cross, area, chart, count):
     dict
         The feature fields of :class:`Charts`.
     """
-    from ._kernels.charts import chart_sums, footprint_bounds, footprint_moments
+    from ._kernels.charts import chart_axes, chart_frames, chart_sums, footprint_bounds, footprint_moments
 
     corners = np.ascontiguousarray(corners, dtype=np.float64)
     c_area = np.zeros(count)
@@ -298,14 +298,10 @@ def chart_features(corners, cross, area, chart, count):
         first = np.full(count, -1, dtype=np.int64)
         first[chart[::-1]] = np.arange(len(chart))[::-1]
         normal[flat] = cross[first[flat]]
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
-
-    # a fixed in-plane basis (t1, t2) from the normal: t1 = normalise(axis x normal) for the
+    # unit normals and a fixed in-plane basis (t1, t2) from each: t1 = normalise(axis x normal) for the
     # coordinate axis least aligned with the normal, t2 = normal x t1
-    axis = np.eye(3)[np.argmin(np.abs(normal), axis=1)]
-    t1 = np.cross(axis, normal)
-    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
-    t2 = np.cross(normal, t1)
+    t1, t2 = np.empty((count, 3)), np.empty((count, 3))
+    chart_frames(normal, t1, t2)
 
     moments = np.zeros((count, 5))
     footprint_moments(corners, area, chart, centre, t1, t2, moments)
@@ -313,9 +309,9 @@ def chart_features(corners, cross, area, chart, count):
     c1, c2 = m[:, 0], m[:, 1]
     phi, elongation = principal_axis(m[:, 2] - c1 * c1, m[:, 3] - c2 * c2, m[:, 4] - c1 * c2)
 
-    e1 = np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2
-    e2 = np.cross(normal, e1)
-    origin = centre + c1[:, None] * t1 + c2[:, None] * t2
+    e1, e2, origin = np.empty((count, 3)), np.empty((count, 3)), np.empty((count, 3))
+    chart_axes(normal, t1, t2, np.cos(phi), np.sin(phi), np.ascontiguousarray(c1), np.ascontiguousarray(c2), centre,
+               e1, e2, origin)
     fmin = np.full((count, 2), np.inf)
     fmax = np.full((count, 2), -np.inf)
     footprint_bounds(corners, chart, origin, e1, e2, fmin, fmax)

@@ -1,5 +1,7 @@
 """Kernels of stage 5 (mesh charts): region growing over edge-adjacent faces, feature sums."""
 
+import numpy as np
+
 from . import ngjit
 
 
@@ -168,6 +170,71 @@ def footprint_bounds(corners, chart, origin, e1, e2, lo, hi):
             lo[c, 1] = min(lo[c, 1], b)
             hi[c, 0] = max(hi[c, 0], a)
             hi[c, 1] = max(hi[c, 1], b)
+
+
+@ngjit
+def _norm(x, c):
+    """The length of ``x[c]`` (3,), summed as numpy's ``linalg.norm(axis=1)`` does: sqrt((x0^2 + x1^2) + x2^2)."""
+    return np.sqrt((x[c, 0] * x[c, 0] + x[c, 1] * x[c, 1]) + x[c, 2] * x[c, 2])
+
+
+@ngjit
+def _cross(a, b, c, out):
+    """``out[c] = a[c] x b[c]``, each component a product minus a product (as ``np.cross``)."""
+    out[c, 0] = a[c, 1] * b[c, 2] - a[c, 2] * b[c, 1]
+    out[c, 1] = a[c, 2] * b[c, 0] - a[c, 0] * b[c, 2]
+    out[c, 2] = a[c, 0] * b[c, 1] - a[c, 1] * b[c, 0]
+
+
+@ngjit
+def chart_frames(normal, t1, t2):
+    """Unit normals and a fixed in-plane basis: in place ``normal /= max(|normal|, 1e-300)``; ``t1`` the
+    unit ``axis x normal`` for the coordinate axis least aligned with the normal (the first of equal
+    ones), ``t2 = normal x t1``.
+
+    Parameters
+    ----------
+    normal : (C, 3) float64
+        Input and output.
+    t1, t2 : (C, 3) float64
+        Output.
+    """
+    for c in range(normal.shape[0]):
+        length = max(_norm(normal, c), 1e-300)
+        for k in range(3):
+            normal[c, k] = normal[c, k] / length
+        least = 0
+        for k in range(1, 3):
+            if abs(normal[c, k]) < abs(normal[c, least]):
+                least = k
+        a0 = 1.0 if least == 0 else 0.0
+        a1 = 1.0 if least == 1 else 0.0
+        a2 = 1.0 if least == 2 else 0.0
+        t1[c, 0] = a1 * normal[c, 2] - a2 * normal[c, 1]
+        t1[c, 1] = a2 * normal[c, 0] - a0 * normal[c, 2]
+        t1[c, 2] = a0 * normal[c, 1] - a1 * normal[c, 0]
+        length = max(_norm(t1, c), 1e-300)
+        for k in range(3):
+            t1[c, k] = t1[c, k] / length
+        _cross(normal, t1, c, t2)
+
+
+@ngjit
+def chart_axes(normal, t1, t2, cos_phi, sin_phi, c1, c2, centre, e1, e2, origin):
+    """``e1 = cos_phi t1 + sin_phi t2``, ``e2 = normal x e1`` and ``origin = centre + c1 t1 + c2 t2`` per chart.
+
+    Parameters
+    ----------
+    normal, t1, t2, centre : (C, 3) float64
+    cos_phi, sin_phi, c1, c2 : (C,) float64
+    e1, e2, origin : (C, 3) float64
+        Output.
+    """
+    for c in range(normal.shape[0]):
+        for k in range(3):
+            e1[c, k] = cos_phi[c] * t1[c, k] + sin_phi[c] * t2[c, k]
+            origin[c, k] = centre[c, k] + c1[c] * t1[c, k] + c2[c] * t2[c, k]
+        _cross(normal, e1, c, e2)
 
 
 @ngjit
