@@ -207,3 +207,25 @@ def test_edge_adjacency_equals_the_sorting_reference(seed):
     for v in (np.ones(600, bool), valid):
         got, want = edge_adjacency(faces, v), _edge_adjacency_reference(faces, v)
         assert all(g.dtype == np.int64 and np.array_equal(g, w) for g, w in zip(got, want))
+
+
+def test_repeated_faces_are_the_later_copies():
+    """Faces with the same welded vertex triple as an earlier valid face (any order) are skipped, the
+    first kept, as a sort of the sorted triples finds them; a fan around one vertex stays cheap."""
+    from texfuse.geometry import group_rows
+
+    rng = np.random.default_rng(2)
+    vertices = rng.normal(size=(12, 3))
+    faces = rng.integers(0, 12, (800, 3))
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
+    charts = compute_charts(Mesh(vertices, faces), "triangles")
+    first = np.zeros(len(faces), bool)
+    first[group_rows(np.sort(faces, axis=1))[1]] = True
+    assert charts.skipped["duplicate"] == (~first).sum() > 100
+    assert np.array_equal(charts.face_chart >= 0, first)
+    n = 200_000  # a fan: every face and edge on vertex 0
+    angle = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    fan = np.vstack([[0.0, 0.0, 1.0], np.stack([np.cos(angle), np.sin(angle), np.zeros(n)], axis=1)])
+    tri = np.stack([np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n], axis=1)
+    charts = compute_charts(Mesh(fan, tri), "planar", 90.0)
+    assert charts.skipped_faces == 0 and charts.face_count.sum() == n

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import TexfuseError
-from .geometry import face_geometry, group_rows, weld
+from .geometry import face_geometry, weld
 from .mesh import Mesh
 from .params import CHART_METHODS
 
@@ -128,7 +128,7 @@ def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
     ids = np.flatnonzero(valid).astype(np.int64)
     n_ids = int(welded_faces.max(initial=0)) + 1
     order, lower, higher = (np.empty(3 * len(ids), dtype=np.int64) for _ in range(3))
-    shared = sort_edges(welded_faces, ids, n_ids, np.zeros(n_ids + 1, dtype=np.int64), order, lower, higher)
+    shared = sort_edges(welded_faces, ids, n_ids, np.empty(n_ids + 1, dtype=np.int64), order, lower, higher)
     nbr_ptr = np.zeros(n_faces + 1, dtype=np.int64)
     nbr_idx = np.empty(2 * shared, dtype=np.int64)
     nbr_corner = np.empty(2 * shared, dtype=np.int64)
@@ -210,7 +210,7 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
     (6, [4.0, 4.0, 4.0, 4.0, 4.0, 4.0])
     """
     from .progress import ensure
-    from ._kernels.charts import grow_planar_charts
+    from ._kernels.charts import grow_planar_charts, repeated_faces
 
     # validate
     chart_angle = check_chart_parameters(method, chart_angle)
@@ -229,10 +229,10 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
         duplicate = np.zeros(n_faces, dtype=bool)
         ok = ~(non_finite | zero_area)
         if ok.any():
-            ids = np.flatnonzero(ok)
-            first = np.zeros(len(ids), dtype=bool)
-            first[group_rows(np.sort(welded[ids], axis=1))[1]] = True
-            duplicate[ids] = ~first
+            ids = np.flatnonzero(ok).astype(np.int64)
+            n_ids = int(welded.max()) + 1
+            repeated_faces(np.ascontiguousarray(welded, dtype=np.int64), ids, n_ids,
+                           np.empty(n_ids + 1, dtype=np.int64), duplicate)
         valid = ok & ~duplicate
         skipped = {"non_finite": int(non_finite.sum()), "zero_area": int(zero_area.sum()),
                    "duplicate": int(duplicate.sum())}

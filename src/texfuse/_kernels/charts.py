@@ -238,14 +238,28 @@ def chart_axes(normal, t1, t2, cos_phi, sin_phi, c1, c2, centre, e1, e2, origin)
 
 
 @ngjit
+def _counting_sort(key, items, out, count):
+    """``out``: ``items`` stably sorted by ``key[item]`` (ids 0..len(count)-2); ``count`` is work space."""
+    count[:] = 0
+    for t in range(items.shape[0]):
+        count[key[items[t]] + 1] += 1
+    for v in range(count.shape[0] - 1):
+        count[v + 1] += count[v]
+    for t in range(items.shape[0]):
+        k = key[items[t]]
+        out[count[k]] = items[t]
+        count[k] += 1
+
+
+@ngjit
 def sort_edges(welded_faces, ids, n_ids, count, order, lower, higher):
     """The edges of faces ``ids`` in order of their (lower, higher) welded vertex ids; return the number of
     edges shared by two different faces (each pair of neighbours along the order once).
 
     Edge 3 n + k of face ``ids[n]`` runs from its corner k to corner k + 1.
-    A counting sort by the lower id, then an insertion sort by the higher
-    one within each (short) run: the order of ``argsort(lower * n_ids +
-    higher, kind="stable")``, in O(edges + n_ids).
+    Two stable counting sorts (by the higher id, then by the lower): the
+    order of ``argsort(lower * n_ids + higher, kind="stable")``, in
+    O(edges + n_ids).
 
     Parameters
     ----------
@@ -254,35 +268,25 @@ def sort_edges(welded_faces, ids, n_ids, count, order, lower, higher):
     n_ids : int
         More than every welded id.
     count : (n_ids + 1,) int64
-        Work space, zeros from the caller.
+        Work space.
     order : (3 N,) int64
         Output: the edges, sorted.
     lower, higher : (3 N,) int64
-        Output: the sorted edges' lower and higher welded ids.
+        Output: the sorted edges' lower and higher welded ids (work space on the way).
     """
     m = 3 * ids.shape[0]
     for n in range(ids.shape[0]):
         for k in range(3):
             a, b = welded_faces[ids[n], k], welded_faces[ids[n], (k + 1) % 3]
-            count[min(a, b) + 1] += 1
-    for v in range(n_ids):
-        count[v + 1] += count[v]
-    for n in range(ids.shape[0]):
-        for k in range(3):
-            a, b = welded_faces[ids[n], k], welded_faces[ids[n], (k + 1) % 3]
-            t = count[min(a, b)]
-            order[t] = 3 * n + k
-            lower[t] = min(a, b)
-            higher[t] = max(a, b)
-            count[min(a, b)] += 1
-    # within each run of one lower id, by the higher id, stably
-    for t in range(1, m):
-        e, hi = order[t], higher[t]
-        u = t
-        while u > 0 and lower[u - 1] == lower[t] and higher[u - 1] > hi:
-            order[u], higher[u] = order[u - 1], higher[u - 1]
-            u -= 1
-        order[u], higher[u] = e, hi
+            lower[3 * n + k], higher[3 * n + k] = min(a, b), max(a, b)
+    edges = np.arange(m)
+    by_higher = np.empty(m, dtype=np.int64)
+    _counting_sort(higher, edges, by_higher, count)
+    _counting_sort(lower, by_higher, order, count)
+    for t in range(m):  # the keys in sorted order
+        e = order[t]
+        a, b = welded_faces[ids[e // 3], e % 3], welded_faces[ids[e // 3], (e % 3 + 1) % 3]
+        lower[t], higher[t] = min(a, b), max(a, b)
     shared = 0
     for t in range(m - 1):
         if lower[t] == lower[t + 1] and higher[t] == higher[t + 1] and order[t] // 3 != order[t + 1] // 3:
@@ -333,3 +337,39 @@ def link_edges(ids, order, lower, higher, nbr_ptr, nbr_idx, nbr_corner):
     for f in range(nbr_ptr.shape[0] - 1, 0, -1):  # back to the starts
         nbr_ptr[f] = nbr_ptr[f - 1]
     nbr_ptr[0] = 0
+
+
+@ngjit
+def repeated_faces(welded_faces, ids, n_ids, count, duplicate):
+    """Mark every face of ``ids`` whose three welded vertices (in any order) an earlier one of ``ids`` has.
+
+    The faces are sorted by their sorted vertex triple (three stable
+    counting sorts, O(faces + n_ids)), so equal triples end up next to each
+    other in face order; all but the first are duplicates.
+
+    Parameters
+    ----------
+    welded_faces : (F, 3) int64
+    ids : (N,) int64
+    n_ids : int
+        More than every welded id.
+    count : (n_ids + 1,) int64
+        Work space.
+    duplicate : (F,) bool
+        Output, False from the caller.
+    """
+    n = ids.shape[0]
+    key = np.empty((3, n), dtype=np.int64)  # the sorted triples
+    for t in range(n):
+        a, b, c = welded_faces[ids[t], 0], welded_faces[ids[t], 1], welded_faces[ids[t], 2]
+        lo, hi = min(a, b, c), max(a, b, c)
+        key[0, t], key[1, t], key[2, t] = lo, a + b + c - lo - hi, hi
+    order = np.arange(n)
+    other = np.empty(n, dtype=np.int64)
+    _counting_sort(key[2], order, other, count)
+    _counting_sort(key[1], other, order, count)
+    _counting_sort(key[0], order, other, count)
+    for t in range(1, n):
+        p, q = other[t - 1], other[t]
+        if key[0, p] == key[0, q] and key[1, p] == key[1, q] and key[2, p] == key[2, q]:
+            duplicate[ids[q]] = True
