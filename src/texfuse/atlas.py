@@ -275,6 +275,8 @@ def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pa
     TexfuseError
         An atlas of more than ``MAX_ATLAS_TEXELS`` texels.
     """
+    from ._kernels.mapping import cover_cells
+
     h, w = image_shape
     seg_i, chart_j = matching.segment, matching.chart
     n_seg = len(chart_j)
@@ -302,13 +304,12 @@ def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pa
             cover = cover_projection(corners[off], normal, group, matching.cover_scale, h, w)
         else:
             cover, bt = cover_projection(corners[off], normal, group, matching.cover_scale, h, w, texels=True)
-            bt = np.clip(bt, 0.0, cover.size)
-            x[off], y[off] = bt[..., 0], h - bt[..., 1]
             # one tile per (group, cell of the face's centroid); the centroids lie in [0, w] x [0, h]
             n_row, n_col = h // COVER_CELL + 1, w // COVER_CELL + 1
-            row = ((y[off, 0] + y[off, 1] + y[off, 2]) / (3 * COVER_CELL)).astype(np.int64)
-            col = ((x[off, 0] + x[off, 1] + x[off, 2]) / (3 * COVER_CELL)).astype(np.int64)
-            keys, inverse = compact_ids((group * n_row + row) * n_col + col)
+            key = np.empty(len(group), dtype=np.int64)
+            cover_cells(np.clip(bt, 0.0, cover.size), np.flatnonzero(off), group, h, COVER_CELL, n_row, n_col, x, y,
+                        key)
+            keys, inverse = compact_ids(key)
             face_tile[off] = n_seg + 1 + inverse
             lowest, _ = group_bounds(inverse, face_chart[off].reshape(-1, 1, 1), len(keys))
             tile_segment = np.concatenate([tile_segment, np.full(len(keys), -1, dtype=np.int64)])
@@ -546,13 +547,12 @@ def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shap
     h, w = image_shape
     atlas_h, atlas_w = layout.shape
     dest, window = layout.dest, layout.window
-    on = layout.face_tile > 0
+    from ._kernels.mapping import tile_texels
+
     # atlas texel coordinates (x right, y down), then (u, v) with v up
     tex = np.zeros((len(corners), 3, 2))
-    t = layout.face_tile[on][:, None]
-    tex[on, :, 0] = dest[t, 1] + layout.x - window[t, 1]
-    tex[on, :, 1] = dest[t, 0] + layout.y - window[t, 0]
-    off = ~on
+    tile_texels(layout.face_tile, layout.x, layout.y, dest, window, tex)
+    off = layout.face_tile == 0
     if off.any():
         group = layout.chart_group[face_chart[off]]
         bt = np.clip(layout.cover.texels(corners[off], chart_normal[off], group), 0.0, layout.cover.size)

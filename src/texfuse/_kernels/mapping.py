@@ -548,3 +548,58 @@ def _box_axis(normal, c):
         if abs(normal[c, k]) > best:
             main, best = k, abs(normal[c, k])
     return 2 * main + (1 if normal[c, main] >= 0 else 0)
+
+
+@ngjit
+def tile_texels(face_tile, x, y, dest, window, tex):
+    """Atlas texel coordinates of the faces on tiles 1..: their laid corners moved into their tile.
+
+    Parameters
+    ----------
+    face_tile : (N,) int64
+        Each face's tile, 0 for tile 0 (left as it is in ``tex``).
+    x, y : (N1, 3) float64
+        Laid corners (image coordinates) of the faces on tiles 1.., in face order.
+    dest : (T, 2) int64
+    window : (T, 4) int64
+    tex : (N, 3, 2) float64
+        Output: ``dest + (x, y) - window`` (the tile's atlas corner plus the offset in its window).
+    """
+    r = 0
+    for n in range(face_tile.shape[0]):
+        t = face_tile[n]
+        if t <= 0:
+            continue
+        for c in range(3):
+            tex[n, c, 0] = dest[t, 1] + x[r, c] - window[t, 1]
+            tex[n, c, 1] = dest[t, 0] + y[r, c] - window[t, 0]
+        r += 1
+
+
+@ngjit
+def cover_cells(texels, faces, group, h, cell, n_row, n_col, x, y, key):
+    """The laid corners of the faces on cover tiles and the (group, cell) key of each one's tile.
+
+    Parameters
+    ----------
+    texels : (M, 3, 2) float64
+        The faces' cover texels (x right, y up), in [0, w] x [0, h].
+    faces : (M,) int64
+        Their rows in ``x`` and ``y``.
+    group : (M,) int64
+        Their projection groups.
+    h, cell, n_row, n_col : int
+        Texture height, cell size (texels) and the numbers of cell rows and columns.
+    x, y : (N, 3) float64
+        Output at rows ``faces``: image coordinates (x right, y down).
+    key : (M,) int64
+        Output: ``(group n_row + row) n_col + col`` of the cell holding the face's centroid.
+    """
+    for m in range(faces.shape[0]):
+        n = faces[m]
+        for c in range(3):
+            x[n, c] = texels[m, c, 0]
+            y[n, c] = h - texels[m, c, 1]
+        row = int((y[n, 0] + y[n, 1] + y[n, 2]) / (3 * cell))
+        col = int((x[n, 0] + x[n, 1] + x[n, 2]) / (3 * cell))
+        key[m] = (group[m] * n_row + row) * n_col + col
