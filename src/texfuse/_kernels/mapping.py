@@ -124,23 +124,37 @@ def fill_atlas(lo, hi, fused, labels, window, dest, segment, outside, use_outsid
         Output.
     """
     h_img, w_img = labels.shape
+    atlas_flat, fused_flat = atlas.reshape(-1), fused.reshape(-1)
     for t in range(lo, hi):
         r0, c0, h, w = window[t, 0], window[t, 1], window[t, 2], window[t, 3]
         if h == 0 or w == 0:  # an empty tile (tile 0 when no face uses it)
             continue
+        masked = use_outside and segment[t] >= 0
+        # the columns whose texel is the image's texel of the same column (no clamping): a plain copy
+        j_lo = max(-pad if pad_from_texture else 0, -c0)
+        j_hi = min(w + pad if pad_from_texture else w, w_img - c0)
+        plain = not masked and j_lo < j_hi
+        skip = j_hi - j_lo if plain else 0  # columns copied plainly, left out of the texel loop
         for i in range(-pad, h + pad):
             ti = i if pad_from_texture else min(max(i, 0), h - 1)
             sr = r0 + ti
             inside_r = 0 <= sr < h_img
             sr = min(max(sr, 0), h_img - 1)
             ar = dest[t, 0] + i
-            for j in range(-pad, w + pad):
+            if plain:
+                # unsigned flat indices: no wraparound checks, so the copy runs at memory speed
+                a0 = np.uint64(3 * (ar * atlas.shape[1] + dest[t, 1] + j_lo))
+                f0 = np.uint64(3 * (sr * w_img + c0 + j_lo))
+                for k in range(np.uint64(3 * skip)):
+                    atlas_flat[a0 + k] = fused_flat[f0 + k]
+            for jj in range(-pad, w + pad - skip):
+                j = jj + skip if jj >= j_lo else jj
                 tj = j if pad_from_texture else min(max(j, 0), w - 1)
                 sc = c0 + tj
                 inside = inside_r and 0 <= sc < w_img
                 sc = min(max(sc, 0), w_img - 1)
                 ac = dest[t, 1] + j
-                if use_outside and segment[t] >= 0 and (not inside or labels[sr, sc] != segment[t]):
+                if masked and (not inside or labels[sr, sc] != segment[t]):
                     for k in range(3):
                         atlas[ar, ac, k] = outside[k]
                 else:
