@@ -229,3 +229,32 @@ def test_repeated_faces_are_the_later_copies():
     tri = np.stack([np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n], axis=1)
     charts = compute_charts(Mesh(fan, tri), "planar", 90.0)
     assert charts.skipped_faces == 0 and charts.face_count.sum() == n
+
+
+def test_face_geometry_equals_numpy_reference():
+    """The kernel's corners, cross products, areas and masks are numpy's, bit for bit, on odd input too."""
+    from texfuse.charts import face_geometry
+
+    rng = np.random.default_rng(0)
+    vertices = rng.normal(size=(500, 3)) * rng.choice([1e-3, 1.0, 1e3, 1e200], size=(500, 3))
+    vertices[rng.integers(0, 500, 10)] = np.nan
+    vertices[rng.integers(0, 500, 10), 1] = np.inf
+    vertices[1] = vertices[0] + 1e-9
+    faces = rng.integers(0, 500, (4000, 3))
+    faces[:50, 1] = faces[:50, 0]
+    faces[50:100] = [0, 1, 2]
+    with np.errstate(invalid="ignore", over="ignore"):
+        corners = vertices[faces]
+        non_finite = ~np.all(np.isfinite(corners), axis=(1, 2))
+        cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        cross[non_finite] = 0.0
+        twice = np.linalg.norm(cross, axis=1)
+        edges = corners - np.roll(corners, 1, axis=1)
+        longest2 = np.max(np.einsum("fij,fij->fi", edges, edges), axis=1)
+        longest2[non_finite] = 0.0
+    zero_area = ~non_finite & ((twice == 0.0) | (twice <= 1e-12 * longest2))
+    want = (corners, cross, 0.5 * twice, non_finite, zero_area)
+    got = face_geometry(vertices, faces)
+    assert non_finite.any() and zero_area.any() and (~non_finite & ~zero_area).any()
+    assert all(g.dtype == w.dtype and g.shape == w.shape and (g.view(np.uint8) == w.view(np.uint8)).all()
+               for g, w in zip(got, want))
