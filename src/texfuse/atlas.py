@@ -544,11 +544,11 @@ def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shap
     image_shape : (int, int)
         Height and width of the fused texture (tile 0).
     """
+    from ._kernels.mapping import tile_texels
+
     h, w = image_shape
     atlas_h, atlas_w = layout.shape
     dest, window = layout.dest, layout.window
-    from ._kernels.mapping import tile_texels
-
     # atlas texel coordinates (x right, y down), then (u, v) with v up
     tex = np.zeros((len(corners), 3, 2))
     tile_texels(layout.face_tile, layout.x, layout.y, dest, window, tex)

@@ -157,8 +157,8 @@ def cover_projection(corners, normal, chart, scale, h, w, texels=False):
     """
     from ._kernels.mapping import move_groups
 
-    lo, hi = corner_bounds(corners)
-    centre = 0.5 * (lo + hi)
+    low, high = corner_bounds(corners)
+    centre = 0.5 * (low + high)
     size = np.array([w, h], dtype=np.float64)
     tex = box_texels(corners, normal, centre, 1.0 / scale, 0.5 * size)
     ids, inverse = compact_ids(chart)

@@ -1,4 +1,5 @@
-"""Kernels of stage 5 (mesh charts): region growing over edge-adjacent faces, feature sums."""
+"""Kernels of stage 5 (mesh charts): face geometry, duplicate faces and the edge adjacency (by
+counting sorts), region growing over edge-adjacent faces, feature sums and frames."""
 
 import numpy as np
 

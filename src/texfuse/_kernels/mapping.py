@@ -1,5 +1,5 @@
-"""Kernels of stage 6: segment moments, greedy segment -> chart matching, tile packing, atlas
-filling and seam blending."""
+"""Kernels of stage 6: segment moments, greedy segment -> chart matching, box projection, cover
+islands and cells, tile packing, atlas filling and UVs, and seam blending."""
 
 import numpy as np
 
