@@ -261,9 +261,11 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
         u_lo, u_hi, v_lo, v_hi = _edge_area(edges, edge_ptr[t], edge_ptr[t + 1], window[t], pad, band)
         if u_hi > u_lo and v_hi > v_lo:
             size = max(size, (u_hi - u_lo) * (v_hi - v_lo))
-    signed = np.empty(size, dtype=np.float32)   # squared distance to the nearest edge, negative outside
-    which = np.full(size, -1, dtype=np.int64)   # the nearest edge
-    touched = np.empty(size, dtype=np.int64)    # the texels with an edge, in the order found
+    # per texel: the squared distance to the nearest edge (negative outside) and that edge; the texels
+    # with an edge, in the order found (int32: an atlas has fewer than 2^31 texels and edges)
+    signed = np.empty(size, dtype=np.float32)
+    which = np.full(size, -1, dtype=np.int32)
+    touched = np.empty(size, dtype=np.int32)
     sample = np.empty(3)
     band2 = band * band
     for t in range(lo, hi):
