@@ -258,3 +258,15 @@ def test_face_geometry_equals_numpy_reference():
     assert non_finite.any() and zero_area.any() and (~non_finite & ~zero_area).any()
     assert all(g.dtype == w.dtype and g.shape == w.shape and (g.view(np.uint8) == w.view(np.uint8)).all()
                for g, w in zip(got, want))
+
+
+def test_footprint_equals_einsum_reference():
+    """The footprint kernel gives numpy's dot products bit for bit."""
+    charts = compute_charts(primitive("sphere", subdivisions=3), chart_angle=20)
+    rng = np.random.default_rng(4)
+    points = rng.normal(size=(3000, 3)) * 10
+    chart = rng.integers(0, charts.count, 3000)
+    d = points - charts.origin[chart]
+    want = np.stack([np.einsum("ij,ij->i", d, charts.e1[chart]), np.einsum("ij,ij->i", d, charts.e2[chart])], axis=1)
+    got = charts.footprint(points, chart)
+    assert got.shape == want.shape and (got.view(np.uint8) == want.view(np.uint8)).all()

@@ -96,9 +96,12 @@ class Charts:
 
     def footprint(self, points: np.ndarray, chart: np.ndarray) -> np.ndarray:
         """(N, 2) coordinates of 3D ``points (N, 3)`` in the (e1, e2) frame of ``chart (N,)``."""
-        d = points - self.origin[chart]
-        return np.stack([np.einsum("ij,ij->i", d, self.e1[chart]),
-                         np.einsum("ij,ij->i", d, self.e2[chart])], axis=1)
+        from ._kernels.charts import footprint
+
+        out = np.empty((len(points), 2))
+        footprint(np.asarray(points, dtype=np.float64), np.asarray(chart, dtype=np.int64), self.origin, self.e1,
+                  self.e2, out)
+        return out
 
 
 def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):

@@ -428,3 +428,25 @@ def face_geometry(vertices, faces, corners, cross, area, non_finite, zero_area):
                 ez = corners[f, i, 2] - corners[f, (i + 2) % 3, 2]
                 longest2 = max(longest2, (ex * ex + ez * ez) + ey * ey)
         zero_area[f] = finite and (twice == 0.0 or twice <= 1e-12 * longest2)
+
+
+@ngjit
+def footprint(points, chart, origin, e1, e2, out):
+    """``out[n]``: point n in the (e1, e2) frame of chart ``chart[n]`` about its origin.
+
+    The dot products sum as numpy's ``einsum("ij,ij->i")`` does, (x + z) + y,
+    so the coordinates are the same bits.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+    chart : (N,) int64
+    origin, e1, e2 : (C, 3) float64
+    out : (N, 2) float64
+        Output.
+    """
+    for n in range(points.shape[0]):
+        c = chart[n]
+        dx, dy, dz = points[n, 0] - origin[c, 0], points[n, 1] - origin[c, 1], points[n, 2] - origin[c, 2]
+        out[n, 0] = (dx * e1[c, 0] + dz * e1[c, 2]) + dy * e1[c, 1]
+        out[n, 1] = (dx * e2[c, 0] + dz * e2[c, 2]) + dy * e2[c, 1]
