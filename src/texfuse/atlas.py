@@ -138,12 +138,13 @@ def lay_footprints(chart_set, segs, corners, chart, seg, s):
         Image coordinates, x to the right and y down, pixel (i, j)
         covering [j, j + 1) x [i, i + 1).
     """
-    ab = chart_set.footprint(corners.reshape(-1, 3), np.repeat(chart, 3)).reshape(-1, 3, 2) / s
+    from ._kernels.mapping import lay_onto
+
+    ab = chart_set.footprint(corners.reshape(-1, 3), np.repeat(chart, 3)).reshape(-1, 3, 2)
     theta = segs.angle[seg][:, None]
-    cos, sin = np.cos(theta), np.sin(theta)
-    right = ab[..., 0] * cos - ab[..., 1] * sin
-    up = ab[..., 0] * sin + ab[..., 1] * cos
-    return segs.centroid[seg, 0][:, None] + right, segs.centroid[seg, 1][:, None] - up
+    x, y = np.empty((len(corners), 3)), np.empty((len(corners), 3))
+    lay_onto(ab, float(s), np.cos(theta)[:, 0], np.sin(theta)[:, 0], np.ascontiguousarray(segs.centroid[seg]), x, y)
+    return x, y
 
 
 def tile_windows(bbox, tile, x, y, image_shape):

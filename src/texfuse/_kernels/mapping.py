@@ -619,3 +619,14 @@ def cover_cells(texels, faces, group, h, cell, n_row, n_col, x, y, key):
         row = int((y[n, 0] + y[n, 1] + y[n, 2]) / (3 * cell))
         col = int((x[n, 0] + x[n, 1] + x[n, 2]) / (3 * cell))
         key[m] = (group[m] * n_row + row) * n_col + col
+
+
+@ngjit
+def lay_onto(ab, s, cos, sin, centroid, x, y):
+    """Footprint corners ``ab (N, 3, 2)`` divided by ``s``, rotated by the angle of ``cos``, ``sin (N,)``
+    and moved onto ``centroid (N, 2)`` (x right, y down; the rotation with v up): ``x, y (N, 3)``, output."""
+    for n in range(ab.shape[0]):
+        for c in range(3):
+            a, b = ab[n, c, 0] / s, ab[n, c, 1] / s
+            x[n, c] = centroid[n, 0] + (a * cos[n] - b * sin[n])
+            y[n, c] = centroid[n, 1] - (a * sin[n] + b * cos[n])
