@@ -172,3 +172,101 @@ def test_chart_borders_match_naive(name):
         assert got == expected
     if name == "cube":
         assert len(got) == 24  # 12 edges, from both sides
+
+
+def _edge_adjacency_reference(welded_faces, valid):
+    """The plain numpy adjacency (two stable argsorts), for the kernels' check."""
+    n_faces = welded_faces.shape[0]
+    ids = np.flatnonzero(valid)
+    f = welded_faces[ids]
+    a, b = f[:, [0, 1, 2]].ravel(), f[:, [1, 2, 0]].ravel()
+    key = np.minimum(a, b) * (int(welded_faces.max(initial=0)) + 1) + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    owner, corner = ids[order // 3], order % 3
+    same = np.flatnonzero(key[1:] == key[:-1])
+    src, dst = owner[same], owner[same + 1]
+    keep = src != dst
+    same, src, dst = same[keep], src[keep], dst[keep]
+    s = np.concatenate([src, dst])
+    order = np.argsort(s, kind="stable")
+    nbr_ptr = np.zeros(n_faces + 1, dtype=np.int64)
+    np.cumsum(np.bincount(s, minlength=n_faces), out=nbr_ptr[1:])
+    return (nbr_ptr, np.concatenate([dst, src])[order],
+            np.concatenate([corner[same], corner[same + 1]])[order])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_edge_adjacency_equals_the_sorting_reference(seed):
+    """Non-manifold edges (many faces on few vertices), repeated faces and invalid faces: the same CSR."""
+    from texfuse.charts import edge_adjacency
+
+    rng = np.random.default_rng(seed)
+    faces = rng.integers(0, 25, (600, 3))
+    valid = rng.random(600) < 0.8
+    for v in (np.ones(600, bool), valid):
+        got, want = edge_adjacency(faces, v), _edge_adjacency_reference(faces, v)
+        assert all(g.dtype == np.int64 and np.array_equal(g, w) for g, w in zip(got, want))
+
+
+def test_repeated_faces_are_the_later_copies():
+    """Faces with the same welded vertex triple as an earlier valid face (any order) are skipped, the
+    first kept, as a sort of the sorted triples finds them; a fan around one vertex stays cheap."""
+    from texfuse.geometry import group_rows
+
+    rng = np.random.default_rng(2)
+    vertices = rng.normal(size=(12, 3))
+    faces = rng.integers(0, 12, (800, 3))
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
+    charts = compute_charts(Mesh(vertices, faces), "triangles")
+    first = np.zeros(len(faces), bool)
+    first[group_rows(np.sort(faces, axis=1))[1]] = True
+    assert charts.skipped["duplicate"] == (~first).sum() > 100
+    assert np.array_equal(charts.face_chart >= 0, first)
+    n = 200_000  # a fan: every face and edge on vertex 0
+    angle = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    fan = np.vstack([[0.0, 0.0, 1.0], np.stack([np.cos(angle), np.sin(angle), np.zeros(n)], axis=1)])
+    tri = np.stack([np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n], axis=1)
+    charts = compute_charts(Mesh(fan, tri), "planar", 90.0)
+    assert charts.skipped_faces == 0 and charts.face_count.sum() == n
+
+
+def test_face_geometry_equals_numpy_reference():
+    """The kernel's corners, cross products, areas and masks are numpy's, bit for bit, on odd input too."""
+    from texfuse.charts import face_geometry
+
+    rng = np.random.default_rng(0)
+    vertices = rng.normal(size=(500, 3)) * rng.choice([1e-3, 1.0, 1e3, 1e200], size=(500, 3))
+    vertices[rng.integers(0, 500, 10)] = np.nan
+    vertices[rng.integers(0, 500, 10), 1] = np.inf
+    vertices[1] = vertices[0] + 1e-9
+    faces = rng.integers(0, 500, (4000, 3))
+    faces[:50, 1] = faces[:50, 0]
+    faces[50:100] = [0, 1, 2]
+    with np.errstate(invalid="ignore", over="ignore"):
+        corners = vertices[faces]
+        non_finite = ~np.all(np.isfinite(corners), axis=(1, 2))
+        cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        cross[non_finite] = 0.0
+        twice = np.linalg.norm(cross, axis=1)
+        edges = corners - np.roll(corners, 1, axis=1)
+        longest2 = np.max(np.einsum("fij,fij->fi", edges, edges), axis=1)
+        longest2[non_finite] = 0.0
+    zero_area = ~non_finite & ((twice == 0.0) | (twice <= 1e-12 * longest2))
+    want = (corners, cross, 0.5 * twice, non_finite, zero_area)
+    got = face_geometry(vertices, faces)
+    assert non_finite.any() and zero_area.any() and (~non_finite & ~zero_area).any()
+    assert all(g.dtype == w.dtype and g.shape == w.shape and (g.view(np.uint8) == w.view(np.uint8)).all()
+               for g, w in zip(got, want))
+
+
+def test_footprint_equals_einsum_reference():
+    """The footprint kernel gives numpy's dot products bit for bit."""
+    charts = compute_charts(primitive("sphere", subdivisions=3), chart_angle=20)
+    rng = np.random.default_rng(4)
+    points = rng.normal(size=(3000, 3)) * 10
+    chart = rng.integers(0, charts.count, 3000)
+    d = points - charts.origin[chart]
+    want = np.stack([np.einsum("ij,ij->i", d, charts.e1[chart]), np.einsum("ij,ij->i", d, charts.e2[chart])], axis=1)
+    got = charts.footprint(points, chart)
+    assert got.shape == want.shape and (got.view(np.uint8) == want.view(np.uint8)).all()

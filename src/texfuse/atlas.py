@@ -138,12 +138,13 @@ def lay_footprints(chart_set, segs, corners, chart, seg, s):
         Image coordinates, x to the right and y down, pixel (i, j)
         covering [j, j + 1) x [i, i + 1).
     """
-    ab = chart_set.footprint(corners.reshape(-1, 3), np.repeat(chart, 3)).reshape(-1, 3, 2) / s
+    from ._kernels.mapping import lay_onto
+
+    ab = chart_set.footprint(corners.reshape(-1, 3), np.repeat(chart, 3)).reshape(-1, 3, 2)
     theta = segs.angle[seg][:, None]
-    cos, sin = np.cos(theta), np.sin(theta)
-    right = ab[..., 0] * cos - ab[..., 1] * sin
-    up = ab[..., 0] * sin + ab[..., 1] * cos
-    return segs.centroid[seg, 0][:, None] + right, segs.centroid[seg, 1][:, None] - up
+    x, y = np.empty((len(corners), 3)), np.empty((len(corners), 3))
+    lay_onto(ab, float(s), np.cos(theta)[:, 0], np.sin(theta)[:, 0], np.ascontiguousarray(segs.centroid[seg]), x, y)
+    return x, y
 
 
 def tile_windows(bbox, tile, x, y, image_shape):
@@ -227,23 +228,13 @@ def cover_islands(chart_set, matched, borders) -> np.ndarray:
     borders : (face, corner, other) int64 arrays
         From :func:`texfuse.charts.chart_borders`.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from ._kernels.mapping import cover_islands as cover_islands_kernel
 
     n = chart_set.count
-    main = np.argmax(np.abs(chart_set.normal), axis=1)
-    axis = 2 * main + (chart_set.normal[np.arange(n), main] >= 0)
-    a, b = chart_set.face_chart[borders[0]], chart_set.face_chart[borders[2]]
-    keep = ~matched[a] & ~matched[b] & (axis[a] == axis[b])
-    graph = coo_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
-    _, component = connected_components(graph, directed=False)
     island = np.full(n, -1, dtype=np.int64)
-    free = np.flatnonzero(~matched)
-    if free.size:
-        _, first, inverse = np.unique(component[free], return_index=True, return_inverse=True)
-        rank = np.empty(len(first), dtype=np.int64)
-        rank[np.argsort(first, kind="stable")] = np.arange(len(first))  # by lowest chart
-        island[free] = rank[inverse]
+    cover_islands_kernel(chart_set.face_chart, borders[0], borders[2], np.ascontiguousarray(matched, dtype=bool),
+                         np.ascontiguousarray(chart_set.normal, dtype=np.float64), np.arange(n, dtype=np.int64),
+                         island)
     return island
 
 
@@ -285,6 +276,8 @@ def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pa
     TexfuseError
         An atlas of more than ``MAX_ATLAS_TEXELS`` texels.
     """
+    from ._kernels.mapping import cover_cells
+
     h, w = image_shape
     seg_i, chart_j = matching.segment, matching.chart
     n_seg = len(chart_j)
@@ -312,13 +305,12 @@ def layout_atlas(chart_set, segs, matching, corners, face_chart, image_shape, pa
             cover = cover_projection(corners[off], normal, group, matching.cover_scale, h, w)
         else:
             cover, bt = cover_projection(corners[off], normal, group, matching.cover_scale, h, w, texels=True)
-            bt = np.clip(bt, 0.0, cover.size)
-            x[off], y[off] = bt[..., 0], h - bt[..., 1]
             # one tile per (group, cell of the face's centroid); the centroids lie in [0, w] x [0, h]
             n_row, n_col = h // COVER_CELL + 1, w // COVER_CELL + 1
-            row = ((y[off, 0] + y[off, 1] + y[off, 2]) / (3 * COVER_CELL)).astype(np.int64)
-            col = ((x[off, 0] + x[off, 1] + x[off, 2]) / (3 * COVER_CELL)).astype(np.int64)
-            keys, inverse = compact_ids((group * n_row + row) * n_col + col)
+            key = np.empty(len(group), dtype=np.int64)
+            cover_cells(np.clip(bt, 0.0, cover.size), np.flatnonzero(off), group, h, COVER_CELL, n_row, n_col, x, y,
+                        key)
+            keys, inverse = compact_ids(key)
             face_tile[off] = n_seg + 1 + inverse
             lowest, _ = group_bounds(inverse, face_chart[off].reshape(-1, 1, 1), len(keys))
             tile_segment = np.concatenate([tile_segment, np.full(len(keys), -1, dtype=np.int64)])
@@ -553,16 +545,15 @@ def atlas_uvs(layout: AtlasLayout, corners, face_chart, chart_normal, image_shap
     image_shape : (int, int)
         Height and width of the fused texture (tile 0).
     """
+    from ._kernels.mapping import tile_texels
+
     h, w = image_shape
     atlas_h, atlas_w = layout.shape
     dest, window = layout.dest, layout.window
-    on = layout.face_tile > 0
     # atlas texel coordinates (x right, y down), then (u, v) with v up
     tex = np.zeros((len(corners), 3, 2))
-    t = layout.face_tile[on][:, None]
-    tex[on, :, 0] = dest[t, 1] + layout.x - window[t, 1]
-    tex[on, :, 1] = dest[t, 0] + layout.y - window[t, 0]
-    off = ~on
+    tile_texels(layout.face_tile, layout.x, layout.y, dest, window, tex)
+    off = layout.face_tile == 0
     if off.any():
         group = layout.chart_group[face_chart[off]]
         bt = np.clip(layout.cover.texels(corners[off], chart_normal[off], group), 0.0, layout.cover.size)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import TexfuseError
-from .geometry import face_geometry, group_rows, weld
+from .geometry import weld
 from .mesh import Mesh
 from .params import CHART_METHODS
 
@@ -96,9 +96,12 @@ class Charts:
 
     def footprint(self, points: np.ndarray, chart: np.ndarray) -> np.ndarray:
         """(N, 2) coordinates of 3D ``points (N, 3)`` in the (e1, e2) frame of ``chart (N,)``."""
-        d = points - self.origin[chart]
-        return np.stack([np.einsum("ij,ij->i", d, self.e1[chart]),
-                         np.einsum("ij,ij->i", d, self.e2[chart])], axis=1)
+        from ._kernels.charts import footprint
+
+        out = np.empty((len(points), 2))
+        footprint(np.asarray(points, dtype=np.float64), np.asarray(chart, dtype=np.int64), self.origin, self.e1,
+                  self.e2, out)
+        return out
 
 
 def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
@@ -121,29 +124,18 @@ def edge_adjacency(welded_faces: np.ndarray, valid: np.ndarray):
         shares f's edge from corner ``nbr_corner[j]`` to the next corner.
     nbr_corner : (E,) int64
     """
+    from ._kernels.charts import link_edges, sort_edges
+
+    welded_faces = np.ascontiguousarray(welded_faces, dtype=np.int64)
     n_faces = welded_faces.shape[0]
-    ids = np.flatnonzero(valid)
-    f = welded_faces[ids]
-    a = f[:, [0, 1, 2]].ravel()
-    b = f[:, [1, 2, 0]].ravel()
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    ids = np.flatnonzero(valid).astype(np.int64)
     n_ids = int(welded_faces.max(initial=0)) + 1
-    key = lo * n_ids + hi
-    order = np.argsort(key, kind="stable")
-    key = key[order]
-    owner, corner = ids[order // 3], order % 3
-    same = np.flatnonzero(key[1:] == key[:-1])
-    src, dst = owner[same], owner[same + 1]
-    keep = src != dst
-    same, src, dst = same[keep], src[keep], dst[keep]
-    s = np.concatenate([src, dst])
-    d = np.concatenate([dst, src])
-    c = np.concatenate([corner[same], corner[same + 1]])
-    order = np.argsort(s, kind="stable")
-    nbr_idx = np.ascontiguousarray(d[order], dtype=np.int64)
-    nbr_corner = np.ascontiguousarray(c[order], dtype=np.int64)
+    order, lower, higher = (np.empty(3 * len(ids), dtype=np.int64) for _ in range(3))
+    shared = sort_edges(welded_faces, ids, n_ids, np.empty(n_ids + 1, dtype=np.int64), order, lower, higher)
     nbr_ptr = np.zeros(n_faces + 1, dtype=np.int64)
-    np.cumsum(np.bincount(s, minlength=n_faces), out=nbr_ptr[1:])
+    nbr_idx = np.empty(2 * shared, dtype=np.int64)
+    nbr_corner = np.empty(2 * shared, dtype=np.int64)
+    link_edges(ids, order, lower, higher, nbr_ptr, nbr_idx, nbr_corner)
     return nbr_ptr, nbr_idx, nbr_corner
 
 
@@ -170,6 +162,35 @@ def chart_borders(chart_set: Charts):
     face = np.repeat(np.arange(len(nbr_ptr) - 1, dtype=np.int64), np.diff(nbr_ptr))
     border = chart_set.face_chart[face] != chart_set.face_chart[nbr_idx]
     return face[border], nbr_corner[border], nbr_idx[border]
+
+
+def face_geometry(vertices: np.ndarray, faces: np.ndarray):
+    """Corners, doubled-area vectors, areas and a skip mask of every face (one kernel pass).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+
+    Returns
+    -------
+    corners : (F, 3, 3) float64
+        Vertex positions of each face's corners.
+    cross : (F, 3) float64
+        (b - a) x (c - a): normal times twice the area (right-hand rule); 0
+        for a face with a non-finite corner.
+    area : (F,) float64
+    non_finite, zero_area : (F,) bool
+        A corner is NaN or infinite; the face has no area (its cross product
+        is below 1e-12 of its longest edge squared, or exactly zero).
+    """
+    from ._kernels.charts import face_geometry as face_geometry_kernel
+
+    n = len(faces)
+    corners, cross, area = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n)
+    non_finite, zero_area = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    face_geometry_kernel(vertices, faces, corners, cross, area, non_finite, zero_area)
+    return corners, cross, area, non_finite, zero_area
 
 
 def check_chart_parameters(method="planar", chart_angle=30.0) -> float:
@@ -221,7 +242,7 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
     (6, [4.0, 4.0, 4.0, 4.0, 4.0, 4.0])
     """
     from .progress import ensure
-    from ._kernels.charts import grow_planar_charts
+    from ._kernels.charts import grow_planar_charts, repeated_faces
 
     # validate
     chart_angle = check_chart_parameters(method, chart_angle)
@@ -240,10 +261,10 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
         duplicate = np.zeros(n_faces, dtype=bool)
         ok = ~(non_finite | zero_area)
         if ok.any():
-            ids = np.flatnonzero(ok)
-            first = np.zeros(len(ids), dtype=bool)
-            first[group_rows(np.sort(welded[ids], axis=1))[1]] = True
-            duplicate[ids] = ~first
+            ids = np.flatnonzero(ok).astype(np.int64)
+            n_ids = int(welded.max()) + 1
+            repeated_faces(np.ascontiguousarray(welded, dtype=np.int64), ids, n_ids,
+                           np.empty(n_ids + 1, dtype=np.int64), duplicate)
         valid = ok & ~duplicate
         skipped = {"non_finite": int(non_finite.sum()), "zero_area": int(zero_area.sum()),
                    "duplicate": int(duplicate.sum())}
@@ -289,7 +310,7 @@ def chart_features(corners, cross, area, chart, count):
     dict
         The feature fields of :class:`Charts`.
     """
-    from ._kernels.charts import chart_sums, footprint_bounds, footprint_moments
+    from ._kernels.charts import chart_axes, chart_frames, chart_sums, footprint_bounds, footprint_moments
 
     corners = np.ascontiguousarray(corners, dtype=np.float64)
     c_area = np.zeros(count)
@@ -309,14 +330,10 @@ def chart_features(corners, cross, area, chart, count):
         first = np.full(count, -1, dtype=np.int64)
         first[chart[::-1]] = np.arange(len(chart))[::-1]
         normal[flat] = cross[first[flat]]
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
-
-    # a fixed in-plane basis (t1, t2) from the normal: t1 = normalise(axis x normal) for the
+    # unit normals and a fixed in-plane basis (t1, t2) from each: t1 = normalise(axis x normal) for the
     # coordinate axis least aligned with the normal, t2 = normal x t1
-    axis = np.eye(3)[np.argmin(np.abs(normal), axis=1)]
-    t1 = np.cross(axis, normal)
-    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
-    t2 = np.cross(normal, t1)
+    t1, t2 = np.empty((count, 3)), np.empty((count, 3))
+    chart_frames(normal, t1, t2)
 
     moments = np.zeros((count, 5))
     footprint_moments(corners, area, chart, centre, t1, t2, moments)
@@ -324,9 +341,9 @@ def chart_features(corners, cross, area, chart, count):
     c1, c2 = m[:, 0], m[:, 1]
     phi, elongation = principal_axis(m[:, 2] - c1 * c1, m[:, 3] - c2 * c2, m[:, 4] - c1 * c2)
 
-    e1 = np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2
-    e2 = np.cross(normal, e1)
-    origin = centre + c1[:, None] * t1 + c2[:, None] * t2
+    e1, e2, origin = np.empty((count, 3)), np.empty((count, 3)), np.empty((count, 3))
+    chart_axes(normal, t1, t2, np.cos(phi), np.sin(phi), np.ascontiguousarray(c1), np.ascontiguousarray(c2), centre,
+               e1, e2, origin)
     fmin = np.full((count, 2), np.inf)
     fmax = np.full((count, 2), -np.inf)
     footprint_bounds(corners, chart, origin, e1, e2, fmin, fmax)

@@ -1,5 +1,5 @@
-"""Kernels of stage 6: segment moments, greedy segment -> chart matching, tile packing, atlas
-filling and seam blending."""
+"""Kernels of stage 6: segment moments, greedy segment -> chart matching, box projection, cover
+islands and cells, tile packing, atlas filling and UVs, and seam blending."""
 
 import numpy as np
 
@@ -124,23 +124,37 @@ def fill_atlas(lo, hi, fused, labels, window, dest, segment, outside, use_outsid
         Output.
     """
     h_img, w_img = labels.shape
+    atlas_flat, fused_flat = atlas.reshape(-1), fused.reshape(-1)
     for t in range(lo, hi):
         r0, c0, h, w = window[t, 0], window[t, 1], window[t, 2], window[t, 3]
         if h == 0 or w == 0:  # an empty tile (tile 0 when no face uses it)
             continue
+        masked = use_outside and segment[t] >= 0
+        # the columns whose texel is the image's texel of the same column (no clamping): a plain copy
+        j_lo = max(-pad if pad_from_texture else 0, -c0)
+        j_hi = min(w + pad if pad_from_texture else w, w_img - c0)
+        plain = not masked and j_lo < j_hi
+        skip = j_hi - j_lo if plain else 0  # columns copied plainly, left out of the texel loop
         for i in range(-pad, h + pad):
             ti = i if pad_from_texture else min(max(i, 0), h - 1)
             sr = r0 + ti
             inside_r = 0 <= sr < h_img
             sr = min(max(sr, 0), h_img - 1)
             ar = dest[t, 0] + i
-            for j in range(-pad, w + pad):
+            if plain:
+                # unsigned flat indices: no wraparound checks, so the copy runs at memory speed
+                a0 = np.uint64(3 * (ar * atlas.shape[1] + dest[t, 1] + j_lo))
+                f0 = np.uint64(3 * (sr * w_img + c0 + j_lo))
+                for k in range(np.uint64(3 * skip)):
+                    atlas_flat[a0 + k] = fused_flat[f0 + k]
+            for jj in range(-pad, w + pad - skip):
+                j = jj + skip if jj >= j_lo else jj
                 tj = j if pad_from_texture else min(max(j, 0), w - 1)
                 sc = c0 + tj
                 inside = inside_r and 0 <= sc < w_img
                 sc = min(max(sc, 0), w_img - 1)
                 ac = dest[t, 1] + j
-                if use_outside and segment[t] >= 0 and (not inside or labels[sr, sc] != segment[t]):
+                if masked and (not inside or labels[sr, sc] != segment[t]):
                     for k in range(3):
                         atlas[ar, ac, k] = outside[k]
                 else:
@@ -231,30 +245,39 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
     fused : (H, W, 3) uint8
     atlas : (Ha, Wa, 3) uint8
         Input and output.
+
+    Notes
+    -----
+    Two passes per tile over the texels within the band of its edges: the
+    first finds every texel's nearest edge, the second blends the texels it
+    found (each once). The scratch space, as large as the largest tile's
+    edge area of the range, is made once per call: ``which`` holds an edge
+    index, valid only within the current tile's ``e0..e1-1``, so it needs
+    no clearing between tiles.
     """
+    # the texel area of each tile's edges (the union of their bounding boxes, band included); the largest
+    size = 0
+    for t in range(lo, hi):
+        u_lo, u_hi, v_lo, v_hi = _edge_area(edges, edge_ptr[t], edge_ptr[t + 1], window[t], pad, band)
+        if u_hi > u_lo and v_hi > v_lo:
+            size = max(size, (u_hi - u_lo) * (v_hi - v_lo))
+    # per texel: the squared distance to the nearest edge (negative outside) and that edge; the texels
+    # with an edge, in the order found (int32: an atlas has fewer than 2^31 texels and edges)
+    signed = np.empty(size, dtype=np.float32)
+    which = np.full(size, -1, dtype=np.int32)
+    touched = np.empty(size, dtype=np.int32)
     sample = np.empty(3)
+    band2 = band * band
     for t in range(lo, hi):
         e0, e1 = edge_ptr[t], edge_ptr[t + 1]
-        if e0 == e1:
-            continue
-        r0, c0 = window[t, 0] - pad, window[t, 1] - pad     # image point of the padded tile's texel (0, 0)
-        th, tw = window[t, 2] + 2 * pad, window[t, 3] + 2 * pad
-        # the rows within the band of some edge, and their union (scratch space)
-        rows = np.empty((e1 - e0, 2), dtype=np.int64)
-        u_lo, u_hi, v_lo, v_hi = th, 0, tw, 0
-        for e in range(e0, e1):
-            y0, y1 = edges[e, 1], edges[e, 3]
-            rows[e - e0, 0] = max(int(np.floor(min(y0, y1) - band - r0)), 0)
-            rows[e - e0, 1] = min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th)
-            u_lo, u_hi = min(u_lo, rows[e - e0, 0]), max(u_hi, rows[e - e0, 1])
-            v_lo = min(v_lo, max(int(np.floor(min(edges[e, 0], edges[e, 2]) - band - c0)), 0))
-            v_hi = max(v_hi, min(int(np.ceil(max(edges[e, 0], edges[e, 2]) + band - c0)) + 1, tw))
+        u_lo, u_hi, v_lo, v_hi = _edge_area(edges, e0, e1, window[t], pad, band)
         if u_hi <= u_lo or v_hi <= v_lo:
             continue
+        r0, c0 = window[t, 0] - pad, window[t, 1] - pad     # image point of the padded tile's texel (0, 0)
+        th = window[t, 2] + 2 * pad
+        width = v_hi - v_lo
+        count = 0
         # pass 1: every texel's nearest edge and its signed squared distance (positive into the chart)
-        signed = np.empty((u_hi - u_lo, v_hi - v_lo), dtype=np.float32)
-        which = np.full((u_hi - u_lo, v_hi - v_lo), -1, dtype=np.int32)
-        band2 = band * band
         for e in range(e0, e1):
             x0, y0, x1, y1, x2, y2 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 4], edges[e, 5]
             dx, dy = x1 - x0, y1 - y0
@@ -262,7 +285,9 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
             if length2 <= 0.0:
                 continue
             side = 1.0 if dx * (y2 - y0) - dy * (x2 - x0) >= 0.0 else -1.0
-            for i in range(rows[e - e0, 0], rows[e - e0, 1]):
+            i_lo = max(int(np.floor(min(y0, y1) - band - r0)), 0)
+            i_hi = min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th)
+            for i in range(i_lo, i_hi):
                 y = r0 + i + 0.5
                 j_lo, j_hi = _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi)
                 for j in range(j_lo, j_hi):
@@ -272,37 +297,51 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
                     d2 = px * px + py * py
                     if d2 >= band2:
                         continue
-                    k = which[i - u_lo, j - v_lo]
-                    if k >= 0 and d2 >= abs(signed[i - u_lo, j - v_lo]):
+                    n = (i - u_lo) * width + j - v_lo
+                    k = which[n]
+                    seen = e0 <= k < e1
+                    if seen and d2 >= abs(signed[n]):
                         continue
                     inward = side * (dx * (y - y0) - dy * (x - x0)) >= 0.0
                     if not inward and d2 > 2.25:
                         continue
-                    signed[i - u_lo, j - v_lo] = d2 if inward else -d2
-                    which[i - u_lo, j - v_lo] = e
-        # pass 2: blend every texel with the texture across its nearest edge (the same spans again)
-        for e in range(e0, e1):
-            x0, y0, x1, y1, x2, y2 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 4], edges[e, 5]
-            if (x1 - x0) ** 2 + (y1 - y0) ** 2 <= 0.0:
-                continue
-            side = 1.0 if (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0) >= 0.0 else -1.0
-            for i in range(rows[e - e0, 0], rows[e - e0, 1]):
-                y = r0 + i + 0.5
-                j_lo, j_hi = _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi)
-                for j in range(j_lo, j_hi):
-                    if which[i - u_lo, j - v_lo] != e:
-                        continue
-                    x = c0 + j + 0.5
-                    d = np.sqrt(abs(signed[i - u_lo, j - v_lo]))
-                    d = d if signed[i - u_lo, j - v_lo] >= 0 else -d
-                    weight = min(max(0.5 * (1.0 - d / band), 0.0), 1.0)
-                    sx = affine[e, 0, 0] * x + affine[e, 0, 1] * y + affine[e, 0, 2]
-                    sy = affine[e, 1, 0] * x + affine[e, 1, 1] * y + affine[e, 1, 2]
-                    _bilinear(fused, sx, sy, sample)
-                    ar, ac = dest[t, 0] - pad + i, dest[t, 1] - pad + j
-                    for c in range(3):
-                        value = (1.0 - weight) * atlas[ar, ac, c] + weight * sample[c]
-                        atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
+                    signed[n] = d2 if inward else -d2
+                    which[n] = e
+                    if not seen:
+                        touched[count] = n
+                        count += 1
+        # pass 2: blend every texel found with the texture across its nearest edge
+        for m in range(count):
+            n = touched[m]
+            e = which[n]
+            i, j = u_lo + n // width, v_lo + n % width
+            x, y = c0 + j + 0.5, r0 + i + 0.5
+            d = np.sqrt(abs(signed[n]))
+            d = d if signed[n] >= 0 else -d
+            weight = min(max(0.5 * (1.0 - d / band), 0.0), 1.0)
+            sx = affine[e, 0, 0] * x + affine[e, 0, 1] * y + affine[e, 0, 2]
+            sy = affine[e, 1, 0] * x + affine[e, 1, 1] * y + affine[e, 1, 2]
+            _bilinear(fused, sx, sy, sample)
+            ar, ac = dest[t, 0] - pad + i, dest[t, 1] - pad + j
+            for c in range(3):
+                value = (1.0 - weight) * atlas[ar, ac, c] + weight * sample[c]
+                atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
+
+
+@ngjit
+def _edge_area(edges, e0, e1, window, pad, band):
+    """Rows ``u_lo..u_hi-1`` and columns ``v_lo..v_hi-1`` of a padded tile (``window``: row, column,
+    height, width) within ``band`` of the bounding box of some edge ``e0..e1-1``."""
+    r0, c0 = window[0] - pad, window[1] - pad
+    th, tw = window[2] + 2 * pad, window[3] + 2 * pad
+    u_lo, u_hi, v_lo, v_hi = th, 0, tw, 0
+    for e in range(e0, e1):
+        y0, y1 = edges[e, 1], edges[e, 3]
+        u_lo = min(u_lo, max(int(np.floor(min(y0, y1) - band - r0)), 0))
+        u_hi = max(u_hi, min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th))
+        v_lo = min(v_lo, max(int(np.floor(min(edges[e, 0], edges[e, 2]) - band - c0)), 0))
+        v_hi = max(v_hi, min(int(np.ceil(max(edges[e, 0], edges[e, 2]) + band - c0)) + 1, tw))
+    return u_lo, u_hi, v_lo, v_hi
 
 
 @ngjit
@@ -365,22 +404,229 @@ def segment_moments(labels, area, sums, bbox):
     bbox : (R, 4) int64
         Output, filled by the caller with (H, W, 0, 0): row0, col0, row1,
         col1 (end exclusive).
+
+    Notes
+    -----
+    Each run of one label along a row is added at once, from the closed
+    forms of the sums over its columns; every sum is an integer below
+    2^53, so the float64 sums are exact and the same in any order.
     """
     h, w = labels.shape
     for i in range(h):
-        for j in range(w):
-            r = labels[i, j]
-            area[r] += 1
-            sums[r, 0] += j
-            sums[r, 1] += i
-            sums[r, 2] += j * j
-            sums[r, 3] += i * i
-            sums[r, 4] += i * j
+        j0 = 0
+        while j0 < w:
+            r = labels[i, j0]
+            j1 = j0 + 1
+            while j1 < w and labels[i, j1] == r:
+                j1 += 1
+            n = j1 - j0  # columns j0..j1-1
+            s1 = (j0 + j1 - 1) * n // 2
+            s2 = ((j1 - 1) * j1 * (2 * j1 - 1) - (j0 - 1) * j0 * (2 * j0 - 1)) // 6
+            area[r] += n
+            sums[r, 0] += s1
+            sums[r, 1] += i * n
+            sums[r, 2] += s2
+            sums[r, 3] += i * i * n
+            sums[r, 4] += i * s1
             if i < bbox[r, 0]:
                 bbox[r, 0] = i
-            if j < bbox[r, 1]:
-                bbox[r, 1] = j
+            if j0 < bbox[r, 1]:
+                bbox[r, 1] = j0
             if i + 1 > bbox[r, 2]:
                 bbox[r, 2] = i + 1
-            if j + 1 > bbox[r, 3]:
-                bbox[r, 3] = j + 1
+            if j1 > bbox[r, 3]:
+                bbox[r, 3] = j1
+            j0 = j1
+
+
+@ngjit
+def point_bounds(points, lo, hi):
+    """``lo[k]``, ``hi[k]``: the min and max of ``points[..., k]`` over all points (N, m, k).
+
+    ``lo`` and ``hi`` are filled with +inf and -inf by the caller.
+    """
+    for n in range(points.shape[0]):
+        for c in range(points.shape[1]):
+            for k in range(points.shape[2]):
+                v = points[n, c, k]
+                if v < lo[k]:
+                    lo[k] = v
+                if v > hi[k]:
+                    hi[k] = v
+
+
+@ngjit
+def box_texels(corners, normal, lo, scale, offset, use_offset, out):
+    """Box projection of triangle corners: ``out[n, c] = (corners[n, c, (a, b)] - lo[(a, b)]) * scale``
+    (``+ offset`` when ``use_offset``), (a, b) the world axes of the main axis of ``normal[n]``.
+
+    The main axis is the first of the largest ``|normal[n, k]|``; the axes
+    pairs are, by main axis and sign: +x (y, z), -x (z, y), +y (z, x),
+    -y (x, z), +z (x, y), -z (y, x).
+
+    Parameters
+    ----------
+    corners : (N, 3, 3) float64
+    normal : (N, 3) float64
+    lo : (3,) float64
+    scale : float
+    offset : (2,) float64
+    use_offset : bool
+    out : (N, 3, 2) float64
+        Output.
+    """
+    for n in range(corners.shape[0]):
+        main = 0
+        best = abs(normal[n, 0])
+        for k in range(1, 3):
+            if abs(normal[n, k]) > best:
+                main, best = k, abs(normal[n, k])
+        positive = normal[n, main] >= 0
+        if main == 0:
+            a, b = (1, 2) if positive else (2, 1)
+        elif main == 1:
+            a, b = (2, 0) if positive else (0, 2)
+        else:
+            a, b = (0, 1) if positive else (1, 0)
+        for c in range(3):
+            x = (corners[n, c, a] - lo[a]) * scale
+            y = (corners[n, c, b] - lo[b]) * scale
+            if use_offset:
+                x += offset[0]
+                y += offset[1]
+            out[n, c, 0] = x
+            out[n, c, 1] = y
+
+
+@ngjit
+def move_groups(tex, group, lo, moved_lo, shrink):
+    """In place: ``tex[n, c] = moved_lo[g] + (tex[n, c] - lo[g]) * shrink[g]`` with g = ``group[n]``.
+
+    Parameters
+    ----------
+    tex : (N, 3, 2) float64
+    group : (N,) int64
+    lo, moved_lo : (G, 2) float64
+    shrink : (G,) float64
+    """
+    for n in range(tex.shape[0]):
+        g = group[n]
+        for c in range(tex.shape[1]):
+            for k in range(2):
+                tex[n, c, k] = moved_lo[g, k] + (tex[n, c, k] - lo[g, k]) * shrink[g]
+
+
+@ngjit
+def cover_islands(face_chart, face, other, matched, normal, link, island):
+    """Number the islands of unmatched charts in order of their lowest chart (see ``atlas.cover_islands``).
+
+    Two unmatched charts are joined across a border (face ``face[b]`` of one,
+    ``other[b]`` of the other) when their normals have the same main axis
+    (the first largest ``|normal[c, k]|``) and sign.
+
+    Parameters
+    ----------
+    face_chart : (F,) int64
+    face, other : (B,) int64
+        The border edges' faces on either side.
+    matched : (C,) bool
+    normal : (C, 3) float64
+    link : (C,) int64
+        Work space (union-find parents), ``arange(C)`` from the caller.
+    island : (C,) int64
+        Output, -1 from the caller: the island of every unmatched chart.
+    """
+    for b in range(face.shape[0]):
+        p, q = face_chart[face[b]], face_chart[other[b]]
+        if matched[p] or matched[q] or _box_axis(normal, p) != _box_axis(normal, q):
+            continue
+        p, q = _find_root(link, p), _find_root(link, q)
+        if p != q:
+            link[max(p, q)] = min(p, q)
+    count = 0
+    for c in range(link.shape[0]):  # a root is its island's lowest chart: roots come first in chart order
+        if matched[c]:
+            continue
+        r = _find_root(link, c)
+        if r == c:
+            island[c] = count
+            count += 1
+        else:
+            island[c] = island[r]
+
+
+@ngjit
+def _box_axis(normal, c):
+    """2 main + (normal[c, main] >= 0), main the first of the largest ``|normal[c, k]|``."""
+    main = 0
+    best = abs(normal[c, 0])
+    for k in range(1, 3):
+        if abs(normal[c, k]) > best:
+            main, best = k, abs(normal[c, k])
+    return 2 * main + (1 if normal[c, main] >= 0 else 0)
+
+
+@ngjit
+def tile_texels(face_tile, x, y, dest, window, tex):
+    """Atlas texel coordinates of the faces on tiles 1..: their laid corners moved into their tile.
+
+    Parameters
+    ----------
+    face_tile : (N,) int64
+        Each face's tile, 0 for tile 0 (left as it is in ``tex``).
+    x, y : (N1, 3) float64
+        Laid corners (image coordinates) of the faces on tiles 1.., in face order.
+    dest : (T, 2) int64
+    window : (T, 4) int64
+    tex : (N, 3, 2) float64
+        Output: ``dest + (x, y) - window`` (the tile's atlas corner plus the offset in its window).
+    """
+    r = 0
+    for n in range(face_tile.shape[0]):
+        t = face_tile[n]
+        if t <= 0:
+            continue
+        for c in range(3):
+            tex[n, c, 0] = dest[t, 1] + x[r, c] - window[t, 1]
+            tex[n, c, 1] = dest[t, 0] + y[r, c] - window[t, 0]
+        r += 1
+
+
+@ngjit
+def cover_cells(texels, faces, group, h, cell, n_row, n_col, x, y, key):
+    """The laid corners of the faces on cover tiles and the (group, cell) key of each one's tile.
+
+    Parameters
+    ----------
+    texels : (M, 3, 2) float64
+        The faces' cover texels (x right, y up), in [0, w] x [0, h].
+    faces : (M,) int64
+        Their rows in ``x`` and ``y``.
+    group : (M,) int64
+        Their projection groups.
+    h, cell, n_row, n_col : int
+        Texture height, cell size (texels) and the numbers of cell rows and columns.
+    x, y : (N, 3) float64
+        Output at rows ``faces``: image coordinates (x right, y down).
+    key : (M,) int64
+        Output: ``(group n_row + row) n_col + col`` of the cell holding the face's centroid.
+    """
+    for m in range(faces.shape[0]):
+        n = faces[m]
+        for c in range(3):
+            x[n, c] = texels[m, c, 0]
+            y[n, c] = h - texels[m, c, 1]
+        row = int((y[n, 0] + y[n, 1] + y[n, 2]) / (3 * cell))
+        col = int((x[n, 0] + x[n, 1] + x[n, 2]) / (3 * cell))
+        key[m] = (group[m] * n_row + row) * n_col + col
+
+
+@ngjit
+def lay_onto(ab, s, cos, sin, centroid, x, y):
+    """Footprint corners ``ab (N, 3, 2)`` divided by ``s``, rotated by the angle of ``cos``, ``sin (N,)``
+    and moved onto ``centroid (N, 2)`` (x right, y down; the rotation with v up): ``x, y (N, 3)``, output."""
+    for n in range(ab.shape[0]):
+        for c in range(3):
+            a, b = ab[n, c, 0] / s, ab[n, c, 1] / s
+            x[n, c] = centroid[n, 0] + (a * cos[n] - b * sin[n])
+            y[n, c] = centroid[n, 1] - (a * sin[n] + b * cos[n])
