@@ -440,7 +440,8 @@ def _shade(scene: Scene, visibility: Visibility, light_sets, return_depth=False)
                  visibility.clip_face, visibility.clip_bary, scene.vertices, scene.faces, scene.uvs, scene.face_n,
                  scene.normals, scene.normal_index, p.shading == "smooth", scene.texture, p.sampling == "bilinear",
                  p.wrap == "repeat", dir_l, dir_c, pt_pos, pt_c, pt_att, p.specular, p.shininess, scene.camera.eye,
-                 np.array(p.background), ambient, member, images, depth, bool(return_depth))
+                 np.array(p.background), ambient, member, images, depth, bool(return_depth),
+                 None if len(light_sets) == 1 else True)
     return list(images), (depth if return_depth else None)
 
 
