@@ -15,7 +15,12 @@ process, and (issue 9) ``render_per_light`` on the demo's model: the 512-px
 astronaut fused and mapped onto the default torus, 768 x 768, the two default
 lights of a run (three images: light 1, light 2, all).
 
-Run:  python bench/render.py [--repeat 7] [--no-cold]
+With ``--with SRC`` (repeatable), the texfuse found at SRC (for example
+v0.1's ``src`` folder) renders scenes A and B too, in its own process, in the
+same interleaved loop: its medians and ratios to llvmpipe come from the same
+run, which is what a busy machine allows comparing.
+
+Run:  python bench/render.py [--repeat 7] [--no-cold] [--with OTHER/src ...]
 """
 
 from __future__ import annotations
@@ -47,6 +52,55 @@ t2 = time.perf_counter()
 print(f"{t1 - t:.2f} {t2 - t1:.4f}")
 """
 
+# A texfuse from another source folder (``--with``): renders one scene per line read, prints wall and CPU seconds
+OTHER = """
+import sys, time
+sys.path[:0] = [sys.argv[1], sys.argv[2]]
+import render as bench
+from texfuse import Camera, render
+mesh, size = (bench.scene_sphere(), (1024, 1024)) if sys.argv[3] == "A" else (bench.scene_torus(), (2048, 2048))
+camera, lights = Camera.frame(mesh, aspect=size[0] / size[1]), bench.lights()
+render(mesh, camera, lights, size=size, **bench.SETTINGS)
+print("ready", flush=True)
+for _ in sys.stdin:
+    t, c = time.perf_counter(), time.process_time()
+    render(mesh, camera, lights, size=size, **bench.SETTINGS)
+    print(time.perf_counter() - t, time.process_time() - c, flush=True)
+"""
+
+#: the render settings of scenes A and B
+SETTINGS = dict(shading="smooth", sampling="bilinear")
+
+
+def lights():
+    from texfuse import DirectionalLight
+
+    return [DirectionalLight((1, -1, -1)), DirectionalLight((-1, -0.5, -0.3), color=(0.6, 0.7, 1), intensity=0.5)]
+
+
+class Other:
+    """A texfuse from another source folder, rendering scene A or B in a process of its own."""
+
+    def __init__(self, src, scene):
+        self.name = src
+        env = dict(os.environ, PYTHONPATH=str(src))
+        self.proc = subprocess.Popen([sys.executable, "-c", OTHER, str(HERE), str(HERE.parent / "tests"), scene],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+        if self.proc.stdout.readline().strip() != "ready":
+            raise RuntimeError(f"texfuse at {src} did not start")
+        self.wall, self.cpu = [], []
+
+    def render(self):
+        self.proc.stdin.write("go\n")
+        self.proc.stdin.flush()
+        wall, cpu = map(float, self.proc.stdout.readline().split())
+        self.wall.append(wall)
+        self.cpu.append(cpu)
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait()
+
 
 def photo(size):
     import skimage.data
@@ -67,20 +121,21 @@ def scene_torus():
     return nr.torus(photo(1024), major=1.0, minor=0.35, sections=1000, tube=500)
 
 
-def bench(name, mesh, size, repeat):
-    from texfuse import Camera, DirectionalLight, render
+def bench(name, mesh, size, repeat, others=()):
+    from texfuse import Camera, render
 
-    lights = [DirectionalLight((1, -1, -1)), DirectionalLight((-1, -0.5, -0.3), color=(0.6, 0.7, 1), intensity=0.5)]
+    lights_ = lights()
     camera = Camera.frame(mesh, aspect=size[0] / size[1])
-    kw = dict(shading="smooth", sampling="bilinear")
-    ours = render(mesh, camera, lights, size=size, **kw)  # warm (compiled or loaded from the cache)
+    kw = SETTINGS
+    others = [Other(src, name[0]) for src in others]
+    ours = render(mesh, camera, lights_, size=size, **kw)  # warm (compiled or loaded from the cache)
     peer = scene = None
     try:
         from _gl_peer import GLPeer
 
         peer = GLPeer()
         scene = peer.upload(mesh, "smooth", crease_angle=180)  # these scenes have no crease: the plain average
-        peer.set_state(scene, camera, lights, size, sampling="bilinear")
+        peer.set_state(scene, camera, lights_, size, sampling="bilinear")
         theirs, covered = peer.draw(scene, size)
     except Exception as exc:
         print(f"  llvmpipe unavailable: {type(exc).__name__}: {exc}")
@@ -88,7 +143,7 @@ def bench(name, mesh, size, repeat):
     t_ours, t_gl, c_ours, c_gl = [], [], [], []
     for _ in range(repeat):
         t, c = time.perf_counter(), time.process_time()
-        render(mesh, camera, lights, size=size, **kw)
+        render(mesh, camera, lights_, size=size, **kw)
         t_ours.append(time.perf_counter() - t)
         c_ours.append(time.process_time() - c)
         if peer is not None:
@@ -96,6 +151,8 @@ def bench(name, mesh, size, repeat):
             peer.draw(scene, size)
             t_gl.append(time.perf_counter() - t)
             c_gl.append(time.process_time() - c)  # llvmpipe's threads run in this process
+        for other in others:
+            other.render()
     mo = statistics.median(t_ours)
     print(f"{name}: {len(mesh.faces):,} faces, {size[0]} x {size[1]}, texture "
           f"{mesh.texture.shape[1]} x {mesh.texture.shape[0]}, smooth, bilinear, 2 directional lights")
@@ -110,7 +167,13 @@ def bench(name, mesh, size, repeat):
         co, cg = statistics.median(c_ours), statistics.median(c_gl)
         print(f"  CPU time (all threads; steadier on a busy machine): texfuse {co * 1e3:.1f} ms, llvmpipe "
               f"{cg * 1e3:.1f} ms, ratio {co / cg:.2f}")
+        for other in others:
+            o, oc = statistics.median(other.wall), statistics.median(other.cpu)
+            print(f"  {other.name}: median {o * 1e3:.1f} ms, ratio to llvmpipe {o / mg:.2f}, CPU {oc * 1e3:.1f} ms, "
+                  f"CPU ratio {oc / cg:.2f}; this texfuse / that one {mo / o:.2f}")
         peer.release(scene)
+    for other in others:
+        other.close()
 
 
 def bench_per_light(repeat):
@@ -148,6 +211,9 @@ def main(argv=None):
     parser.add_argument("--no-cold", action="store_true")
     parser.add_argument("--no-big", action="store_true")
     parser.add_argument("--only-per-light", action="store_true", help="only the demo's render_per_light")
+    parser.add_argument("--with", dest="others", action="append", default=[], metavar="SRC",
+                        help="also time the texfuse in this source folder on scenes A and B (e.g. v0.1's src)")
+    parser.add_argument("--no-per-light", action="store_true", help="skip the demo's render_per_light")
     args = parser.parse_args(argv)
     import numba
 
@@ -155,10 +221,11 @@ def main(argv=None):
     if args.only_per_light:
         bench_per_light(args.repeat)
         return
-    bench("A icosphere", scene_sphere(), (1024, 1024), args.repeat)
+    bench("A icosphere", scene_sphere(), (1024, 1024), args.repeat, args.others)
     if not args.no_big:
-        bench("B torus", scene_torus(), (2048, 2048), max(3, args.repeat // 2))
-    bench_per_light(args.repeat)
+        bench("B torus", scene_torus(), (2048, 2048), max(3, args.repeat // 2), args.others)
+    if not args.no_per_light:
+        bench_per_light(args.repeat)
     if not args.no_cold:
         cold_call()
 
