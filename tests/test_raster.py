@@ -554,3 +554,28 @@ def test_kept_buffers_do_not_leak_between_calls():
     fresh = render(big, None, LIGHTS, size=(64, 48), return_depth=True)
     for a, b, c in zip(first, again, fresh):
         assert np.array_equal(a, b) and np.array_equal(a, c)
+
+
+def test_renders_at_once_from_several_threads():
+    """The smooth normals are summed on a thread of their own while the faces are rasterised: renders from
+    several threads at once (one on the kept buffers, the others on their own) equal the serial ones."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from texfuse import primitive
+    from texfuse.geometry import face_normals, smooth_normals
+    from texfuse.params import RenderParams
+    from texfuse.raster import prepare
+
+    c = primitive("cube")
+    cube = TexturedMesh(c.vertices, c.faces, np.zeros((12, 3, 2)), TEX)  # creased: rows of its own at every corner
+    jobs = [(m, a) for m in (nr.torus(TEX, sections=40, tube=20), cube, nr.icosphere(2, TEX)) for a in (30, 180)]
+    serial = [render(m, None, LIGHTS, size=(48, 40), crease_angle=a) for m, a in jobs]
+    with ThreadPoolExecutor(4) as pool:
+        for _ in range(3):
+            together = list(pool.map(lambda j: render(j[0], None, LIGHTS, size=(48, 40), crease_angle=j[1]), jobs))
+            assert all(np.array_equal(a, b) for a, b in zip(serial, together))
+    # prepare() waits for them: its normals are smooth_normals'
+    scene = prepare(cube, None, RenderParams(crease_angle=30))
+    cross, face_n, face_ok, _ = face_normals(cube.vertices, cube.faces)
+    normals, index = smooth_normals(cube.vertices, cube.faces, cross, face_n, face_ok, 30)
+    assert np.array_equal(scene.normals, normals) and np.array_equal(scene.normal_index, index)

@@ -7,6 +7,8 @@ functions here, so each is written once.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 
@@ -100,7 +102,8 @@ class Workspace:
     ``array(name, shape, dtype)`` returns an uninitialised array backed by the
     buffer kept under ``name``, grown when too small. Arrays taken from a
     workspace are valid until the next call that takes the same name: a
-    function that uses one must not return them.
+    function that uses one must not return them. Two threads may take
+    arrays of different names at the same time.
     """
 
     #: buffers beyond this many bytes in total are not kept (freed after the call)
@@ -108,21 +111,24 @@ class Workspace:
 
     def __init__(self):
         self._buffers = {}
+        self._lock = threading.Lock()
 
     def array(self, name: str, shape, dtype=np.float64) -> np.ndarray:
         dtype = np.dtype(dtype)
         shape = tuple(int(x) for x in np.atleast_1d(shape)) if not isinstance(shape, tuple) else shape
         size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
-        buf = self._buffers.get(name)
-        if buf is None or buf.nbytes < size:
-            buf = np.empty(max(size, 1), np.uint8)
-            if sum(b.nbytes for k, b in self._buffers.items() if k != name) + buf.nbytes <= self.LIMIT:
-                self._buffers[name] = buf
+        with self._lock:
+            buf = self._buffers.get(name)
+            if buf is None or buf.nbytes < size:
+                buf = np.empty(max(size, 1), np.uint8)
+                if sum(b.nbytes for k, b in self._buffers.items() if k != name) + buf.nbytes <= self.LIMIT:
+                    self._buffers[name] = buf
         return buf[:size].view(dtype).reshape(shape)
 
     def clear(self) -> None:
         """Free every buffer."""
-        self._buffers.clear()
+        with self._lock:
+            self._buffers.clear()
 
 
 def _mesh_arrays(vertices, faces, uvs=None):

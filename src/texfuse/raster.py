@@ -5,7 +5,9 @@
 1. :func:`prepare` checks the mesh (at every call: a mesh changed after it
    was made is an error, not a crash), frames the camera and computes the
    normals shading uses (face normals, or corner normals with the crease
-   angle, or the mesh's own);
+   angle, or the mesh's own); ``render`` sums the smooth normals on a
+   thread of their own while it rasterises (only the face normals are
+   needed for that);
 2. :func:`rasterise` projects, clips (near plane, guard band) and z-buffers
    the faces: the :class:`Visibility` buffers hold the nearest triangle at
    every pixel centre (edge functions, top-left fill rule);
@@ -210,6 +212,28 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
     -------
     Scene
     """
+    scene, finish = _prepare(textured_mesh, camera, params, progress, workspace)
+    finish()
+    return scene
+
+
+def _prepare(textured_mesh, camera, params, progress, workspace):
+    """:func:`prepare` with the smooth normals still being computed, on a thread of their own.
+
+    Rasterising needs only the face normals (which faces are drawn), so
+    ``render`` rasterises while the welded vertex normals are summed: their
+    serial passes (welding, the area-weighted sums) then run beside the
+    parallel ones of the rasteriser instead of before them.
+
+    Returns
+    -------
+    scene : Scene
+        Its ``normals`` and ``normal_index`` are set by ``finish``.
+    finish : callable
+        Waits for the normals, sets them on the scene (or raises what computing
+        them raised). It must be called, also when rasterising fails, before
+        ``workspace`` is used again.
+    """
     p = RenderParams() if params is None else params
     arrays = checked_arrays(textured_mesh)
     vertices, faces = _writeable(arrays["vertices"], np.float64), _writeable(arrays["faces"], np.int64)
@@ -226,17 +250,47 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
         cross, face_n, face_ok, n_bad = face_normals(vertices, faces, uvs, workspace, check=False)
         if n_bad:
             log.warning("render: skipped %d faces with non-finite vertices or UVs", n_bad)
-        own = arrays["normals"]
-        if p.shading == "flat":
-            normals, index = face_n, faces  # not read
-        elif own is not None:  # the mesh's own corner normals, made unit (0 where they cannot be)
-            normals = unit_rows(own).reshape(-1, 3)
-            index = np.arange(3 * len(faces), dtype=np.int64).reshape(-1, 3)
-        else:
-            normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, p.crease_angle, workspace,
-                                            check=False)
-    return Scene(vertices, faces, uvs, texture, face_n, _writeable(normals, np.float64),
-                 _writeable(index, np.int64), face_ok, camera, p)
+    own = arrays["normals"]
+    smooth = None
+    if p.shading == "flat":
+        normals, index = face_n, faces  # not read
+    elif own is not None:  # the mesh's own corner normals, made unit (0 where they cannot be)
+        normals = unit_rows(own).reshape(-1, 3)
+        index = np.arange(3 * len(faces), dtype=np.int64).reshape(-1, 3)
+    else:
+        normals = index = None
+        smooth = _Background(smooth_normals, vertices, faces, cross, face_n, face_ok, p.crease_angle, workspace,
+                             check=False)
+    scene = Scene(vertices, faces, uvs, texture, face_n, normals, index, face_ok, camera, p)
+
+    def finish():
+        normals, index = (scene.normals, scene.normal_index) if smooth is None else smooth.result()
+        scene.normals, scene.normal_index = _writeable(normals, np.float64), _writeable(index, np.int64)
+
+    return scene, finish
+
+
+class _Background:
+    """``function(*args, **kwargs)`` run on a thread of its own (its kernels release the GIL)."""
+
+    def __init__(self, function, *args, **kwargs):
+        self._value = self._error = None
+        self._thread = threading.Thread(target=self._run, args=(function, args, kwargs), name="texfuse-normals",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self, function, args, kwargs):
+        try:
+            self._value = function(*args, **kwargs)
+        except BaseException as exc:  # handed to the caller of result()
+            self._error = exc
+
+    def result(self):
+        """Wait for the function; its value, or raise what it raised."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
 @dataclass(eq=False)
@@ -550,8 +604,11 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     lights = _as_lights(lights)
     progress = ensure(progress)
     with _shared_buffers() as ws:
-        scene = prepare(textured_mesh, camera, p, progress, ws)
-        vis = _visible(scene, progress, ws)
+        scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws)
+        try:
+            vis = _visible(scene, progress, ws)  # while the smooth normals are summed
+        finally:
+            finish_normals()
         with progress.stage("render: shade"):
             (image,), depth = _shade(scene, vis, [(lights, p.ambient)], return_depth)
     return (image, depth) if return_depth else image
@@ -588,8 +645,11 @@ def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, retu
     names = (["unlit"] if unlit else []) + [f"light{k + 1}" for k in range(len(lights))] + ["all"]
     sets = ([([], (1.0, 1.0, 1.0))] if unlit else []) + [([l], p.ambient) for l in lights] + [(lights, p.ambient)]
     with _shared_buffers() as ws:
-        scene = prepare(textured_mesh, camera, p, progress, ws)
-        vis = _visible(scene, progress, ws)
+        scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws)
+        try:
+            vis = _visible(scene, progress, ws)  # while the smooth normals are summed
+        finally:
+            finish_normals()
         with progress.stage("render: shade"):
             images, depth = _shade(scene, vis, sets, return_depth)
     images = dict(zip(names, images))
