@@ -254,15 +254,17 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
     # the plain sums over every welded position (SPEC section 7)
     acc = scratch_array(workspace, "acc", (n_groups, 3))
     acc[:] = 0.0
+    length = scratch_array(workspace, "length", n_groups)
     vert_n = scratch_array(workspace, "vert_n", (len(vertices), 3))
-    plain_normals_kernel(faces, group, cross, face_ok, acc, vert_n)
+    plain_normals_kernel(faces, group, cross, face_ok, acc, length, vert_n)
     if crease_angle >= 180.0:
         return vert_n, faces
     # the positions where faces may be more than the angle apart (all of a cube's, none of a sphere's)
     flag = scratch_array(workspace, "flag", n_groups, np.bool_)
     flag[:] = False
     cos_half = float(np.cos(np.radians(crease_angle) / 2.0))
-    in_parallel(flag_creases_range, len(faces), faces, group, face_n, face_ok, acc, cos_half, flag, min_chunk=8192)
+    in_parallel(flag_creases_range, len(faces), faces, group, face_n, face_ok, acc, length, cos_half, flag,
+                min_chunk=8192)
     if not flag.any():
         return vert_n, faces
     # there, each corner sums the faces within the angle of its own (rows from V on)

@@ -12,7 +12,7 @@ def weld_kernel(bits, group):
     Parameters
     ----------
     bits : (V, 3) int64
-        The float64 positions (with -0.0 made 0.0) viewed as integers.
+        The float64 positions (with -0.0 made 0.0) viewed as integers; V < 2^31.
     group : (V,) int64, output
         Group id of each vertex, 0..G-1 in order of first appearance.
 
@@ -25,19 +25,25 @@ def weld_kernel(bits, group):
     size = 16  # power of two; int64 products wrap, which is fine for a hash
     while size < 2 * n:
         size *= 2
-    table = np.full(size, -1, np.int64)  # slot -> first vertex with that position
+    # slot -> first vertex k with that position and 32 bits of its hash, as k << 32 | tag: most probes
+    # of a slot held by another position end at the tag, without reading that vertex's position
+    table = np.full(size, -1, np.int64)
     count = 0
     for i in range(n):
         h = (bits[i, 0] * 0x1E3779B97F4A7C15) ^ (bits[i, 1] * 0x42B2AE3D27D4EB4F) ^ (bits[i, 2] * 0x165667B19E3779F9)
-        slot = (h ^ (h >> 29)) & (size - 1)
+        h ^= h >> 29
+        slot = h & (size - 1)
+        tag = (h >> 32) & 0xFFFFFFFF
         while True:
-            k = table[slot]
-            if k < 0:
-                table[slot] = i
+            entry = table[slot]
+            if entry < 0:
+                table[slot] = (i << 32) | tag
                 group[i] = count
                 count += 1
                 break
-            if bits[k, 0] == bits[i, 0] and bits[k, 1] == bits[i, 1] and bits[k, 2] == bits[i, 2]:
+            k = entry >> 32
+            if (entry & 0xFFFFFFFF) == tag and bits[k, 0] == bits[i, 0] and bits[k, 1] == bits[i, 1] \
+                    and bits[k, 2] == bits[i, 2]:
                 group[i] = group[k]
                 break
             slot = (slot + 1) & (size - 1)
@@ -102,7 +108,7 @@ def face_normals_range(lo, hi, vertices, faces, uvs, cross, face_n, face_ok, fin
 
 
 @ngjit
-def plain_normals_kernel(faces, group, cross, face_ok, acc, out):
+def plain_normals_kernel(faces, group, cross, face_ok, acc, length, out):
     """Area-weighted vertex normals over welded positions (SPEC section 9).
 
     Parameters
@@ -114,6 +120,8 @@ def plain_normals_kernel(faces, group, cross, face_ok, acc, out):
     acc : (G, 3) float64, output, zeroed by the caller
         The sum of ``cross`` over the drawable faces with a corner at each
         position, in face order.
+    length : (G,) float64, output
+        The length of each sum.
     out : (V, 3) float64, output
         ``acc[group[i]]`` normalised; 0 where that sum is 0.
     """
@@ -124,11 +132,12 @@ def plain_normals_kernel(faces, group, cross, face_ok, acc, out):
                 acc[g, 0] += cross[f, 0]
                 acc[g, 1] += cross[f, 1]
                 acc[g, 2] += cross[f, 2]
+    for g in range(acc.shape[0]):
+        length[g] = np.sqrt(acc[g, 0] * acc[g, 0] + acc[g, 1] * acc[g, 1] + acc[g, 2] * acc[g, 2])
     for i in range(out.shape[0]):
         g = group[i]
-        length = np.sqrt(acc[g, 0] ** 2 + acc[g, 1] ** 2 + acc[g, 2] ** 2)
-        if length > 0.0:
-            out[i, 0], out[i, 1], out[i, 2] = acc[g, 0] / length, acc[g, 1] / length, acc[g, 2] / length
+        if length[g] > 0.0:
+            out[i, 0], out[i, 1], out[i, 2] = acc[g, 0] / length[g], acc[g, 1] / length[g], acc[g, 2] / length[g]
         else:
             out[i, 0] = out[i, 1] = out[i, 2] = 0.0
 
@@ -287,13 +296,14 @@ def compact_rows_kernel(index, base, normals, out):
 
 
 @ngjit
-def flag_creases_range(lo, hi, faces, group, face_n, face_ok, acc, cos_half, flag):
+def flag_creases_range(lo, hi, faces, group, face_n, face_ok, acc, length, cos_half, flag):
     """Flag the welded positions where a face of lo..hi-1 is not within half the crease angle of the mean.
 
     A position none of whose faces is flagged has every pair of its faces
     within the crease angle (angle(f, m) + angle(m, f') bounds angle(f, f')),
     so its corner normals are the plain sum ``acc``: only flagged positions
-    need the pairwise test. ``flag`` is written True only (races are benign).
+    need the pairwise test. ``acc`` and ``length`` are from ``plain_normals_kernel``.
+    ``flag`` is written True only (races are benign).
     """
     for f in range(lo, hi):
         if not face_ok[f]:
@@ -302,7 +312,6 @@ def flag_creases_range(lo, hi, faces, group, face_n, face_ok, acc, cos_half, fla
             g = group[faces[f, k]]
             if flag[g]:
                 continue
-            length = np.sqrt(acc[g, 0] * acc[g, 0] + acc[g, 1] * acc[g, 1] + acc[g, 2] * acc[g, 2])
             if not (face_n[f, 0] * acc[g, 0] + face_n[f, 1] * acc[g, 1] + face_n[f, 2] * acc[g, 2]
-                    > (cos_half + 1e-12) * length):
+                    > (cos_half + 1e-12) * length[g]):
                 flag[g] = True
