@@ -74,37 +74,38 @@ def face_normals_range(lo, hi, vertices, faces, uvs, cross, face_n, face_ok, fin
     """
     check_uv = uvs.shape[0] > 0
     for f in range(lo, hi):
-        face_ok[f] = False
-        ok = True
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        # finite corners and UVs: x * 0 is 0 for a finite x, NaN otherwise (no branch per value)
+        zero = 0.0
         if check_uv:
             for k in range(3):
-                for c in range(2):
-                    ok = ok and np.isfinite(uvs[f, k, c])
-        for k in range(3):
-            for c in range(3):
-                ok = ok and np.isfinite(vertices[faces[f, k], c])
+                zero += uvs[f, k, 0] * 0.0 + uvs[f, k, 1] * 0.0
+        for d in range(3):
+            zero += vertices[a, d] * 0.0 + vertices[b, d] * 0.0 + vertices[c, d] * 0.0
+        ok = zero == 0.0
         finite[f] = ok
-        cross[f, 0] = cross[f, 1] = cross[f, 2] = 0.0
-        face_n[f, 0] = face_n[f, 1] = face_n[f, 2] = 0.0
-        if not ok:
-            continue
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        e1x = vertices[b, 0] - vertices[a, 0]
-        e1y = vertices[b, 1] - vertices[a, 1]
-        e1z = vertices[b, 2] - vertices[a, 2]
-        e2x = vertices[c, 0] - vertices[a, 0]
-        e2y = vertices[c, 1] - vertices[a, 1]
-        e2z = vertices[c, 2] - vertices[a, 2]
-        # cross(e1, e2): its length is twice the face area
-        nx = e1y * e2z - e1z * e2y
-        ny = e1z * e2x - e1x * e2z
-        nz = e1x * e2y - e1y * e2x
-        length = np.sqrt(nx * nx + ny * ny + nz * nz)
-        if not (length > 0.0 and length < np.inf):
-            continue
-        cross[f, 0], cross[f, 1], cross[f, 2] = nx, ny, nz
-        face_n[f, 0], face_n[f, 1], face_n[f, 2] = nx / length, ny / length, nz / length
-        face_ok[f] = True
+        nx = ny = nz = 0.0
+        length = 0.0
+        if ok:
+            e1x = vertices[b, 0] - vertices[a, 0]
+            e1y = vertices[b, 1] - vertices[a, 1]
+            e1z = vertices[b, 2] - vertices[a, 2]
+            e2x = vertices[c, 0] - vertices[a, 0]
+            e2y = vertices[c, 1] - vertices[a, 1]
+            e2z = vertices[c, 2] - vertices[a, 2]
+            # cross(e1, e2): its length is twice the face area
+            nx = e1y * e2z - e1z * e2y
+            ny = e1z * e2x - e1x * e2z
+            nz = e1x * e2y - e1y * e2x
+            length = np.sqrt(nx * nx + ny * ny + nz * nz)
+            ok = length > 0.0 and length < np.inf
+        face_ok[f] = ok
+        if ok:
+            cross[f, 0], cross[f, 1], cross[f, 2] = nx, ny, nz
+            face_n[f, 0], face_n[f, 1], face_n[f, 2] = nx / length, ny / length, nz / length
+        else:
+            cross[f, 0] = cross[f, 1] = cross[f, 2] = 0.0
+            face_n[f, 0] = face_n[f, 1] = face_n[f, 2] = 0.0
 
 
 @ngjit
