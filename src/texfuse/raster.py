@@ -410,7 +410,6 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     items = scratch_array(ws, "bin_items", starts[-1], np.int64)
     _in_parallel(bin_fill_range, n_chunks, chunk, bbox, ok, BAND_ROWS, offsets, items)
     ids = scratch_array(ws, "ids", (height, width), np.int32)
-    ids.fill(-1)
     _in_parallel(raster_bands, n_bands, sxy, inv_w, bbox, starts, items, BAND_ROWS, 1.0 / camera.far, ids)
     return Visibility(ids, plane, len(faces), clip_face, clip_bary)
 

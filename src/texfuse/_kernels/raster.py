@@ -348,7 +348,7 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
         Rows per band.
     inv_far : float
         Pixels with interpolated 1 / w below 1 / far are beyond the far plane.
-    ids : (H, W) int32, output, filled with -1 by the caller
+    ids : (H, W) int32, output
         Triangle drawn at each pixel. On equal depth the earlier triangle wins.
     """
     height, width = ids.shape
@@ -356,6 +356,9 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     for b in range(b0, b1):
         r0 = b * band_h
         zbuf[:] = -1.0
+        for i in range(r0, min(r0 + band_h, height)):  # background until a triangle is drawn
+            for j in range(width):
+                ids[i, j] = -1
         for q in range(starts[b], starts[b + 1]):
             t = items[q]
             ax, ay, wa = sxy[t, 0, 0], sxy[t, 0, 1], inv_w[t, 0]
