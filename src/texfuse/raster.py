@@ -392,7 +392,7 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     sxy = scratch_array(ws, "sxy", (n_tri, 3, 2))
     inv_w = scratch_array(ws, "inv_w", (n_tri, 3))
     plane = scratch_array(ws, "plane", (n_tri, 3, 3))
-    bbox = scratch_array(ws, "bbox", (n_tri, 4), np.int64)
+    bbox = scratch_array(ws, "bbox", (n_tri, 4), np.int32)  # sides are at most 16384
     ok = scratch_array(ws, "ok", n_tri, np.bool_)
     _in_parallel(setup_range, n_tri, clip_v, faces, state, clip_c, width, height, bool(cull), sxy, inv_w, plane,
                  bbox, ok, min_chunk=4096)

@@ -216,7 +216,7 @@ def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, 
         holds A, B, C with ``A x + B y + C = lambda_k(x, y) / w_k``, lambda_k the
         screen-space barycentric weight of corner k (paper eq. 6); dividing
         by their sum makes the weights perspective correct.
-    bbox : (T, 4) int64, output
+    bbox : (T, 4) int32, output
         Covered pixel range: column min, column max, row min, row max.
     ok : (T,) bool, output
         Whether the triangle is to be rasterised.
@@ -293,7 +293,7 @@ def bin_count_range(c0, c1, chunk, bbox, ok, band_h, counts):
     Parameters
     ----------
     c0, c1, chunk : int
-    bbox : (T, 4) int64
+    bbox : (T, 4) int32
     ok : (T,) bool
     band_h : int
         Rows per band.
@@ -340,7 +340,7 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
         The bands to draw (bands are independent: run them in parallel).
     sxy : (T, 3, 2) float64
     inv_w : (T, 3) float64
-    bbox : (T, 4) int64
+    bbox : (T, 4) int32
     starts : (B + 1,) int64
     items : (N,) int64
         Triangles per band, from ``bin_fill_kernel``.
