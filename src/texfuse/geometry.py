@@ -198,7 +198,7 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None
     uvs = np.zeros((0, 3, 2)) if uvs is None else uvs
     cross, face_n = scratch_array(workspace, "cross", (n, 3)), scratch_array(workspace, "face_n", (n, 3))
     face_ok, finite = scratch_array(workspace, "face_ok", n, np.bool_), scratch_array(workspace, "finite", n, np.bool_)
-    in_parallel(face_normals_range, n, vertices, faces, uvs, cross, face_n, face_ok, finite, min_chunk=8192)
+    in_parallel(face_normals_range, n, vertices, faces, uvs, cross, face_n, face_ok, finite, min_chunk=32768)
     return cross, face_n, face_ok, int(n - np.count_nonzero(finite))
 
 
@@ -264,7 +264,7 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
     flag[:] = False
     cos_half = float(np.cos(np.radians(crease_angle) / 2.0))
     in_parallel(flag_creases_range, len(faces), faces, group, face_n, face_ok, acc, length, cos_half, flag,
-                min_chunk=8192)
+                min_chunk=65536)
     if not flag.any():
         return vert_n, faces
     # there, each corner sums the faces within the angle of its own (rows from V on)
