@@ -278,9 +278,9 @@ def _smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle, works
     ``vertices``, ``faces``, ``face_ok`` and the angle are those of the last call, bit for bit.
 
     ``cross`` and ``face_n`` must be ``face_normals(vertices, faces)``'s (they then follow from the
-    vertices and faces). Comparing costs a few milliseconds per million faces; welding and summing
-    again, several tens. Only the workspace of ``render`` keeps them: it is used by one call at a time and
-    nothing else takes these names from it.
+    vertices and faces). Comparing costs a few milliseconds per million faces (under 1 ns a byte);
+    welding and summing again, several tens. Only the workspace of ``render`` keeps them: one call
+    at a time uses it and nothing else takes these names from it.
     """
     kept = workspace.memo.get("smooth_normals") if keep else None
     if (kept is not None and kept[0] == crease_angle and _same(kept[1], vertices) and _same(kept[2], faces)
@@ -295,9 +295,14 @@ def _smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle, works
 
 
 def _same(a, b) -> bool:
-    """Two C-contiguous arrays with the same shape, type and bytes (memcmp: ends at the first difference)."""
-    return (a.shape == b.shape and a.dtype == b.dtype
-            and memoryview(a).cast("B") == memoryview(b).cast("B"))
+    """Two C-contiguous arrays of 8- or 1-byte elements with the same shape, type and bits (a kernel that
+    ends at the first difference)."""
+    from ._kernels.geometry import equal_kernel
+
+    def bits(x):
+        return x.reshape(-1).view(np.int64 if x.dtype.itemsize == 8 else np.uint8)
+
+    return a.shape == b.shape and a.dtype == b.dtype and bool(equal_kernel(bits(a), bits(b)))
 
 
 class _Background:
