@@ -403,8 +403,8 @@ def rasterise(vertices, faces, face_ok, camera, width, height, cull=False, works
 
 def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace) -> Visibility:
     """:func:`rasterise` of checked arrays (C-contiguous, writeable, indices in range, face_ok faces finite)."""
-    from ._kernels.raster import (bin_count_range, bin_fill_range, classify_range, clip_kernel, project_range,
-                                  raster_bands, setup_range)
+    from ._kernels.raster import (bin_fill_range, classify_range, clip_kernel, project_range, raster_bands,
+                                  setup_count_range)
 
     # world -> clip space; clip w is the distance along the view axis
     mvp = camera.projection_matrix(width / height) @ camera.view_matrix()
@@ -429,15 +429,14 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     plane = scratch_array(ws, "plane", (n_tri, 3, 3))
     bbox = scratch_array(ws, "bbox", (n_tri, 4), np.int32)  # sides are at most 16384
     ok = scratch_array(ws, "ok", n_tri, np.bool_)
-    _in_parallel(setup_range, n_tri, clip_v, faces, state, clip_c, width, height, bool(cull), sxy, inv_w, plane,
-                 bbox, ok, min_chunk=16384)
-
-    # bin the triangles by bands of rows, in triangle order (chunks counted and filled in parallel)
+    # set up the triangles, and bin them by bands of rows, in triangle order (chunks counted and filled in
+    # parallel)
     n_bands = -(-height // BAND_ROWS)
-    chunk = max(32768, -(-n_tri // (8 * _thread_count())))
+    chunk = max(16384, -(-n_tri // (8 * _thread_count())))
     n_chunks = -(-n_tri // chunk)
     counts = np.empty((n_chunks, n_bands), np.int64)
-    _in_parallel(bin_count_range, n_chunks, chunk, bbox, ok, BAND_ROWS, counts)
+    _in_parallel(setup_count_range, n_chunks, chunk, clip_v, faces, state, clip_c, width, height, bool(cull), sxy,
+                 inv_w, plane, bbox, ok, BAND_ROWS, counts)
     per_band = counts.sum(axis=0)
     starts = np.zeros(n_bands + 1, np.int64)
     np.cumsum(per_band, out=starts[1:])

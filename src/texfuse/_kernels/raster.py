@@ -311,6 +311,18 @@ def bin_count_range(c0, c1, chunk, bbox, ok, band_h, counts):
 
 
 @ngjit
+def setup_count_range(c0, c1, chunk, clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox,
+                      ok, band_h, counts):
+    """``setup_range`` of the triangle chunks c0..c1-1 (``chunk`` triangles each), each chunk then counted
+    by ``bin_count_range`` while its boxes are still in cache (arguments as there)."""
+    n = ok.shape[0]
+    for c in range(c0, c1):
+        setup_range(c * chunk, min(n, (c + 1) * chunk), clip_v, faces, state, clip_c, width, height, cull, sxy,
+                    inv_w, plane, bbox, ok)
+        bin_count_range(c, c + 1, chunk, bbox, ok, band_h, counts)
+
+
+@ngjit
 def bin_fill_range(c0, c1, chunk, bbox, ok, band_h, offsets, items):
     """List the triangles of chunks c0..c1-1 in their bands, in triangle order.
 
