@@ -278,7 +278,7 @@ def _smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle, works
     ``vertices``, ``faces``, ``face_ok`` and the angle are those of the last call, bit for bit.
 
     ``cross`` and ``face_n`` must be ``face_normals(vertices, faces)``'s (they then follow from the
-    vertices and faces). Comparing costs a few milliseconds per million faces (under 1 ns a byte);
+    vertices and faces). Comparing costs a few milliseconds per million faces;
     welding and summing again, several tens. Only the workspace of ``render`` keeps them: one call
     at a time uses it and nothing else takes these names from it.
     """
@@ -295,14 +295,12 @@ def _smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle, works
 
 
 def _same(a, b) -> bool:
-    """Two C-contiguous arrays of 8- or 1-byte elements with the same shape, type and bits (a kernel that
-    ends at the first difference)."""
-    from ._kernels.geometry import equal_kernel
-
+    """Two arrays of 8- or 1-byte elements with the same shape, type and bits (compared as integers: NaNs
+    too; about 0.2 ns a byte, without the GIL)."""
     def bits(x):
-        return x.reshape(-1).view(np.int64 if x.dtype.itemsize == 8 else np.uint8)
+        return x.view(np.int64 if x.dtype.itemsize == 8 else np.uint8)
 
-    return a.shape == b.shape and a.dtype == b.dtype and bool(equal_kernel(bits(a), bits(b)))
+    return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(bits(a), bits(b))
 
 
 class _Background:

@@ -316,13 +316,3 @@ def flag_creases_range(lo, hi, faces, group, face_n, face_ok, acc, length, cos_h
             if not (face_n[f, 0] * acc[g, 0] + face_n[f, 1] * acc[g, 1] + face_n[f, 2] * acc[g, 2]
                     > (cos_half + 1e-12) * length[g]):
                 flag[g] = True
-
-
-@ngjit
-def equal_kernel(a, b):
-    """Whether the 1-D arrays ``a`` and ``b`` (same length) are equal element for element; ends at the
-    first difference."""
-    for i in range(a.shape[0]):
-        if a[i] != b[i]:
-            return False
-    return True
