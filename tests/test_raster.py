@@ -579,34 +579,3 @@ def test_renders_at_once_from_several_threads():
     cross, face_n, face_ok, _ = face_normals(cube.vertices, cube.faces)
     normals, index = smooth_normals(cube.vertices, cube.faces, cross, face_n, face_ok, 30)
     assert np.array_equal(scene.normals, normals) and np.array_equal(scene.normal_index, index)
-
-
-def test_kept_normals_follow_the_mesh():
-    """render keeps the smooth normals of the last mesh: a mesh changed in place, another crease angle or
-    other drawable faces compute them again (the images equal those made with fresh buffers)."""
-    from texfuse.raster import release_buffers
-
-    m = nr.icosphere(2, TEX)
-    v, uv = m.vertices, m.uvs
-    view = Camera((0, 0.5, 3), (0, 0, 0))
-
-    def fresh(**kw):
-        release_buffers()
-        return render(m, view, LIGHTS, size=(40, 32), **kw)
-
-    def again(**kw):
-        return render(m, view, LIGHTS, size=(40, 32), **kw)
-
-    for step in range(4):
-        expected = fresh(crease_angle=20)
-        render(m, view, LIGHTS, size=(40, 32), crease_angle=20)  # kept now
-        assert np.array_equal(again(crease_angle=20), expected)
-        assert np.array_equal(again(crease_angle=180), fresh(crease_angle=180))
-        again(crease_angle=20)
-        if step == 0:
-            v[5] *= 1.3  # a vertex moved in place: a spike with creases around it
-        elif step == 1:
-            v[5] = np.nextafter(v[5], 10.0)  # by one ulp
-        elif step == 2:
-            uv[7, 0, 0] = np.nan  # face 7 is not drawn any more
-        assert np.array_equal(again(crease_angle=20), fresh(crease_angle=20))

@@ -104,9 +104,6 @@ class Workspace:
     workspace are valid until the next call that takes the same name: a
     function that uses one must not return them. Two threads may take
     arrays of different names at the same time.
-
-    ``memo`` is a dict where a caller keeps results that live in these
-    buffers (with what they were computed from); :meth:`clear` empties it too.
     """
 
     #: buffers beyond this many bytes in total are not kept (freed after the call)
@@ -115,7 +112,6 @@ class Workspace:
     def __init__(self):
         self._buffers = {}
         self._lock = threading.Lock()
-        self.memo = {}
 
     def array(self, name: str, shape, dtype=np.float64) -> np.ndarray:
         dtype = np.dtype(dtype)
@@ -133,7 +129,6 @@ class Workspace:
         """Free every buffer."""
         with self._lock:
             self._buffers.clear()
-            self.memo.clear()
 
 
 def _mesh_arrays(vertices, faces, uvs=None):

@@ -76,8 +76,7 @@ def _shared_buffers():
 
 
 def release_buffers() -> None:
-    """Free the scratch buffers ``render`` keeps between calls (up to 1 GiB after a large mesh), with the
-    smooth normals of the last mesh it keeps to use again (and a copy of its vertices and faces)."""
+    """Free the scratch buffers ``render`` keeps between calls (up to 1 GiB after a large mesh)."""
     with _SHARED_LOCK:
         _SHARED.clear()
 
@@ -218,15 +217,13 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
     return scene
 
 
-def _prepare(textured_mesh, camera, params, progress, workspace, keep=False):
+def _prepare(textured_mesh, camera, params, progress, workspace):
     """:func:`prepare` with the smooth normals still being computed, on a thread of their own.
 
     Rasterising needs only the face normals (which faces are drawn), so
     ``render`` rasterises while the welded vertex normals are summed: their
     serial passes (welding, the area-weighted sums) then run beside the
-    parallel ones of the rasteriser instead of before them. With ``keep``,
-    the smooth normals of the last mesh are kept in ``workspace`` and used
-    again for a mesh that is the same bit for bit (see ``_smooth_normals``).
+    parallel ones of the rasteriser instead of before them.
 
     Returns
     -------
@@ -262,8 +259,8 @@ def _prepare(textured_mesh, camera, params, progress, workspace, keep=False):
         index = np.arange(3 * len(faces), dtype=np.int64).reshape(-1, 3)
     else:
         normals = index = None
-        smooth = _Background(_smooth_normals, vertices, faces, cross, face_n, face_ok, p.crease_angle, workspace,
-                             keep)
+        smooth = _Background(smooth_normals, vertices, faces, cross, face_n, face_ok, p.crease_angle, workspace,
+                             check=False)
     scene = Scene(vertices, faces, uvs, texture, face_n, normals, index, face_ok, camera, p)
 
     def finish():
@@ -271,36 +268,6 @@ def _prepare(textured_mesh, camera, params, progress, workspace, keep=False):
         scene.normals, scene.normal_index = _writeable(normals, np.float64), _writeable(index, np.int64)
 
     return scene, finish
-
-
-def _smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle, workspace, keep):
-    """:func:`smooth_normals` of checked arrays; with ``keep``, the last result kept in ``workspace`` when
-    ``vertices``, ``faces``, ``face_ok`` and the angle are those of the last call, bit for bit.
-
-    ``cross`` and ``face_n`` must be ``face_normals(vertices, faces)``'s (they then follow from the
-    vertices and faces). Comparing costs a few milliseconds per million faces;
-    welding and summing again, several tens. Only the workspace of ``render`` keeps them: one call
-    at a time uses it and nothing else takes these names from it.
-    """
-    kept = workspace.memo.get("smooth_normals") if keep else None
-    if (kept is not None and kept[0] == crease_angle and _same(kept[1], vertices) and _same(kept[2], faces)
-            and _same(kept[3], face_ok)):
-        normals, index = kept[4], kept[5]
-        return normals, (faces if index is None else index)
-    normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle, workspace, check=False)
-    if keep:
-        workspace.memo["smooth_normals"] = (crease_angle, vertices.copy(), faces.copy(), face_ok.copy(), normals,
-                                            None if index is faces else index)
-    return normals, index
-
-
-def _same(a, b) -> bool:
-    """Two arrays of 8- or 1-byte elements with the same shape, type and bits (compared as integers: NaNs
-    too; about 0.2 ns a byte, without the GIL)."""
-    def bits(x):
-        return x.view(np.int64 if x.dtype.itemsize == 8 else np.uint8)
-
-    return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(bits(a), bits(b))
 
 
 class _Background:
@@ -610,10 +577,8 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     The passes run on ``numba.get_num_threads()`` threads (``NUMBA_NUM_THREADS``);
     the image does not depend on the thread count. Working memory is about
     220 bytes per face, 120 per vertex and 4 per sample (``ssaa^2`` per
-    pixel), besides the mesh and the output; it is kept for the next call
-    (:func:`release_buffers` frees it), with the smooth normals, which the
-    next render of the same mesh (bit for bit) uses again. A render in
-    which the object covers no pixel logs a warning.
+    pixel), besides the mesh and the output. A render in which the object
+    covers no pixel logs a warning.
 
     References
     ----------
@@ -637,7 +602,7 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     lights = _as_lights(lights)
     progress = ensure(progress)
     with _shared_buffers() as ws:
-        scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws, keep=ws is _SHARED)
+        scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws)
         try:
             vis = _visible(scene, progress, ws)  # while the smooth normals are summed
         finally:
@@ -678,7 +643,7 @@ def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, retu
     names = (["unlit"] if unlit else []) + [f"light{k + 1}" for k in range(len(lights))] + ["all"]
     sets = ([([], (1.0, 1.0, 1.0))] if unlit else []) + [([l], p.ambient) for l in lights] + [(lights, p.ambient)]
     with _shared_buffers() as ws:
-        scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws, keep=ws is _SHARED)
+        scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws)
         try:
             vis = _visible(scene, progress, ws)  # while the smooth normals are summed
         finally:
