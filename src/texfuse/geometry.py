@@ -7,6 +7,8 @@ functions here, so each is written once.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 
@@ -100,7 +102,8 @@ class Workspace:
     ``array(name, shape, dtype)`` returns an uninitialised array backed by the
     buffer kept under ``name``, grown when too small. Arrays taken from a
     workspace are valid until the next call that takes the same name: a
-    function that uses one must not return them.
+    function that uses one must not return them. Two threads may take
+    arrays of different names at the same time.
     """
 
     #: buffers beyond this many bytes in total are not kept (freed after the call)
@@ -108,21 +111,24 @@ class Workspace:
 
     def __init__(self):
         self._buffers = {}
+        self._lock = threading.Lock()
 
     def array(self, name: str, shape, dtype=np.float64) -> np.ndarray:
         dtype = np.dtype(dtype)
         shape = tuple(int(x) for x in np.atleast_1d(shape)) if not isinstance(shape, tuple) else shape
         size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
-        buf = self._buffers.get(name)
-        if buf is None or buf.nbytes < size:
-            buf = np.empty(max(size, 1), np.uint8)
-            if sum(b.nbytes for k, b in self._buffers.items() if k != name) + buf.nbytes <= self.LIMIT:
-                self._buffers[name] = buf
+        with self._lock:
+            buf = self._buffers.get(name)
+            if buf is None or buf.nbytes < size:
+                buf = np.empty(max(size, 1), np.uint8)
+                if sum(b.nbytes for k, b in self._buffers.items() if k != name) + buf.nbytes <= self.LIMIT:
+                    self._buffers[name] = buf
         return buf[:size].view(dtype).reshape(shape)
 
     def clear(self) -> None:
         """Free every buffer."""
-        self._buffers.clear()
+        with self._lock:
+            self._buffers.clear()
 
 
 def _mesh_arrays(vertices, faces, uvs=None):
@@ -192,7 +198,7 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None
     uvs = np.zeros((0, 3, 2)) if uvs is None else uvs
     cross, face_n = scratch_array(workspace, "cross", (n, 3)), scratch_array(workspace, "face_n", (n, 3))
     face_ok, finite = scratch_array(workspace, "face_ok", n, np.bool_), scratch_array(workspace, "finite", n, np.bool_)
-    in_parallel(face_normals_range, n, vertices, faces, uvs, cross, face_n, face_ok, finite, min_chunk=8192)
+    in_parallel(face_normals_range, n, vertices, faces, uvs, cross, face_n, face_ok, finite, min_chunk=32768)
     return cross, face_n, face_ok, int(n - np.count_nonzero(finite))
 
 
@@ -248,15 +254,17 @@ def smooth_normals(vertices, faces, cross, face_n, face_ok, crease_angle: float 
     # the plain sums over every welded position (SPEC section 7)
     acc = scratch_array(workspace, "acc", (n_groups, 3))
     acc[:] = 0.0
+    length = scratch_array(workspace, "length", n_groups)
     vert_n = scratch_array(workspace, "vert_n", (len(vertices), 3))
-    plain_normals_kernel(faces, group, cross, face_ok, acc, vert_n)
+    plain_normals_kernel(faces, group, cross, face_ok, acc, length, vert_n)
     if crease_angle >= 180.0:
         return vert_n, faces
     # the positions where faces may be more than the angle apart (all of a cube's, none of a sphere's)
     flag = scratch_array(workspace, "flag", n_groups, np.bool_)
     flag[:] = False
     cos_half = float(np.cos(np.radians(crease_angle) / 2.0))
-    in_parallel(flag_creases_range, len(faces), faces, group, face_n, face_ok, acc, cos_half, flag, min_chunk=8192)
+    in_parallel(flag_creases_range, len(faces), faces, group, face_n, face_ok, acc, length, cos_half, flag,
+                min_chunk=65536)
     if not flag.any():
         return vert_n, faces
     # there, each corner sums the faces within the angle of its own (rows from V on)

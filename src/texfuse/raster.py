@@ -5,7 +5,9 @@
 1. :func:`prepare` checks the mesh (at every call: a mesh changed after it
    was made is an error, not a crash), frames the camera and computes the
    normals shading uses (face normals, or corner normals with the crease
-   angle, or the mesh's own);
+   angle, or the mesh's own); ``render`` sums the smooth normals on a
+   thread of their own while it rasterises (only the face normals are
+   needed for that);
 2. :func:`rasterise` projects, clips (near plane, guard band) and z-buffers
    the faces: the :class:`Visibility` buffers hold the nearest triangle at
    every pixel centre (edge functions, top-left fill rule);
@@ -210,6 +212,28 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
     -------
     Scene
     """
+    scene, finish = _prepare(textured_mesh, camera, params, progress, workspace)
+    finish()
+    return scene
+
+
+def _prepare(textured_mesh, camera, params, progress, workspace):
+    """:func:`prepare` with the smooth normals still being computed, on a thread of their own.
+
+    Rasterising needs only the face normals (which faces are drawn), so
+    ``render`` rasterises while the welded vertex normals are summed: their
+    serial passes (welding, the area-weighted sums) then run beside the
+    parallel ones of the rasteriser instead of before them.
+
+    Returns
+    -------
+    scene : Scene
+        Its ``normals`` and ``normal_index`` are set by ``finish``.
+    finish : callable
+        Waits for the normals, sets them on the scene (or raises what computing
+        them raised). It must be called, also when rasterising fails, before
+        ``workspace`` is used again.
+    """
     p = RenderParams() if params is None else params
     arrays = checked_arrays(textured_mesh)
     vertices, faces = _writeable(arrays["vertices"], np.float64), _writeable(arrays["faces"], np.int64)
@@ -226,17 +250,47 @@ def prepare(textured_mesh, camera=None, params: RenderParams | None = None, prog
         cross, face_n, face_ok, n_bad = face_normals(vertices, faces, uvs, workspace, check=False)
         if n_bad:
             log.warning("render: skipped %d faces with non-finite vertices or UVs", n_bad)
-        own = arrays["normals"]
-        if p.shading == "flat":
-            normals, index = face_n, faces  # not read
-        elif own is not None:  # the mesh's own corner normals, made unit (0 where they cannot be)
-            normals = unit_rows(own).reshape(-1, 3)
-            index = np.arange(3 * len(faces), dtype=np.int64).reshape(-1, 3)
-        else:
-            normals, index = smooth_normals(vertices, faces, cross, face_n, face_ok, p.crease_angle, workspace,
-                                            check=False)
-    return Scene(vertices, faces, uvs, texture, face_n, _writeable(normals, np.float64),
-                 _writeable(index, np.int64), face_ok, camera, p)
+    own = arrays["normals"]
+    smooth = None
+    if p.shading == "flat":
+        normals, index = face_n, faces  # not read
+    elif own is not None:  # the mesh's own corner normals, made unit (0 where they cannot be)
+        normals = unit_rows(own).reshape(-1, 3)
+        index = np.arange(3 * len(faces), dtype=np.int64).reshape(-1, 3)
+    else:
+        normals = index = None
+        smooth = _Background(smooth_normals, vertices, faces, cross, face_n, face_ok, p.crease_angle, workspace,
+                             check=False)
+    scene = Scene(vertices, faces, uvs, texture, face_n, normals, index, face_ok, camera, p)
+
+    def finish():
+        normals, index = (scene.normals, scene.normal_index) if smooth is None else smooth.result()
+        scene.normals, scene.normal_index = _writeable(normals, np.float64), _writeable(index, np.int64)
+
+    return scene, finish
+
+
+class _Background:
+    """``function(*args, **kwargs)`` run on a thread of its own (its kernels release the GIL)."""
+
+    def __init__(self, function, *args, **kwargs):
+        self._value = self._error = None
+        self._thread = threading.Thread(target=self._run, args=(function, args, kwargs), name="texfuse-normals",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self, function, args, kwargs):
+        try:
+            self._value = function(*args, **kwargs)
+        except BaseException as exc:  # handed to the caller of result()
+            self._error = exc
+
+    def result(self):
+        """Wait for the function; its value, or raise what it raised."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
 @dataclass(eq=False)
@@ -314,8 +368,8 @@ def rasterise(vertices, faces, face_ok, camera, width, height, cull=False, works
 
 def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace) -> Visibility:
     """:func:`rasterise` of checked arrays (C-contiguous, writeable, indices in range, face_ok faces finite)."""
-    from ._kernels.raster import (bin_count_range, bin_fill_range, classify_range, clip_kernel, project_range,
-                                  raster_bands, setup_range)
+    from ._kernels.raster import (bin_fill_range, classify_range, clip_kernel, project_range, raster_bands,
+                                  setup_count_range)
 
     # world -> clip space; clip w is the distance along the view axis
     mvp = camera.projection_matrix(width / height) @ camera.view_matrix()
@@ -325,8 +379,8 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     clip_v = scratch_array(ws, "clip_v", (len(vertices), 4))
     outcode = scratch_array(ws, "outcode", len(vertices), np.int64)
     state = scratch_array(ws, "state", len(faces), np.int8)
-    _in_parallel(project_range, len(vertices), vertices, mvp, camera.near, gx, gy, clip_v, outcode, min_chunk=4096)
-    _in_parallel(classify_range, len(faces), faces, face_ok, outcode, state, min_chunk=4096)
+    _in_parallel(project_range, len(vertices), vertices, mvp, camera.near, gx, gy, clip_v, outcode, min_chunk=65536)
+    _in_parallel(classify_range, len(faces), faces, face_ok, outcode, state, min_chunk=131072)
     cross = np.flatnonzero(state == 1)
     clip_c = np.empty((7 * len(cross), 3, 4))
     clip_bary = np.empty((7 * len(cross), 3, 3))
@@ -338,17 +392,16 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     sxy = scratch_array(ws, "sxy", (n_tri, 3, 2))
     inv_w = scratch_array(ws, "inv_w", (n_tri, 3))
     plane = scratch_array(ws, "plane", (n_tri, 3, 3))
-    bbox = scratch_array(ws, "bbox", (n_tri, 4), np.int64)
+    bbox = scratch_array(ws, "bbox", (n_tri, 4), np.int32)  # sides are at most 16384
     ok = scratch_array(ws, "ok", n_tri, np.bool_)
-    _in_parallel(setup_range, n_tri, clip_v, faces, state, clip_c, width, height, bool(cull), sxy, inv_w, plane,
-                 bbox, ok, min_chunk=4096)
-
-    # bin the triangles by bands of rows, in triangle order (chunks counted and filled in parallel)
+    # set up the triangles, and bin them by bands of rows, in triangle order (chunks counted and filled in
+    # parallel)
     n_bands = -(-height // BAND_ROWS)
-    chunk = max(8192, -(-n_tri // (8 * _thread_count())))
+    chunk = max(16384, -(-n_tri // (8 * _thread_count())))
     n_chunks = -(-n_tri // chunk)
     counts = np.empty((n_chunks, n_bands), np.int64)
-    _in_parallel(bin_count_range, n_chunks, chunk, bbox, ok, BAND_ROWS, counts)
+    _in_parallel(setup_count_range, n_chunks, chunk, clip_v, faces, state, clip_c, width, height, bool(cull), sxy,
+                 inv_w, plane, bbox, ok, BAND_ROWS, counts)
     per_band = counts.sum(axis=0)
     starts = np.zeros(n_bands + 1, np.int64)
     np.cumsum(per_band, out=starts[1:])
@@ -356,7 +409,6 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     items = scratch_array(ws, "bin_items", starts[-1], np.int64)
     _in_parallel(bin_fill_range, n_chunks, chunk, bbox, ok, BAND_ROWS, offsets, items)
     ids = scratch_array(ws, "ids", (height, width), np.int32)
-    ids.fill(-1)
     _in_parallel(raster_bands, n_bands, sxy, inv_w, bbox, starts, items, BAND_ROWS, 1.0 / camera.far, ids)
     return Visibility(ids, plane, len(faces), clip_face, clip_bary)
 
@@ -440,7 +492,8 @@ def _shade(scene: Scene, visibility: Visibility, light_sets, return_depth=False)
                  visibility.clip_face, visibility.clip_bary, scene.vertices, scene.faces, scene.uvs, scene.face_n,
                  scene.normals, scene.normal_index, p.shading == "smooth", scene.texture, p.sampling == "bilinear",
                  p.wrap == "repeat", dir_l, dir_c, pt_pos, pt_c, pt_att, p.specular, p.shininess, scene.camera.eye,
-                 np.array(p.background), ambient, member, images, depth, bool(return_depth))
+                 np.array(p.background), ambient, member, images, depth, bool(return_depth),
+                 None if len(light_sets) == 1 else True)
     return list(images), (depth if return_depth else None)
 
 
@@ -549,8 +602,11 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     lights = _as_lights(lights)
     progress = ensure(progress)
     with _shared_buffers() as ws:
-        scene = prepare(textured_mesh, camera, p, progress, ws)
-        vis = _visible(scene, progress, ws)
+        scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws)
+        try:
+            vis = _visible(scene, progress, ws)  # while the smooth normals are summed
+        finally:
+            finish_normals()
         with progress.stage("render: shade"):
             (image,), depth = _shade(scene, vis, [(lights, p.ambient)], return_depth)
     return (image, depth) if return_depth else image
@@ -587,8 +643,11 @@ def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, retu
     names = (["unlit"] if unlit else []) + [f"light{k + 1}" for k in range(len(lights))] + ["all"]
     sets = ([([], (1.0, 1.0, 1.0))] if unlit else []) + [([l], p.ambient) for l in lights] + [(lights, p.ambient)]
     with _shared_buffers() as ws:
-        scene = prepare(textured_mesh, camera, p, progress, ws)
-        vis = _visible(scene, progress, ws)
+        scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws)
+        try:
+            vis = _visible(scene, progress, ws)  # while the smooth normals are summed
+        finally:
+            finish_normals()
         with progress.stage("render: shade"):
             images, depth = _shade(scene, vis, sets, return_depth)
     images = dict(zip(names, images))
