@@ -233,7 +233,7 @@ def test_repeated_faces_are_the_later_copies():
 
 def test_face_geometry_equals_numpy_reference():
     """The kernel's corners, cross products, areas and masks are numpy's, bit for bit, on odd input too."""
-    from texfuse.charts import face_geometry
+    from texfuse.geometry import face_geometry
 
     rng = np.random.default_rng(0)
     vertices = rng.normal(size=(500, 3)) * rng.choice([1e-3, 1.0, 1e3, 1e200], size=(500, 3))

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import TexfuseError
-from .geometry import weld
+from .geometry import face_geometry, weld
 from .mesh import Mesh
 from .params import CHART_METHODS
 
@@ -162,35 +162,6 @@ def chart_borders(chart_set: Charts):
     face = np.repeat(np.arange(len(nbr_ptr) - 1, dtype=np.int64), np.diff(nbr_ptr))
     border = chart_set.face_chart[face] != chart_set.face_chart[nbr_idx]
     return face[border], nbr_corner[border], nbr_idx[border]
-
-
-def face_geometry(vertices: np.ndarray, faces: np.ndarray):
-    """Corners, doubled-area vectors, areas and a skip mask of every face (one kernel pass).
-
-    Parameters
-    ----------
-    vertices : (V, 3) float64
-    faces : (F, 3) int64
-
-    Returns
-    -------
-    corners : (F, 3, 3) float64
-        Vertex positions of each face's corners.
-    cross : (F, 3) float64
-        (b - a) x (c - a): normal times twice the area (right-hand rule); 0
-        for a face with a non-finite corner.
-    area : (F,) float64
-    non_finite, zero_area : (F,) bool
-        A corner is NaN or infinite; the face has no area (its cross product
-        is below 1e-12 of its longest edge squared, or exactly zero).
-    """
-    from ._kernels.charts import face_geometry as face_geometry_kernel
-
-    n = len(faces)
-    corners, cross, area = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n)
-    non_finite, zero_area = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-    face_geometry_kernel(vertices, faces, corners, cross, area, non_finite, zero_area)
-    return corners, cross, area, non_finite, zero_area
 
 
 def check_chart_parameters(method="planar", chart_angle=30.0) -> float:

@@ -62,7 +62,7 @@ def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def face_geometry(vertices: np.ndarray, faces: np.ndarray):
-    """Corners, doubled-area vectors, areas and a skip mask of every face.
+    """Corners, doubled-area vectors, areas and a skip mask of every face (one kernel pass).
 
     Parameters
     ----------
@@ -74,23 +74,20 @@ def face_geometry(vertices: np.ndarray, faces: np.ndarray):
     corners : (F, 3, 3) float64
         Vertex positions of each face's corners.
     cross : (F, 3) float64
-        (b - a) x (c - a): normal times twice the area (right-hand rule).
+        (b - a) x (c - a): normal times twice the area (right-hand rule); 0
+        for a face with a non-finite corner.
     area : (F,) float64
     non_finite, zero_area : (F,) bool
         A corner is NaN or infinite; the face has no area (its cross product
         is below 1e-12 of its longest edge squared, or exactly zero).
     """
-    corners = vertices[faces]
-    with np.errstate(invalid="ignore", over="ignore"):
-        non_finite = ~np.all(np.isfinite(corners), axis=(1, 2))
-        cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        cross[non_finite] = 0.0
-        twice = np.linalg.norm(cross, axis=1)
-        edges = corners - np.roll(corners, 1, axis=1)
-        longest2 = np.max(np.einsum("fij,fij->fi", edges, edges), axis=1)
-        longest2[non_finite] = 0.0
-    zero_area = ~non_finite & ((twice == 0.0) | (twice <= 1e-12 * longest2))
-    return corners, cross, 0.5 * twice, non_finite, zero_area
+    from ._kernels.geometry import face_geometry as face_geometry_kernel
+
+    n = len(faces)
+    corners, cross, area = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n)
+    non_finite, zero_area = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    face_geometry_kernel(vertices, faces, corners, cross, area, non_finite, zero_area)
+    return corners, cross, area, non_finite, zero_area
 
 
 # ---------------------------------------------------------------------------

@@ -377,60 +377,6 @@ def repeated_faces(welded_faces, ids, n_ids, count, duplicate):
 
 
 @ngjit
-def face_geometry(vertices, faces, corners, cross, area, non_finite, zero_area):
-    """Corners, doubled-area vectors, areas and the skip masks of every face (see ``charts.face_geometry``).
-
-    Parameters
-    ----------
-    vertices : (V, 3) float64
-    faces : (F, 3) int64
-    corners : (F, 3, 3) float64
-        Output: ``vertices[faces]``.
-    cross : (F, 3) float64
-        Output: (b - a) x (c - a), 0 for a face with a non-finite corner.
-    area : (F,) float64
-        Output: half the length of ``cross``.
-    non_finite, zero_area : (F,) bool
-        Output: a corner is NaN or infinite; the face has no area (its cross
-        product is below 1e-12 of its longest edge squared, or exactly zero).
-
-    Notes
-    -----
-    The sums are numpy's (``linalg.norm``: (x^2 + y^2) + z^2; ``einsum`` of
-    an edge with itself: (x^2 + z^2) + y^2), so the results are the same bits.
-    """
-    for f in range(faces.shape[0]):
-        finite = True
-        for i in range(3):
-            for k in range(3):
-                x = vertices[faces[f, i], k]
-                corners[f, i, k] = x
-                finite = finite and np.isfinite(x)
-        non_finite[f] = not finite
-        ax, ay, az = corners[f, 1, 0] - corners[f, 0, 0], corners[f, 1, 1] - corners[f, 0, 1], \
-            corners[f, 1, 2] - corners[f, 0, 2]
-        bx, by, bz = corners[f, 2, 0] - corners[f, 0, 0], corners[f, 2, 1] - corners[f, 0, 1], \
-            corners[f, 2, 2] - corners[f, 0, 2]
-        if finite:
-            cross[f, 0] = ay * bz - az * by
-            cross[f, 1] = az * bx - ax * bz
-            cross[f, 2] = ax * by - ay * bx
-        else:
-            cross[f, 0] = cross[f, 1] = cross[f, 2] = 0.0
-        twice = np.sqrt((cross[f, 0] * cross[f, 0] + cross[f, 1] * cross[f, 1]) + cross[f, 2] * cross[f, 2])
-        area[f] = 0.5 * twice
-        longest2 = 0.0
-        if finite:
-            longest2 = -np.inf
-            for i in range(3):  # edge i: corner i minus corner i - 1
-                ex = corners[f, i, 0] - corners[f, (i + 2) % 3, 0]
-                ey = corners[f, i, 1] - corners[f, (i + 2) % 3, 1]
-                ez = corners[f, i, 2] - corners[f, (i + 2) % 3, 2]
-                longest2 = max(longest2, (ex * ex + ez * ez) + ey * ey)
-        zero_area[f] = finite and (twice == 0.0 or twice <= 1e-12 * longest2)
-
-
-@ngjit
 def footprint(points, chart, origin, e1, e2, out):
     """``out[n]``: point n in the (e1, e2) frame of chart ``chart[n]`` about its origin.
 
