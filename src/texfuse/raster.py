@@ -601,6 +601,12 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
                      crease_angle=crease_angle)
     lights = _as_lights(lights)
     progress = ensure(progress)
+    (image,), depth = _render_sets(textured_mesh, camera, p, [(lights, p.ambient)], return_depth, progress)
+    return (image, depth) if return_depth else image
+
+
+def _render_sets(textured_mesh, camera, p: RenderParams, sets, return_depth, progress):
+    """Prepare, rasterise once and shade one image per (lights, ambient) of ``sets``: (images, depth)."""
     with _shared_buffers() as ws:
         scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws)
         try:
@@ -608,8 +614,7 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
         finally:
             finish_normals()
         with progress.stage("render: shade"):
-            (image,), depth = _shade(scene, vis, [(lights, p.ambient)], return_depth)
-    return (image, depth) if return_depth else image
+            return _shade(scene, vis, sets, return_depth)
 
 
 def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, return_depth=False, **kwargs):
@@ -642,13 +647,6 @@ def render_per_light(textured_mesh, camera=None, lights=(), *, unlit=False, retu
     lights = _as_lights(lights)
     names = (["unlit"] if unlit else []) + [f"light{k + 1}" for k in range(len(lights))] + ["all"]
     sets = ([([], (1.0, 1.0, 1.0))] if unlit else []) + [([l], p.ambient) for l in lights] + [(lights, p.ambient)]
-    with _shared_buffers() as ws:
-        scene, finish_normals = _prepare(textured_mesh, camera, p, progress, ws)
-        try:
-            vis = _visible(scene, progress, ws)  # while the smooth normals are summed
-        finally:
-            finish_normals()
-        with progress.stage("render: shade"):
-            images, depth = _shade(scene, vis, sets, return_depth)
+    images, depth = _render_sets(textured_mesh, camera, p, sets, return_depth, progress)
     images = dict(zip(names, images))
     return (images, depth) if return_depth else images
