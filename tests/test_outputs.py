@@ -101,6 +101,23 @@ def test_overwrite_of_the_current_folder_is_refused(tmp_path, photos, monkeypatc
     assert "current folder" in capsys.readouterr().err and (out / "report.json").exists()
 
 
+@pytest.mark.parametrize("overwrite", [False, True])
+def test_a_symbolic_link_as_output_folder_is_refused_before_the_run(tmp_path, photos, capsys, overwrite):
+    # replacing a link renamed the link into a temporary folder, where a relative link no longer resolved:
+    # the finished run then failed ('No such file or directory') and left that folder behind
+    real = tmp_path / "real"
+    assert _run(photos / "a.png", photos / "b.png", "--primitive", "cube", "-o", real) == 0
+    before = _snapshot(real)
+    for link, target in ((tmp_path / "link", "real"), (tmp_path / "dangling", "nowhere")):
+        link.symlink_to(target)
+        assert _run(photos / "a.png", photos / "b.png", "--primitive", "cube", "-o", link,
+                    *(["--overwrite"] if overwrite else [])) == 2
+        err = capsys.readouterr().err
+        assert f"output folder '{link}' is a symbolic link" in err and err.count("\n") == 1, err
+    assert _snapshot(real) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "link", "real"]
+
+
 # --------------------------------------------------------------- 2. a folder that appears during a run
 
 def test_a_folder_filled_during_the_run_is_kept_and_the_result_is_named(tmp_path, photos, monkeypatch, capsys):

@@ -147,7 +147,7 @@ def _stamped_files(folder: Path) -> set | None:
 def check_output_folder(output, overwrite: bool = False, protect=()) -> Path:
     """Check, before any work, that ``output`` may be written (and replaced with ``overwrite``).
 
-    Refused: a file; a missing or unwritable parent; an existing folder
+    Refused: a file; a symbolic link; a missing or unwritable parent; an existing folder
     without ``overwrite``; with ``overwrite``, a folder texfuse did not write
     (no stamp, or files the stamp does not list), the current folder or one
     above it, a folder that holds one of ``protect`` (inputs, mesh, config),
@@ -156,6 +156,9 @@ def check_output_folder(output, overwrite: bool = False, protect=()) -> Path:
     output = Path(output)
     if output.name in ("", ".", ".."):
         raise TexfuseError(f"output folder '{output}' must name a folder, not '.' or '..'")
+    if output.is_symlink():  # renaming would move the link, not its folder: give the folder itself
+        raise TexfuseError(f"output folder '{output}' is a symbolic link (to '{os.readlink(output)}'); "
+                           "give the folder it points to, or another name")
     if output.exists() and not output.is_dir():
         raise TexfuseError(f"output folder '{output}' is a file")
     parent = output.parent if str(output.parent) else Path(".")
