@@ -153,6 +153,20 @@ def test_json_to_a_closed_or_full_stdout_is_one_line(tmp_path, pair, capsys, mon
     assert "standard output is closed" in _one_line(capsys)
 
 
+def test_json_of_commands_that_write_no_file_to_a_closed_stdout(tmp_path, pair, capsys, monkeypatch):
+    import sys
+
+    manifest = tmp_path / "jobs.csv"
+    manifest.write_text(f"name,images,primitive\nj,{pair[0]};{pair[1]},cube\n")
+    monkeypatch.setattr(sys, "stdout", None)
+    for argv in (["metrics", *map(str, pair), "--fused", str(pair[0]), "--json"],  # was a traceback
+                 ["batch", str(manifest), "-o", str(tmp_path / "b"), "--dry-run", "--json"]):
+        assert main(argv) == 2
+        err = _one_line(capsys)
+        assert "--json: standard output is closed" in err and "written" not in err, err  # nothing was written
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["jobs.csv"]
+
+
 def test_a_config_that_is_not_a_file_is_refused(tmp_path, pair, capsys):
     assert main(["run", "--config", "/dev/zero", "-o", str(tmp_path / "o")]) == 2
     assert "is not a regular file" in _one_line(capsys)

@@ -127,10 +127,14 @@ def _os_error(exc: OSError) -> str:
     return f"{where}{reason}"
 
 
-def emit_json(data) -> None:
-    """Write ``data`` as JSON on stdout; a TexfuseError when stdout is closed or full."""
+def emit_json(data, written: bool = True) -> None:
+    """Write ``data`` as JSON on stdout; a TexfuseError when stdout is closed or full.
+
+    ``written``: the command wrote its results to files too, and the error says so.
+    """
     if sys.stdout is None:
-        raise TexfuseError("--json: standard output is closed (the results are written; drop --json)")
+        raise TexfuseError("--json: standard output is closed" + (" (the results are written; drop --json)"
+                                                                  if written else ""))
     try:
         json.dump(data, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -139,7 +143,8 @@ def emit_json(data) -> None:
         with contextlib.suppress(OSError, ValueError):
             sys.stdout = open(os.devnull, "w")  # nothing more to write there, even at exit
         why = _os_error(exc) if isinstance(exc, OSError) else "it is closed"
-        raise TexfuseError(f"--json: cannot write to standard output ({why}); the results are written") from None
+        raise TexfuseError(f"--json: cannot write to standard output ({why})"
+                           + ("; the results are written" if written else "")) from None
 
 
 def _error(prefix: str, message: str) -> int:

@@ -137,7 +137,7 @@ def run(args) -> int:
         check_batch_output(out.absolute(), jobs, [args.manifest])
         planned = plan_batch(jobs, out.absolute(), args.force)
         if args.json:
-            emit_json([{"name": p.job.name, "action": p.action, "reason": p.reason} for p in planned])
+            emit_json([{"name": p.job.name, "action": p.action, "reason": p.reason} for p in planned], written=False)
         elif not args.quiet:
             width = max(len(p.job.name) for p in planned)
             for p in planned:

@@ -11,9 +11,7 @@ reference (on colour) when one is given.
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 from pathlib import Path
 
 #: (key, label, meaning) in the order the table lists them
@@ -58,6 +56,7 @@ def _finite(value):
 def run(args) -> int:
     from ..errors import TexfuseError
     from ..metrics import fusion_metrics
+    from . import emit_json
 
     if len(args.sources) < 2:
         raise TexfuseError(f"metrics needs at least two source images, got {len(args.sources)}: "
@@ -73,8 +72,7 @@ def run(args) -> int:
                "reference": None if args.reference is None else str(args.reference),
                "size": [int(size[1]), int(size[0])],
                "metrics": {k: _finite(v) for k, v in values.items()}}
-        json.dump(out, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        emit_json(out, written=False)
         return 0
     if args.quiet:
         return 0
