@@ -72,6 +72,22 @@ def test_bad_input_is_one_line_and_exit_2(model, tmp_path, capsys, extra, messag
     assert not out.exists() and list(tmp_path.iterdir()) == []  # no partial output
 
 
+@pytest.mark.parametrize("extra, message", [
+    (["--target", "1,2,3"], "--target needs --eye"),  # was ignored: the framed view, exit 0
+    (["--fov", "nan"], "--fov must be"), (["--fov", "180"], "--fov must be"), (["--fov", "-5"], "--fov must be"),
+    (["--eye", "1,2"], "--eye '1,2' must be 3 finite numbers"),
+])
+def test_camera_options_are_checked_before_the_model_is_loaded(model, tmp_path, capsys, monkeypatch, extra,
+                                                               message):
+    import texfuse
+
+    monkeypatch.setattr(texfuse, "load_mesh", lambda *a, **k: pytest.fail("the model was loaded before the check"))
+    assert main(["render", str(model), "-o", str(tmp_path / "x.png"), "-q", *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_missing_model_and_bad_output(tmp_path, capsys, model):
     assert main(["render", str(tmp_path / "nope.obj"), "-o", str(tmp_path / "x.png"), "-q"]) == 2
     assert main(["render", str(model), "-o", str(tmp_path / "no" / "x.png"), "-q"]) == 2

@@ -46,7 +46,7 @@ def add_arguments(parser) -> None:
     add_run_option(group, "light", DEFAULT_LIGHT)
     parser.add_argument("--texture", help="image to use as the texture (the model must have UVs)")
     parser.add_argument("--eye", help="camera position X,Y,Z (default: framed)")
-    parser.add_argument("--target", help="point looked at X,Y,Z (default: the model's centre)")
+    parser.add_argument("--target", help="point looked at X,Y,Z, with --eye (default: the model's centre)")
     parser.add_argument("--fov", type=float, default=45.0, help="vertical field of view in degrees (default 45)")
     parser.add_argument("--per-light", action="store_true",
                         help="also write one image per light, OUTPUT_light1.png, ... (paper Fig. 11-13)")
@@ -78,6 +78,19 @@ def _outputs(out, n_lights, per_light):
     return names
 
 
+def _camera_options(args):
+    """(eye, target) of --eye and --target, None when not given; --fov checked too; before the model loads."""
+    from ..errors import TexfuseError
+
+    if args.target is not None and args.eye is None:
+        raise TexfuseError("--target needs --eye (without --eye the camera frames the whole model)")
+    if not (np.isfinite(args.fov) and 0 < args.fov < 180):
+        raise TexfuseError(f"--fov must be a number of degrees in (0, 180), got {args.fov:g}")
+    eye = None if args.eye is None else np.array(_floats(args.eye, 3, "eye"))
+    target = None if args.target is None else _floats(args.target, 3, "target")
+    return eye, target
+
+
 def run(args) -> int:
     from .. import load_mesh
     from .._io import check_output_path, image_format, save_image
@@ -90,20 +103,20 @@ def run(args) -> int:
     options = given_options(args, specs_of(RenderParams, extra=("light",)))
     lights = [parse_light(spec) for spec in options.pop("light", None) or [DEFAULT_LIGHT]]
     params = RenderParams(**{"size": RENDER_SIZE, **options})
+    eye, target = _camera_options(args)
     out = check_output_path(args.output, "output image")
     image_format(out, "output image")
     progress = CliProgress(args.quiet)
     with progress.stage("load mesh"):
         mesh = load_mesh(args.model)
     inputs = [args.model, args.texture, *referenced_files(args.model)]
-    for target in _outputs(out, len(lights), args.per_light):
-        refuse_overwriting_inputs(target, inputs, "output image")
+    for name in _outputs(out, len(lights), args.per_light):
+        refuse_overwriting_inputs(name, inputs, "output image")
     mesh = _textured(mesh, args.texture)
     size = params.size
-    if args.eye is not None:
-        target = _floats(args.target, 3, "target") if args.target else \
-            (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0)) / 2
-        eye = np.array(_floats(args.eye, 3, "eye"))
+    if eye is not None:
+        if target is None:
+            target = (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0)) / 2
         dist = np.linalg.norm(eye - np.asarray(target)) + np.ptp(mesh.vertices, axis=0).max()
         camera = Camera(eye, target, fov_y_deg=args.fov, near=max(1e-3, dist * 1e-4), far=4 * dist)
     else:
