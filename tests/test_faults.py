@@ -238,6 +238,18 @@ def test_bad_options_are_refused_before_fusing(tmp_path, pair, capsys, no_fusion
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("spec", ["dir:0,0,0", "dir:nan,1,1", "point:1,1,1:intensity=inf"])
+def test_a_bad_light_is_named(tmp_path, pair, model, capsys, no_fusion, spec):
+    manifest = tmp_path / "jobs.csv"
+    manifest.write_text(f"name,images,primitive,light\nj,{pair[0]};{pair[1]},cube,\"{spec}\"\n")
+    for argv, where in ((["run", *map(str, pair), "--primitive", "cube", "-o", str(tmp_path / "o")], ""),
+                        (["render", str(model), "-o", str(tmp_path / "r.png")], ""),
+                        (["batch", str(manifest), "-o", str(tmp_path / "b"), "--dry-run"], "job 'j' (line 2): ")):
+        assert main([*argv, "--light", spec] if argv[0] != "batch" else argv) == 2
+        assert f"{where}light '{spec}': " in _one_line(capsys)  # was "DirectionalLight `direction` must not ..."
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["jobs.csv"]
+
+
 def test_overwrite_onto_a_folder_it_cannot_replace_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch):
     import os
 

@@ -179,15 +179,21 @@ def job_from_options(options: dict, where: str = "") -> Job:
         except TexfuseError as exc:
             raise TexfuseError(f"{where}: {exc}" if where else str(exc)) from None
     lights = tuple(given.get("light") or DEFAULT_LIGHTS)
-    from .lights import parse_light
-
     for spec in lights:
-        try:
-            parse_light(spec)
-        except TexfuseError as exc:
-            raise TexfuseError(f"{where}: {exc}" if where else str(exc)) from None
+        light(spec, where)
     return Job(images=tuple(given.get("images") or ()), output=given.get("output"), lights=lights,
                overwrite=bool(given.get("overwrite", False)), **stages)
+
+
+def light(spec: str, where: str = ""):
+    """The light of a spec (``texfuse.lights.parse_light``); an error names the spec, after ``where``."""
+    from .lights import parse_light
+
+    try:
+        return parse_light(spec)
+    except TexfuseError as exc:
+        text = str(exc) if f"'{spec}'" in str(exc) else f"light '{spec}': {exc}"
+        raise TexfuseError(f"{where}: {text}" if where else text) from None
 
 
 #: integer sizes of the primitives (the others are numbers)

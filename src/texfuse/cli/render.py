@@ -95,13 +95,13 @@ def run(args) -> int:
     from .. import load_mesh
     from .._io import check_output_path, image_format, save_image
     from ..camera import Camera
-    from ..lights import parse_light
+    from ..config import light
     from ..outputs import referenced_files, refuse_overwriting_inputs
     from ..raster import render, render_per_light
     from ._progress import CliProgress
 
     options = given_options(args, specs_of(RenderParams, extra=("light",)))
-    lights = [parse_light(spec) for spec in options.pop("light", None) or [DEFAULT_LIGHT]]
+    lights = [light(spec) for spec in options.pop("light", None) or [DEFAULT_LIGHT]]
     params = RenderParams(**{"size": RENDER_SIZE, **options})
     eye, target = _camera_options(args)
     out = check_output_path(args.output, "output image")
