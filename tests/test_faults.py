@@ -167,6 +167,12 @@ def test_json_of_commands_that_write_no_file_to_a_closed_stdout(tmp_path, pair, 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["jobs.csv"]
 
 
+def test_a_file_name_with_a_newline_is_still_one_line(tmp_path, capsys):
+    missing = tmp_path / "a\nb.png"
+    assert main(["fuse", str(missing), str(missing), "-o", str(tmp_path / "f.png")]) == 2
+    assert "a\\nb.png" in _one_line(capsys)  # the newline shown as \n, not ending the line
+
+
 def test_a_config_that_is_not_a_file_is_refused(tmp_path, pair, capsys):
     assert main(["run", "--config", "/dev/zero", "-o", str(tmp_path / "o")]) == 2
     assert "is not a regular file" in _one_line(capsys)

@@ -148,6 +148,7 @@ def emit_json(data, written: bool = True) -> None:
 
 
 def _error(prefix: str, message: str) -> int:
+    message = message.replace("\r", "\\r").replace("\n", "\\n")  # a file name holding a newline: still one line
     with contextlib.suppress(OSError, ValueError, AttributeError):
         print(f"{prefix}: error: {message}", file=sys.stderr)
     return 2
