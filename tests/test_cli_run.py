@@ -176,3 +176,11 @@ def test_demo(tmp_path, capsys):
     assert load_mesh(out / "model.glb").faces.shape[0] == load_mesh(out / "model.obj").faces.shape[0]
     # differently focused bands: each input supplies regions
     assert all(n > 0 for n in summary["fusion"]["regions_per_input"])
+
+
+@pytest.mark.parametrize("command, words", [("run", "(required, or output = in the --config file)"), ("map", "(required)"),
+                                            ("demo", "(default demo-out)")])
+def test_the_help_of_the_output_option_says_what_it_defaults_to(capsys, command, words):
+    assert main([command, "--help"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert f"-o DIR, --output DIR output folder {words}" in out  # demo said "(required)" and wrote demo-out/

@@ -12,10 +12,12 @@ from ..params import PRIMITIVES
 from .run import add_output_arguments, finish
 
 DEMO_SIZE = 512
+#: the output folder when -o is not given
+DEMO_OUTPUT = "demo-out"
 
 
 def add_arguments(parser) -> None:
-    add_output_arguments(parser)
+    add_output_arguments(parser, f"output folder (default {DEMO_OUTPUT})")
     parser.add_argument("--primitive", default="torus", metavar="{" + ",".join(PRIMITIVES) + "}",
                         help="the built-in object (default torus)")
 
@@ -27,7 +29,7 @@ def run(args) -> int:
     from ..pipeline import load_object, run as run_pipeline
     from ._progress import CliProgress
 
-    output = args.output if args.output is not None else "demo-out"
+    output = args.output if args.output is not None else DEMO_OUTPUT
     mesh_params = MeshParams(primitive=args.primitive)
     check_output_folder(output, bool(args.overwrite))
     progress = CliProgress(quiet=args.quiet or args.json)

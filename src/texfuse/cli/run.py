@@ -23,16 +23,16 @@ from ..params import FusionParams, MappingParams, MeshParams, RenderParams
 from ._params import add_run_option, add_stage_options, given_options, specs_of
 
 
-def add_output_arguments(parser) -> None:
+def add_output_arguments(parser, output_help: str = "output folder (required)") -> None:
     """-o/--output DIR, --overwrite and --json (``run``, ``map``, ``demo``)."""
-    parser.add_argument("-o", "--output", default=None, metavar="DIR", help="output folder (required)")
+    parser.add_argument("-o", "--output", default=None, metavar="DIR", help=output_help)
     add_run_option(parser, "overwrite")
     parser.add_argument("--json", action="store_true", help="print report.json's summary on stdout")
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("images", nargs="*", metavar="IMAGE", help=RUN_OPTIONS["images"][1].help)
-    add_output_arguments(parser)
+    add_output_arguments(parser, "output folder (required, or output = in the --config file)")
     parser.add_argument("--config", type=Path, metavar="TOML", help="read options from this TOML file")
     add_stage_options(parser, "mesh", MeshParams)
     add_stage_options(parser, "fusion", FusionParams)
