@@ -455,6 +455,8 @@ BAD_TOML = [
     (toml_job("a", "astronaut", 'primitive = "cube"\nprimitive_size = ["radius=2"]'), "",
      r"job 'a': key 'primitive_size': .*radius"),
     (toml_job("a", "astronaut", 'primitive_size = ["radius"]'), DEFAULTS, r"job 'a': key 'primitive_size'"),
+    (toml_job("a", "astronaut", 'primitive = "torus"\nprimitive_size = ["major_radius=1e300"]'), "",
+     r"job 'a': key 'primitive_size': mesh 'torus': the mesh's coordinates are too large"),  # it ran, and failed
     ('[job]\nname = "a"\n', DEFAULTS, r"'job' must be an array of tables: write \[\[job\]\]"),
     ("", DEFAULTS, r"has no jobs"),
     (toml_job("a", "astronaut"), DEFAULTS + '[extra]\nx = 1\n', r"unknown top-level key 'extra'"),

@@ -222,6 +222,14 @@ def test_a_mesh_without_usable_faces_is_refused_before_fusing(tmp_path, pair, ca
     assert f"mesh '{line}' has no usable face (2 faces: 2 with zero area)" in err
 
 
+def test_a_mesh_too_large_to_map_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion):
+    # it was fused, then failed in the atlas: "`texture` must have shape (h, w, 3), got (0, 0, 3)"
+    assert main(["run", *map(str, pair), "--primitive", "torus", "--primitive-size", "major_radius=1e300",
+                 "-o", str(tmp_path / "o")]) == 2
+    assert "mesh 'torus': the mesh's coordinates are too large" in _one_line(capsys)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_projection_mesh_without_uvs_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion):
     assert main(["run", *map(str, pair), "--primitive", "cube", "--mapping", "uv", "--projection", "mesh",
                  "-o", str(tmp_path / "o")]) == 2

@@ -280,7 +280,10 @@ def read_manifest(path) -> list[BatchJob]:
 
 
 def _check_job(job, where: str, sizes_checked: dict) -> None:
-    """What ``run_job`` would refuse only once it runs: no images, no object, missing files, bad sizes."""
+    """What ``run_job`` would refuse only once it runs: no images, no object, missing files, bad sizes.
+
+    A primitive is built and checked once per (primitive, sizes) (``pipeline.check_mesh``).
+    """
     from .config import parse_primitive_size
 
     if not job.images:
@@ -301,9 +304,11 @@ def _check_job(job, where: str, sizes_checked: dict) -> None:
         key = (job.mesh.primitive, job.mesh.primitive_size)
         if key not in sizes_checked:
             from .mesh import primitive
+            from .pipeline import check_mesh
 
             try:
-                primitive(job.mesh.primitive, **parse_primitive_size(job.mesh.primitive_size, "primitive_size"))
+                check_mesh(primitive(job.mesh.primitive, **parse_primitive_size(job.mesh.primitive_size,
+                                                                                "primitive_size")))
             except TexfuseError as exc:
                 raise TexfuseError(f"{where}: key 'primitive_size': {exc}") from None
             sizes_checked[key] = True

@@ -179,10 +179,11 @@ def load_object(mesh: MeshParams):
 
 
 def check_mesh(mesh, mapping: MappingParams | None = None, name=None) -> None:
-    """Refuse, before any fusion, a mesh ``map_texture`` cannot use: no usable face, or UVs it lacks.
+    """Refuse, before any fusion, a mesh ``map_texture`` cannot use: no usable face, too large, or UVs it lacks.
 
     ``name`` (the file) names the mesh in the message.
     """
+    from .camera import check_extent
     from .geometry import usable_faces
     from .mesh import Mesh, checked_arrays
 
@@ -199,6 +200,10 @@ def check_mesh(mesh, mapping: MappingParams | None = None, name=None) -> None:
                  "duplicate": "repeating an earlier face"}
         reasons = ", ".join(f"{n} {words.get(reason, reason)}" for reason, n in skipped.items() if n)
         raise TexfuseError(f"{label} has no usable face ({len(faces)} faces: {reasons})")
+    try:
+        check_extent(vertices)  # larger ones overflow in the charts and the atlas (float64 squares)
+    except TexfuseError as exc:
+        raise TexfuseError(f"{label}: {exc}") from None
     mapping = MappingParams.coerce(mapping)
     if mapping.mapping == "uv" and mapping.projection == "mesh" and getattr(mesh, "uvs", None) is None:
         raise TexfuseError(f"`projection` 'mesh': {label} has no UVs of its own (use --projection auto or box)")
