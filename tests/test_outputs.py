@@ -190,6 +190,16 @@ def test_fuse_intermediates_never_replace_an_input(tmp_path, photos, capsys):
     assert not (tmp_path / "f.png").exists()
 
 
+def test_fuse_intermediates_never_replace_the_fused_output(tmp_path, photos, capsys):
+    # the fused image was written, then replaced by the intermediate image of the same name (exit 0)
+    out = tmp_path / "intermediate.png"
+    assert main(["fuse", str(photos / "a.png"), str(photos / "b.png"), "-o", str(out),
+                 "--save-intermediates", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"--save-intermediates file '{out}' is the output" in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_render_refuses_to_overwrite_the_models_texture(tmp_path, photos, capsys):
     m = tmp_path / "m"
     assert main(["map", "-q", str(photos / "a.png"), str(photos / "b.png"), "--primitive", "cube", "-o", str(m)]) == 0

@@ -29,10 +29,13 @@ def fusion_params(args) -> FusionParams:
     return FusionParams(**given_options(args, specs_of(FusionParams)))
 
 
-def _check_intermediates_folder(folder: Path, inputs) -> list[Path]:
-    """The files --save-intermediates will write, checked before the fusion: a writable folder, no input among them."""
+def _check_intermediates_folder(folder: Path, inputs, output: Path) -> list[Path]:
+    """The files --save-intermediates will write, checked before the fusion.
+
+    A writable folder; no input and not the fused ``output`` among them.
+    """
     from .._io import check_output_path
-    from ..outputs import refuse_overwriting_inputs
+    from ..outputs import refuse_overwriting_inputs, same_path
     from ..pipeline import INTERMEDIATE_FILES
 
     if folder.exists() and not folder.is_dir():
@@ -43,6 +46,8 @@ def _check_intermediates_folder(folder: Path, inputs) -> list[Path]:
     targets = [folder / name for name in INTERMEDIATE_FILES]
     for t in targets:
         refuse_overwriting_inputs(t, inputs, "--save-intermediates file")
+        if same_path(t, output):
+            raise TexfuseError(f"--save-intermediates file '{t}' is the output (-o); choose another name or folder")
         if folder.exists():
             check_output_path(t, "--save-intermediates file")
     if not os.access(parent, os.W_OK | os.X_OK):
@@ -67,7 +72,7 @@ def run(args) -> int:
     image_format(output, "output")
     refuse_overwriting_inputs(output, args.images)
     if args.save_intermediates is not None:
-        _check_intermediates_folder(args.save_intermediates, args.images)
+        _check_intermediates_folder(args.save_intermediates, args.images, output)
     progress = CliProgress(quiet=args.quiet or args.json)
     with progress.stage("load"):
         images = load_images(args.images, resize=params.resize, allow_single=params.allow_single,
