@@ -153,6 +153,21 @@ def test_json_to_a_closed_or_full_stdout_is_one_line(tmp_path, pair, capsys, mon
     assert "standard output is closed" in _one_line(capsys)
 
 
+def test_json_piped_into_head_is_quiet_as_other_output(tmp_path, pair, capsys, monkeypatch):
+    import sys
+
+    class Head:  # the reader has gone (texfuse ... --json | head -3)
+        def write(self, text):
+            raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+        def flush(self):
+            raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+    monkeypatch.setattr(sys, "stdout", Head())
+    assert main(["fuse", *map(str, pair), "-o", str(tmp_path / "f.png"), "--json"]) == 0  # was 2 and an error line
+    assert capsys.readouterr().err == "" and (tmp_path / "f.png").exists()
+
+
 def test_json_of_commands_that_write_no_file_to_a_closed_stdout(tmp_path, pair, capsys, monkeypatch):
     import sys
 

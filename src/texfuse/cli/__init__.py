@@ -128,7 +128,7 @@ def _os_error(exc: OSError) -> str:
 
 
 def emit_json(data, written: bool = True) -> None:
-    """Write ``data`` as JSON on stdout; a TexfuseError when stdout is closed or full.
+    """Write ``data`` as JSON on stdout; a TexfuseError when stdout is closed or full (a broken pipe is main's).
 
     ``written``: the command wrote its results to files too, and the error says so.
     """
@@ -139,6 +139,8 @@ def emit_json(data, written: bool = True) -> None:
         json.dump(data, sys.stdout, indent=2)
         sys.stdout.write("\n")
         sys.stdout.flush()
+    except BrokenPipeError:  # the reader has gone (| head): quiet, as for any other output (see main)
+        raise
     except (OSError, ValueError) as exc:
         with contextlib.suppress(OSError, ValueError):
             sys.stdout = open(os.devnull, "w")  # nothing more to write there, even at exit
