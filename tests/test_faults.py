@@ -203,6 +203,14 @@ def test_huge_primitive_sizes_are_refused(tmp_path, pair, capsys):
     assert "major_sections" in _one_line(capsys)
 
 
+def test_a_primitive_size_given_twice_is_refused(tmp_path, pair, capsys, no_fusion):
+    # the last one won, silently
+    assert main(["run", *map(str, pair), "--primitive", "torus", "--primitive-size", "major_radius=1",
+                 "--primitive-size", "major_radius=2", "-o", str(tmp_path / "o")]) == 2
+    assert "--primitive-size 'major_radius=2': major_radius is given twice" in _one_line(capsys)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_an_interrupt_during_start_up_is_one_line():
     import subprocess
     import sys

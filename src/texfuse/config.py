@@ -201,7 +201,7 @@ _INTEGER_SIZES = ("subdivisions", "major_sections", "minor_sections", "segments"
 
 
 def parse_primitive_size(items, option="--primitive-size") -> dict:
-    """``["radius=2", "subdivisions=4"]`` -> ``{"radius": 2.0, "subdivisions": 4}``."""
+    """``["radius=2", "subdivisions=4"]`` -> ``{"radius": 2.0, "subdivisions": 4}``; a name given twice is refused."""
     size = {}
     for item in items or ():
         key, sep, value = str(item).partition("=")
@@ -212,5 +212,7 @@ def parse_primitive_size(items, option="--primitive-size") -> dict:
         if not sep or not key.strip() or number is None:
             raise TexfuseError(f"{option} '{item}' must be NAME=NUMBER, for example radius=2")
         key = key.strip()
+        if key in size:
+            raise TexfuseError(f"{option} '{item}': {key} is given twice")
         size[key] = int(number) if number.is_integer() and key in _INTEGER_SIZES else number
     return size
