@@ -203,6 +203,16 @@ def test_huge_primitive_sizes_are_refused(tmp_path, pair, capsys):
     assert "major_sections" in _one_line(capsys)
 
 
+@pytest.mark.parametrize("suffix", [".fits", ".blp", ".xbm", ".h5", ".palm"])
+def test_an_image_format_pillow_cannot_write_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion, suffix):
+    # Pillow knows these suffixes but cannot write an RGB image in them: a KeyError or ValueError traceback
+    # (exit 1) or a line without the file name, after the fusion
+    out = tmp_path / f"f{suffix}"
+    assert main(["fuse", *map(str, pair), "-o", str(out)]) == 2
+    assert f"output '{out}': texfuse cannot write {suffix} images" in _one_line(capsys)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_primitive_size_given_twice_is_refused(tmp_path, pair, capsys, no_fusion):
     # the last one won, silently
     assert main(["run", *map(str, pair), "--primitive", "torus", "--primitive-size", "major_radius=1",

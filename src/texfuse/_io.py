@@ -7,6 +7,8 @@ file (or nothing) in place.
 from __future__ import annotations
 
 import contextlib
+import functools
+import io
 import os
 import tempfile
 from pathlib import Path
@@ -59,14 +61,31 @@ def atomic_path(path, what="output"):
             tmp.unlink()
 
 
+@functools.lru_cache(maxsize=None)
+def _writes_rgb(fmt: str) -> bool:
+    """True when Pillow can write an RGB image as ``fmt`` (a 1 x 1 one is encoded to find out)."""
+    from PIL import Image
+
+    try:
+        Image.new("RGB", (1, 1)).save(io.BytesIO(), format=fmt)
+    except Exception:  # noqa: BLE001 - Pillow says "no" with KeyError, ValueError, OSError, ...
+        return False
+    return True
+
+
 def image_format(path, what="output image") -> str:
-    """Pillow's format name for ``path``'s suffix, or a TexfuseError naming the file."""
+    """Pillow's format name for ``path``'s suffix, or a TexfuseError naming the file.
+
+    A suffix Pillow knows but cannot write an RGB image in (.fits, .xbm, ...) is refused too.
+    """
     from PIL import Image
 
     path = Path(path)
     fmt = Image.registered_extensions().get(path.suffix.lower())
     if fmt is None:
         raise TexfuseError(f"{what} '{path}': unknown image format '{path.suffix}' (use .png, .jpg, .tif or .bmp)")
+    if not _writes_rgb(fmt):
+        raise TexfuseError(f"{what} '{path}': texfuse cannot write {path.suffix} images (use .png, .jpg, .tif or .bmp)")
     return fmt
 
 
