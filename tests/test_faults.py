@@ -121,12 +121,10 @@ def test_file_system_faults_are_one_line_and_leave_nothing(tmp_path, pair, capsy
     assert list(tmp_path.iterdir()) == []  # nothing partial: no temp file, no staged folder, no reservation
 
 
-def test_a_read_only_place_for_intermediates_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch):
+def test_a_read_only_place_for_intermediates_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch,
+                                                                     no_fusion):
     import os
 
-    import texfuse.fusion
-
-    monkeypatch.setattr(texfuse.fusion, "fuse", lambda *a, **k: pytest.fail("fused before the check"))
     real = os.access
     monkeypatch.setattr(os, "access", lambda p, mode: False if str(p) == str(tmp_path / "ro") else real(p, mode))
     (tmp_path / "ro").mkdir()
@@ -243,8 +241,9 @@ def test_an_interrupt_during_start_up_is_one_line():
 def no_fusion(monkeypatch):
     import texfuse.fusion
 
-    monkeypatch.setattr(texfuse.fusion, "fuse", lambda *a, **k: pytest.fail("the fusion ran before the check"))
+    # texfuse.fuse first: read lazily from texfuse.fusion, it would otherwise be "restored" to the stand-in
     monkeypatch.setattr(texfuse, "fuse", lambda *a, **k: pytest.fail("the fusion ran before the check"))
+    monkeypatch.setattr(texfuse.fusion, "fuse", lambda *a, **k: pytest.fail("the fusion ran before the check"))
 
 
 def test_a_mesh_without_usable_faces_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion):
@@ -297,14 +296,13 @@ def test_a_bad_light_is_named(tmp_path, pair, model, capsys, no_fusion, spec):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["jobs.csv"]
 
 
-def test_overwrite_onto_a_folder_it_cannot_replace_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch):
+def test_overwrite_onto_a_folder_it_cannot_replace_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch,
+                                                                            request):
     import os
 
     out = tmp_path / "out"
     assert main(["run", *map(str, pair), "--primitive", "cube", "--size", "16x16", "-o", str(out), "-q"]) == 0
-    import texfuse.fusion
-
-    monkeypatch.setattr(texfuse.fusion, "fuse", lambda *a, **k: pytest.fail("the fusion ran before the check"))
+    request.getfixturevalue("no_fusion")
     real = os.access
     monkeypatch.setattr(os, "access", lambda p, mode: False if str(p) == str(out) else real(p, mode))
     assert main(["run", *map(str, pair), "--primitive", "cube", "-o", str(out), "--overwrite"]) == 2
