@@ -58,8 +58,6 @@ CSV_COLUMNS = ("name", "status", "seconds", "regions", "mapped_segments", "error
 RECORDS = ".texfuse-batch"
 #: file names in OUT that a job may not take
 RESERVED = ("batch.csv", "batch.json")
-#: a CSV manifest larger than this is refused unread
-MAX_CSV_BYTES = 64 << 20
 #: batch.csv / batch.json are rewritten at most this often while jobs run (seconds)
 WRITE_INTERVAL = 5.0
 #: keys a manifest job may not set: batch chooses them
@@ -158,8 +156,8 @@ def _csv_tables(path: Path):
         if not path.is_file():
             raise TexfuseError(f"manifest '{path}' " + ("does not exist" if not path.exists()
                                                          else "is not a regular file"))
-        if path.stat().st_size > MAX_CSV_BYTES:
-            raise TexfuseError(f"manifest '{path}' is larger than {MAX_CSV_BYTES} bytes")
+        if path.stat().st_size > MAX_MANIFEST_BYTES:
+            raise TexfuseError(f"manifest '{path}' is larger than {MAX_MANIFEST_BYTES} bytes")
         text = path.read_bytes().decode("utf-8-sig")
     except UnicodeDecodeError:
         raise TexfuseError(f"manifest '{path}' is not UTF-8 text") from None
