@@ -76,6 +76,7 @@ def test_bad_input_is_one_line_and_exit_2(model, tmp_path, capsys, extra, messag
     (["--target", "1,2,3"], "--target needs --eye"),  # was ignored: the framed view, exit 0
     (["--fov", "nan"], "--fov must be"), (["--fov", "180"], "--fov must be"), (["--fov", "-5"], "--fov must be"),
     (["--eye", "1,2"], "--eye '1,2' must be 3 finite numbers"),
+    (["--eye=1e300,0,0"], "--eye '1e300,0,0' is too far out (coordinates at most 1e+150)"),  # was a numpy warning
 ])
 def test_camera_options_are_checked_before_the_model_is_loaded(model, tmp_path, capsys, monkeypatch, extra,
                                                                message):

@@ -29,6 +29,7 @@ RENDER_SIZE = (1024, 1024)
 
 def _floats(text, n, name):
     from ..errors import TexfuseError
+    from ..geometry import MAX_COORDINATE
 
     try:
         values = [float(x) for x in text.split(",")]
@@ -36,6 +37,8 @@ def _floats(text, n, name):
         values = []
     if len(values) != n or not all(np.isfinite(values)):
         raise TexfuseError(f"--{name} '{text}' must be {n} finite numbers separated by commas")
+    if max(map(abs, values)) > MAX_COORDINATE:  # before numpy overflows on it, with a warning
+        raise TexfuseError(f"--{name} '{text}' is too far out (coordinates at most {MAX_COORDINATE:.0e})")
     return values
 
 
