@@ -29,10 +29,20 @@ def versions() -> dict:
 PANEL_CELL = 320
 
 
+def panel_label(k: int) -> str:
+    """The label of panel ``k`` (from 0): a, b, ..., z, aa, ab, ..."""
+    label = ""
+    k += 1
+    while k:
+        k, r = divmod(k - 1, 26)
+        label = chr(ord("a") + r) + label
+    return label
+
+
 def panel_figure(panels: list[tuple[str, np.ndarray]], title: str = "", columns: int = 4) -> np.ndarray:
     """Images side by side with titles, laid out like the paper's Fig. 11; (H, W, 3) uint8.
 
-    ``panels`` is a list of (title, image); panels are labelled a), b), ...
+    ``panels`` is a list of (title, image); panels are labelled a), b), ... (``panel_label``)
     Each image is scaled (Lanczos) to fit a ``PANEL_CELL`` square under its
     title. Drawn with Pillow alone (no matplotlib), so it costs milliseconds.
     """
@@ -52,7 +62,7 @@ def panel_figure(panels: list[tuple[str, np.ndarray]], title: str = "", columns:
     for k, (name, img) in enumerate(panels):
         r, c = divmod(k, cols)
         x0, y0 = c * cell_w, top + r * cell_h
-        draw.text((x0 + cell_w / 2, y0 + pad), f"{chr(ord('a') + k)}) {name}", fill="black", font=font, anchor="ma")
+        draw.text((x0 + cell_w / 2, y0 + pad), f"{panel_label(k)}) {name}", fill="black", font=font, anchor="ma")
         small = Image.fromarray(np.asarray(img)).convert("RGB")
         small.thumbnail((PANEL_CELL, PANEL_CELL), Image.Resampling.LANCZOS)
         sheet.paste(small, (x0 + (cell_w - small.width) // 2,
