@@ -107,6 +107,7 @@ light = ["dir:0,0,-1"]
     ("[fusion]\nmin_region = 'big'\n", "`min_region` must be an integer >= 0 or auto, got 'big'"),
     ("[render]\nmin_region = 3\n", "key 'min_region' belongs in [fusion]"),
     ("[paint]\ncolour = 1\n", "unknown section [paint]"),
+    ("min_region = {a = 1}\n", "`min_region` must be an integer >= 0 or auto, got a dict"),  # not a section
     ("[render]\nshading = 'toon'\n", "must be one of smooth, flat"),
     ("this is = = not toml", "not valid TOML"),
 ])

@@ -130,7 +130,7 @@ def options_from_table(table: dict, where: str, base: Path | None = None, allowe
         if isinstance(value, dict) and key in sections:
             for k, v in value.items():
                 take(k, v, key)
-        elif isinstance(value, dict) and key != "primitive_size":
+        elif isinstance(value, dict) and key.replace("-", "_") not in sch:
             raise TexfuseError(f"{where}: unknown section [{key}] (use {', '.join(sorted(sections))})")
         else:
             take(key, value, None)
