@@ -185,3 +185,19 @@ def test_the_help_of_the_output_option_says_what_it_defaults_to(capsys, command,
     assert main([command, "--help"]) == 0
     out = " ".join(capsys.readouterr().out.split())
     assert f"-o DIR, --output DIR output folder {words}" in out  # demo said "(required)" and wrote demo-out/
+
+
+def test_json_summary_is_valid_json_when_a_metric_is_nan(tmp_path, capsys):
+    import numpy as np
+
+    flat = [tmp_path / "flat0.png", tmp_path / "flat1.png"]
+    for p in flat:
+        Image.fromarray(np.full((16, 16, 3), 128, np.uint8)).save(p)
+    assert main(["run", *map(str, flat), "--primitive", "cube", "--size", "16x16", "-o", str(tmp_path / "o"),
+                 "--json"]) == 0
+
+    def refuse(name):
+        raise AssertionError(f"{name} is not JSON")  # json.loads would take NaN, as Python writes it
+
+    summary = json.loads(capsys.readouterr().out, parse_constant=refuse)
+    assert summary["metrics"]["QABF"] is None  # as report.json has it

@@ -16,7 +16,6 @@ import contextlib
 import errno
 import importlib
 import importlib.util
-import json
 import logging
 import os
 import signal
@@ -135,9 +134,10 @@ def emit_json(data, written: bool = True) -> None:
     if sys.stdout is None:
         raise TexfuseError("--json: standard output is closed" + (" (the results are written; drop --json)"
                                                                   if written else ""))
+    from ..report import report_json
+
     try:
-        json.dump(data, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        sys.stdout.write(report_json(data))  # as report.json: NaN and inf as null, NumPy values as numbers
         sys.stdout.flush()
     except BrokenPipeError:  # the reader has gone (| head): quiet, as for any other output (see main)
         raise
