@@ -121,6 +121,21 @@ def test_file_system_faults_are_one_line_and_leave_nothing(tmp_path, pair, capsy
     assert list(tmp_path.iterdir()) == []  # nothing partial: no temp file, no staged folder, no reservation
 
 
+def test_a_file_system_fault_names_the_output_not_its_temporary_name(tmp_path, pair, capsys, monkeypatch):
+    import os
+
+    import texfuse._io
+
+    def full(src, dst):  # as the kernel does: the error names the file written, the temporary one
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(src))
+
+    monkeypatch.setattr(texfuse._io.os, "replace", full)
+    out = tmp_path / "f.png"
+    assert main(["fuse", *map(str, pair), "-o", str(out), "-q"]) == 2
+    err = _one_line(capsys)
+    assert f"'{out}': no space left on the device" in err and ".part" not in err, err
+
+
 def test_a_read_only_place_for_intermediates_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch,
                                                                      no_fusion):
     import os

@@ -44,20 +44,26 @@ def _umask() -> int:
 def atomic_path(path, what="output"):
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
-    On any exception the temporary file is removed and ``path`` is untouched.
+    On any exception the temporary file is removed and ``path`` is untouched;
+    a file system error names ``path``, not the temporary file.
     """
     path = check_output_path(path, what)
-    # the temporary name stays short, so a long output name does not become too long a temporary one
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem[:60]}.", suffix=".part" + path.suffix[:16],
-                               dir=path.parent or ".")
-    os.close(fd)
-    tmp = Path(tmp)
+    tmp = None
     try:
+        # the temporary name stays short, so a long output name does not become too long a temporary one
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem[:60]}.", suffix=".part" + path.suffix[:16],
+                                   dir=path.parent)
+        os.close(fd)
+        tmp = Path(tmp)
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.filename is None or Path(exc.filename).name.endswith(".part" + path.suffix[:16]):
+            exc.filename = str(path)
+        raise
     finally:
-        if tmp.exists():
+        if tmp is not None and tmp.exists():
             tmp.unlink()
 
 
