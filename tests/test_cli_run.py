@@ -201,3 +201,10 @@ def test_json_summary_is_valid_json_when_a_metric_is_nan(tmp_path, capsys):
 
     summary = json.loads(capsys.readouterr().out, parse_constant=refuse)
     assert summary["metrics"]["QABF"] is None  # as report.json has it
+
+
+def test_a_config_saved_with_a_byte_order_mark_is_read(tmp_path, inputs):
+    # as Windows editors save UTF-8; it was "not valid TOML: Invalid statement (at line 1, column 1)"
+    cfg = tmp_path / "run.toml"
+    cfg.write_bytes(b"\xef\xbb\xbf" + f'images = ["{inputs[0]}", "{inputs[1]}"]\nprimitive = "cube"\n'.encode())
+    assert main(["run", "--config", str(cfg), "-q", "--size", "16x16", "-o", str(tmp_path / "o")]) == 0

@@ -67,7 +67,7 @@ def read_toml(path, what: str = "config", max_bytes: int = MAX_CONFIG_BYTES) -> 
             raise TexfuseError(f"{label} is larger than {max_bytes} bytes; is it a {what}?")
         with open(path, "rb") as f:
             data = f.read(max_bytes + 1)
-        return tomllib.loads(data.decode("utf-8"))
+        return tomllib.loads(data.decode("utf-8-sig"))  # -sig: a byte order mark, as Windows editors write
     except TexfuseError:
         raise
     except UnicodeDecodeError:
