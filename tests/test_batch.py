@@ -530,6 +530,15 @@ def test_bad_files_and_options_run_nothing(folder, tmp_path, capsys):
     assert not out.exists() and not (tmp_path / "no").exists()
 
 
+def test_a_folder_where_batch_csv_goes_runs_nothing(folder, tmp_path, capsys):
+    # the jobs all ran, then writing batch.csv failed: "output 'batch.csv' ... is a folder, not a file"
+    out = tmp_path / "out"
+    (out / "batch.csv").mkdir(parents=True)
+    manifest = write_manifest(folder, "one.toml", toml_job("a", "astronaut"))
+    assert main(["batch", str(manifest), "-o", str(out)]) == 2
+    assert "batch.csv" in capsys.readouterr().err and listing(out) == ["batch.csv"]
+
+
 def test_an_input_inside_a_job_folder_is_refused(folder, tmp_path, capsys):
     out = tmp_path / "out"
     (out / "a").mkdir(parents=True)

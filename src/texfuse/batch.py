@@ -797,7 +797,8 @@ def _lock(out: Path):
 
 
 def check_batch_output(out, jobs, protect=()) -> Path:
-    """Refuse an OUT that cannot hold the batch: a file, a missing parent, or batch.csv/.json being an input."""
+    """Refuse an OUT that cannot hold the batch: a file, a missing parent, batch.csv/.json a folder or an input."""
+    from ._io import check_output_path
     from .outputs import refuse_overwriting_inputs
 
     out = Path(out)
@@ -809,6 +810,8 @@ def check_batch_output(out, jobs, protect=()) -> Path:
     inputs = [*protect, *(p for bj in jobs for p in (*bj.job.images, *mesh_files(bj.job)))]
     for name in RESERVED:
         refuse_overwriting_inputs(out / name, inputs, name)
+        if out.is_dir():
+            check_output_path(out / name, name)
     # jobs run in any order and replace their folders: no input may be inside one
     folders = {(out / bj.name).resolve(): bj.name for bj in jobs}
     for bj in jobs:
