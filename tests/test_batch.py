@@ -530,6 +530,16 @@ def test_bad_files_and_options_run_nothing(folder, tmp_path, capsys):
     assert not out.exists() and not (tmp_path / "no").exists()
 
 
+def test_checking_a_manifest_does_not_import_numba(folder, tmp_path):
+    # the batch process has no use for it, and with it loaded, an interrupted batch could report leaked semaphores
+    manifest = write_manifest(folder, "numba.toml", toml_job("a", "astronaut"))
+    code = (f"import sys\nfrom texfuse.batch import read_manifest\nread_manifest({str(manifest)!r})\n"
+            "assert 'numba' not in sys.modules, 'numba was imported'\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_a_folder_where_batch_csv_goes_runs_nothing(folder, tmp_path, capsys):
     # the jobs all ran, then writing batch.csv failed: "output 'batch.csv' ... is a folder, not a file"
     out = tmp_path / "out"

@@ -280,7 +280,8 @@ def read_manifest(path) -> list[BatchJob]:
 def _check_job(job, where: str, sizes_checked: dict) -> None:
     """What ``run_job`` would refuse only once it runs: no images, no object, missing files, bad sizes.
 
-    A primitive is built and checked once per (primitive, sizes) (``pipeline.check_mesh``).
+    A primitive is built and its size checked once per (primitive, sizes). Nothing here imports numba:
+    the batch process does not need it, and its workers set their thread counts before they load it.
     """
     from .config import parse_primitive_size
 
@@ -301,12 +302,12 @@ def _check_job(job, where: str, sizes_checked: dict) -> None:
     if job.mesh.primitive is not None:
         key = (job.mesh.primitive, job.mesh.primitive_size)
         if key not in sizes_checked:
+            from .camera import check_extent
             from .mesh import primitive
-            from .pipeline import check_mesh
 
             try:
-                check_mesh(primitive(job.mesh.primitive, **parse_primitive_size(job.mesh.primitive_size,
-                                                                                "primitive_size")))
+                mesh = primitive(job.mesh.primitive, **parse_primitive_size(job.mesh.primitive_size, "primitive_size"))
+                check_extent(mesh.vertices, f"mesh '{mesh.name}': the mesh")  # as pipeline.check_mesh, without numba
             except TexfuseError as exc:
                 raise TexfuseError(f"{where}: key 'primitive_size': {exc}") from None
             sizes_checked[key] = True
