@@ -455,6 +455,8 @@ BAD_TOML = [
     (toml_job("a", "astronaut", 'primitive = "cube"\nprimitive_size = ["radius=2"]'), "",
      r"job 'a': key 'primitive_size': .*radius"),
     (toml_job("a", "astronaut", 'primitive_size = ["radius"]'), DEFAULTS, r"job 'a': key 'primitive_size'"),
+    (toml_job("a", "astronaut", 'primitive = "torus"\nprimitive_size = ["major_radius=1e300"]'), "",
+     r"job 'a': key 'primitive_size': mesh 'torus': the mesh's coordinates are too large"),  # it ran, and failed
     ('[job]\nname = "a"\n', DEFAULTS, r"'job' must be an array of tables: write \[\[job\]\]"),
     ("", DEFAULTS, r"has no jobs"),
     (toml_job("a", "astronaut"), DEFAULTS + '[extra]\nx = 1\n', r"unknown top-level key 'extra'"),
@@ -526,6 +528,25 @@ def test_bad_files_and_options_run_nothing(folder, tmp_path, capsys):
         err = capsys.readouterr().err
         assert __import__("re").search(message, err), (argv, err)
     assert not out.exists() and not (tmp_path / "no").exists()
+
+
+def test_checking_a_manifest_does_not_import_numba(folder, tmp_path):
+    # the batch process has no use for it, and with it loaded, an interrupted batch could report leaked semaphores
+    manifest = write_manifest(folder, "numba.toml", toml_job("a", "astronaut"))
+    code = (f"import sys\nfrom texfuse.batch import read_manifest\nread_manifest({str(manifest)!r})\n"
+            "assert 'numba' not in sys.modules, 'numba was imported'\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_a_folder_where_batch_csv_goes_runs_nothing(folder, tmp_path, capsys):
+    # the jobs all ran, then writing batch.csv failed: "output 'batch.csv' ... is a folder, not a file"
+    out = tmp_path / "out"
+    (out / "batch.csv").mkdir(parents=True)
+    manifest = write_manifest(folder, "one.toml", toml_job("a", "astronaut"))
+    assert main(["batch", str(manifest), "-o", str(out)]) == 2
+    assert "batch.csv" in capsys.readouterr().err and listing(out) == ["batch.csv"]
 
 
 def test_an_input_inside_a_job_folder_is_refused(folder, tmp_path, capsys):

@@ -107,6 +107,7 @@ light = ["dir:0,0,-1"]
     ("[fusion]\nmin_region = 'big'\n", "`min_region` must be an integer >= 0 or auto, got 'big'"),
     ("[render]\nmin_region = 3\n", "key 'min_region' belongs in [fusion]"),
     ("[paint]\ncolour = 1\n", "unknown section [paint]"),
+    ("min_region = {a = 1}\n", "`min_region` must be an integer >= 0 or auto, got a dict"),  # not a section
     ("[render]\nshading = 'toon'\n", "must be one of smooth, flat"),
     ("this is = = not toml", "not valid TOML"),
 ])
@@ -176,3 +177,34 @@ def test_demo(tmp_path, capsys):
     assert load_mesh(out / "model.glb").faces.shape[0] == load_mesh(out / "model.obj").faces.shape[0]
     # differently focused bands: each input supplies regions
     assert all(n > 0 for n in summary["fusion"]["regions_per_input"])
+
+
+@pytest.mark.parametrize("command, words", [("run", "(required, or output = in the --config file)"), ("map", "(required)"),
+                                            ("demo", "(default demo-out)")])
+def test_the_help_of_the_output_option_says_what_it_defaults_to(capsys, command, words):
+    assert main([command, "--help"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert f"-o DIR, --output DIR output folder {words}" in out  # demo said "(required)" and wrote demo-out/
+
+
+def test_json_summary_is_valid_json_when_a_metric_is_nan(tmp_path, capsys):
+    import numpy as np
+
+    flat = [tmp_path / "flat0.png", tmp_path / "flat1.png"]
+    for p in flat:
+        Image.fromarray(np.full((16, 16, 3), 128, np.uint8)).save(p)
+    assert main(["run", *map(str, flat), "--primitive", "cube", "--size", "16x16", "-o", str(tmp_path / "o"),
+                 "--json"]) == 0
+
+    def refuse(name):
+        raise AssertionError(f"{name} is not JSON")  # json.loads would take NaN, as Python writes it
+
+    summary = json.loads(capsys.readouterr().out, parse_constant=refuse)
+    assert summary["metrics"]["QABF"] is None  # as report.json has it
+
+
+def test_a_config_saved_with_a_byte_order_mark_is_read(tmp_path, inputs):
+    # as Windows editors save UTF-8; it was "not valid TOML: Invalid statement (at line 1, column 1)"
+    cfg = tmp_path / "run.toml"
+    cfg.write_bytes(b"\xef\xbb\xbf" + f'images = ["{inputs[0]}", "{inputs[1]}"]\nprimitive = "cube"\n'.encode())
+    assert main(["run", "--config", str(cfg), "-q", "--size", "16x16", "-o", str(tmp_path / "o")]) == 0

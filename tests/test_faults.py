@@ -121,12 +121,25 @@ def test_file_system_faults_are_one_line_and_leave_nothing(tmp_path, pair, capsy
     assert list(tmp_path.iterdir()) == []  # nothing partial: no temp file, no staged folder, no reservation
 
 
-def test_a_read_only_place_for_intermediates_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch):
+def test_a_file_system_fault_names_the_output_not_its_temporary_name(tmp_path, pair, capsys, monkeypatch):
     import os
 
-    import texfuse.fusion
+    import texfuse._io
 
-    monkeypatch.setattr(texfuse.fusion, "fuse", lambda *a, **k: pytest.fail("fused before the check"))
+    def full(src, dst):  # as the kernel does: the error names the file written, the temporary one
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(src))
+
+    monkeypatch.setattr(texfuse._io.os, "replace", full)
+    out = tmp_path / "f.png"
+    assert main(["fuse", *map(str, pair), "-o", str(out), "-q"]) == 2
+    err = _one_line(capsys)
+    assert f"'{out}': no space left on the device" in err and ".part" not in err, err
+
+
+def test_a_read_only_place_for_intermediates_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch,
+                                                                     no_fusion):
+    import os
+
     real = os.access
     monkeypatch.setattr(os, "access", lambda p, mode: False if str(p) == str(tmp_path / "ro") else real(p, mode))
     (tmp_path / "ro").mkdir()
@@ -153,6 +166,41 @@ def test_json_to_a_closed_or_full_stdout_is_one_line(tmp_path, pair, capsys, mon
     assert "standard output is closed" in _one_line(capsys)
 
 
+def test_json_piped_into_head_is_quiet_as_other_output(tmp_path, pair, capsys, monkeypatch):
+    import sys
+
+    class Head:  # the reader has gone (texfuse ... --json | head -3)
+        def write(self, text):
+            raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+        def flush(self):
+            raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+    monkeypatch.setattr(sys, "stdout", Head())
+    assert main(["fuse", *map(str, pair), "-o", str(tmp_path / "f.png"), "--json"]) == 0  # was 2 and an error line
+    assert capsys.readouterr().err == "" and (tmp_path / "f.png").exists()
+
+
+def test_json_of_commands_that_write_no_file_to_a_closed_stdout(tmp_path, pair, capsys, monkeypatch):
+    import sys
+
+    manifest = tmp_path / "jobs.csv"
+    manifest.write_text(f"name,images,primitive\nj,{pair[0]};{pair[1]},cube\n")
+    monkeypatch.setattr(sys, "stdout", None)
+    for argv in (["metrics", *map(str, pair), "--fused", str(pair[0]), "--json"],  # was a traceback
+                 ["batch", str(manifest), "-o", str(tmp_path / "b"), "--dry-run", "--json"]):
+        assert main(argv) == 2
+        err = _one_line(capsys)
+        assert "--json: standard output is closed" in err and "written" not in err, err  # nothing was written
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["jobs.csv"]
+
+
+def test_a_file_name_with_a_newline_is_still_one_line(tmp_path, capsys):
+    missing = tmp_path / "a\nb.png"
+    assert main(["fuse", str(missing), str(missing), "-o", str(tmp_path / "f.png")]) == 2
+    assert "a\\nb.png" in _one_line(capsys)  # the newline shown as \n, not ending the line
+
+
 def test_a_config_that_is_not_a_file_is_refused(tmp_path, pair, capsys):
     assert main(["run", "--config", "/dev/zero", "-o", str(tmp_path / "o")]) == 2
     assert "is not a regular file" in _one_line(capsys)
@@ -166,6 +214,24 @@ def test_huge_primitive_sizes_are_refused(tmp_path, pair, capsys):
     assert main(["run", *map(str, pair), "--primitive", "torus", "--primitive-size", "major_sections=1000000",
                  "--primitive-size", "minor_sections=100000", "-o", str(tmp_path / "o")]) == 2
     assert "major_sections" in _one_line(capsys)
+
+
+@pytest.mark.parametrize("suffix", [".fits", ".blp", ".xbm", ".h5", ".palm"])
+def test_an_image_format_pillow_cannot_write_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion, suffix):
+    # Pillow knows these suffixes but cannot write an RGB image in them: a KeyError or ValueError traceback
+    # (exit 1) or a line without the file name, after the fusion
+    out = tmp_path / f"f{suffix}"
+    assert main(["fuse", *map(str, pair), "-o", str(out)]) == 2
+    assert f"output '{out}': texfuse cannot write {suffix} images" in _one_line(capsys)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_primitive_size_given_twice_is_refused(tmp_path, pair, capsys, no_fusion):
+    # the last one won, silently
+    assert main(["run", *map(str, pair), "--primitive", "torus", "--primitive-size", "major_radius=1",
+                 "--primitive-size", "major_radius=2", "-o", str(tmp_path / "o")]) == 2
+    assert "--primitive-size 'major_radius=2': major_radius is given twice" in _one_line(capsys)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_an_interrupt_during_start_up_is_one_line():
@@ -190,8 +256,9 @@ def test_an_interrupt_during_start_up_is_one_line():
 def no_fusion(monkeypatch):
     import texfuse.fusion
 
-    monkeypatch.setattr(texfuse.fusion, "fuse", lambda *a, **k: pytest.fail("the fusion ran before the check"))
+    # texfuse.fuse first: read lazily from texfuse.fusion, it would otherwise be "restored" to the stand-in
     monkeypatch.setattr(texfuse, "fuse", lambda *a, **k: pytest.fail("the fusion ran before the check"))
+    monkeypatch.setattr(texfuse.fusion, "fuse", lambda *a, **k: pytest.fail("the fusion ran before the check"))
 
 
 def test_a_mesh_without_usable_faces_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion):
@@ -200,6 +267,14 @@ def test_a_mesh_without_usable_faces_is_refused_before_fusing(tmp_path, pair, ca
     assert main(["run", *map(str, pair), "--mesh", str(line), "-o", str(tmp_path / "o")]) == 2
     err = _one_line(capsys)
     assert f"mesh '{line}' has no usable face (2 faces: 2 with zero area)" in err
+
+
+def test_a_mesh_too_large_to_map_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion):
+    # it was fused, then failed in the atlas: "`texture` must have shape (h, w, 3), got (0, 0, 3)"
+    assert main(["run", *map(str, pair), "--primitive", "torus", "--primitive-size", "major_radius=1e300",
+                 "-o", str(tmp_path / "o")]) == 2
+    assert "mesh 'torus': the mesh's coordinates are too large" in _one_line(capsys)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_projection_mesh_without_uvs_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion):
@@ -224,14 +299,25 @@ def test_bad_options_are_refused_before_fusing(tmp_path, pair, capsys, no_fusion
     assert list(tmp_path.iterdir()) == []
 
 
-def test_overwrite_onto_a_folder_it_cannot_replace_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch):
+@pytest.mark.parametrize("spec", ["dir:0,0,0", "dir:nan,1,1", "point:1,1,1:intensity=inf"])
+def test_a_bad_light_is_named(tmp_path, pair, model, capsys, no_fusion, spec):
+    manifest = tmp_path / "jobs.csv"
+    manifest.write_text(f"name,images,primitive,light\nj,{pair[0]};{pair[1]},cube,\"{spec}\"\n")
+    for argv, where in ((["run", *map(str, pair), "--primitive", "cube", "-o", str(tmp_path / "o")], ""),
+                        (["render", str(model), "-o", str(tmp_path / "r.png")], ""),
+                        (["batch", str(manifest), "-o", str(tmp_path / "b"), "--dry-run"], "job 'j' (line 2): ")):
+        assert main([*argv, "--light", spec] if argv[0] != "batch" else argv) == 2
+        assert f"{where}light '{spec}': " in _one_line(capsys)  # was "DirectionalLight `direction` must not ..."
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["jobs.csv"]
+
+
+def test_overwrite_onto_a_folder_it_cannot_replace_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch,
+                                                                            request):
     import os
 
     out = tmp_path / "out"
     assert main(["run", *map(str, pair), "--primitive", "cube", "--size", "16x16", "-o", str(out), "-q"]) == 0
-    import texfuse.fusion
-
-    monkeypatch.setattr(texfuse.fusion, "fuse", lambda *a, **k: pytest.fail("the fusion ran before the check"))
+    request.getfixturevalue("no_fusion")
     real = os.access
     monkeypatch.setattr(os, "access", lambda p, mode: False if str(p) == str(out) else real(p, mode))
     assert main(["run", *map(str, pair), "--primitive", "cube", "-o", str(out), "--overwrite"]) == 2

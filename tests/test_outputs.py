@@ -101,6 +101,23 @@ def test_overwrite_of_the_current_folder_is_refused(tmp_path, photos, monkeypatc
     assert "current folder" in capsys.readouterr().err and (out / "report.json").exists()
 
 
+@pytest.mark.parametrize("overwrite", [False, True])
+def test_a_symbolic_link_as_output_folder_is_refused_before_the_run(tmp_path, photos, capsys, overwrite):
+    # replacing a link renamed the link into a temporary folder, where a relative link no longer resolved:
+    # the finished run then failed ('No such file or directory') and left that folder behind
+    real = tmp_path / "real"
+    assert _run(photos / "a.png", photos / "b.png", "--primitive", "cube", "-o", real) == 0
+    before = _snapshot(real)
+    for link, target in ((tmp_path / "link", "real"), (tmp_path / "dangling", "nowhere")):
+        link.symlink_to(target)
+        assert _run(photos / "a.png", photos / "b.png", "--primitive", "cube", "-o", link,
+                    *(["--overwrite"] if overwrite else [])) == 2
+        err = capsys.readouterr().err
+        assert f"output folder '{link}' is a symbolic link" in err and err.count("\n") == 1, err
+    assert _snapshot(real) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "link", "real"]
+
+
 # --------------------------------------------------------------- 2. a folder that appears during a run
 
 def test_a_folder_filled_during_the_run_is_kept_and_the_result_is_named(tmp_path, photos, monkeypatch, capsys):
@@ -171,6 +188,16 @@ def test_fuse_intermediates_never_replace_an_input(tmp_path, photos, capsys):
                  "--save-intermediates", str(tmp_path)]) == 2
     assert "is one of the inputs" in capsys.readouterr().err and a.read_bytes() == before
     assert not (tmp_path / "f.png").exists()
+
+
+def test_fuse_intermediates_never_replace_the_fused_output(tmp_path, photos, capsys):
+    # the fused image was written, then replaced by the intermediate image of the same name (exit 0)
+    out = tmp_path / "intermediate.png"
+    assert main(["fuse", str(photos / "a.png"), str(photos / "b.png"), "-o", str(out),
+                 "--save-intermediates", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"--save-intermediates file '{out}' is the output" in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_render_refuses_to_overwrite_the_models_texture(tmp_path, photos, capsys):

@@ -58,8 +58,6 @@ CSV_COLUMNS = ("name", "status", "seconds", "regions", "mapped_segments", "error
 RECORDS = ".texfuse-batch"
 #: file names in OUT that a job may not take
 RESERVED = ("batch.csv", "batch.json")
-#: a CSV manifest larger than this is refused unread
-MAX_CSV_BYTES = 64 << 20
 #: batch.csv / batch.json are rewritten at most this often while jobs run (seconds)
 WRITE_INTERVAL = 5.0
 #: keys a manifest job may not set: batch chooses them
@@ -158,8 +156,8 @@ def _csv_tables(path: Path):
         if not path.is_file():
             raise TexfuseError(f"manifest '{path}' " + ("does not exist" if not path.exists()
                                                          else "is not a regular file"))
-        if path.stat().st_size > MAX_CSV_BYTES:
-            raise TexfuseError(f"manifest '{path}' is larger than {MAX_CSV_BYTES} bytes")
+        if path.stat().st_size > MAX_MANIFEST_BYTES:
+            raise TexfuseError(f"manifest '{path}' is larger than {MAX_MANIFEST_BYTES} bytes")
         text = path.read_bytes().decode("utf-8-sig")
     except UnicodeDecodeError:
         raise TexfuseError(f"manifest '{path}' is not UTF-8 text") from None
@@ -280,7 +278,11 @@ def read_manifest(path) -> list[BatchJob]:
 
 
 def _check_job(job, where: str, sizes_checked: dict) -> None:
-    """What ``run_job`` would refuse only once it runs: no images, no object, missing files, bad sizes."""
+    """What ``run_job`` would refuse only once it runs: no images, no object, missing files, bad sizes.
+
+    A primitive is built and its size checked once per (primitive, sizes). Nothing here imports numba:
+    the batch process does not need it, and its workers set their thread counts before they load it.
+    """
     from .config import parse_primitive_size
 
     if not job.images:
@@ -300,10 +302,12 @@ def _check_job(job, where: str, sizes_checked: dict) -> None:
     if job.mesh.primitive is not None:
         key = (job.mesh.primitive, job.mesh.primitive_size)
         if key not in sizes_checked:
+            from .camera import check_extent
             from .mesh import primitive
 
             try:
-                primitive(job.mesh.primitive, **parse_primitive_size(job.mesh.primitive_size, "primitive_size"))
+                mesh = primitive(job.mesh.primitive, **parse_primitive_size(job.mesh.primitive_size, "primitive_size"))
+                check_extent(mesh.vertices, f"mesh '{mesh.name}': the mesh")  # as pipeline.check_mesh, without numba
             except TexfuseError as exc:
                 raise TexfuseError(f"{where}: key 'primitive_size': {exc}") from None
             sizes_checked[key] = True
@@ -794,7 +798,8 @@ def _lock(out: Path):
 
 
 def check_batch_output(out, jobs, protect=()) -> Path:
-    """Refuse an OUT that cannot hold the batch: a file, a missing parent, or batch.csv/.json being an input."""
+    """Refuse an OUT that cannot hold the batch: a file, a missing parent, batch.csv/.json a folder or an input."""
+    from ._io import check_output_path
     from .outputs import refuse_overwriting_inputs
 
     out = Path(out)
@@ -806,6 +811,8 @@ def check_batch_output(out, jobs, protect=()) -> Path:
     inputs = [*protect, *(p for bj in jobs for p in (*bj.job.images, *mesh_files(bj.job)))]
     for name in RESERVED:
         refuse_overwriting_inputs(out / name, inputs, name)
+        if out.is_dir():
+            check_output_path(out / name, name)
     # jobs run in any order and replace their folders: no input may be inside one
     folders = {(out / bj.name).resolve(): bj.name for bj in jobs}
     for bj in jobs:

@@ -67,7 +67,7 @@ def read_toml(path, what: str = "config", max_bytes: int = MAX_CONFIG_BYTES) -> 
             raise TexfuseError(f"{label} is larger than {max_bytes} bytes; is it a {what}?")
         with open(path, "rb") as f:
             data = f.read(max_bytes + 1)
-        return tomllib.loads(data.decode("utf-8"))
+        return tomllib.loads(data.decode("utf-8-sig"))  # -sig: a byte order mark, as Windows editors write
     except TexfuseError:
         raise
     except UnicodeDecodeError:
@@ -130,7 +130,7 @@ def options_from_table(table: dict, where: str, base: Path | None = None, allowe
         if isinstance(value, dict) and key in sections:
             for k, v in value.items():
                 take(k, v, key)
-        elif isinstance(value, dict) and key != "primitive_size":
+        elif isinstance(value, dict) and key.replace("-", "_") not in sch:
             raise TexfuseError(f"{where}: unknown section [{key}] (use {', '.join(sorted(sections))})")
         else:
             take(key, value, None)
@@ -179,15 +179,21 @@ def job_from_options(options: dict, where: str = "") -> Job:
         except TexfuseError as exc:
             raise TexfuseError(f"{where}: {exc}" if where else str(exc)) from None
     lights = tuple(given.get("light") or DEFAULT_LIGHTS)
-    from .lights import parse_light
-
     for spec in lights:
-        try:
-            parse_light(spec)
-        except TexfuseError as exc:
-            raise TexfuseError(f"{where}: {exc}" if where else str(exc)) from None
+        light(spec, where)
     return Job(images=tuple(given.get("images") or ()), output=given.get("output"), lights=lights,
                overwrite=bool(given.get("overwrite", False)), **stages)
+
+
+def light(spec: str, where: str = ""):
+    """The light of a spec (``texfuse.lights.parse_light``); an error names the spec, after ``where``."""
+    from .lights import parse_light
+
+    try:
+        return parse_light(spec)
+    except TexfuseError as exc:
+        text = str(exc) if f"'{spec}'" in str(exc) else f"light '{spec}': {exc}"
+        raise TexfuseError(f"{where}: {text}" if where else text) from None
 
 
 #: integer sizes of the primitives (the others are numbers)
@@ -195,7 +201,7 @@ _INTEGER_SIZES = ("subdivisions", "major_sections", "minor_sections", "segments"
 
 
 def parse_primitive_size(items, option="--primitive-size") -> dict:
-    """``["radius=2", "subdivisions=4"]`` -> ``{"radius": 2.0, "subdivisions": 4}``."""
+    """``["radius=2", "subdivisions=4"]`` -> ``{"radius": 2.0, "subdivisions": 4}``; a name given twice is refused."""
     size = {}
     for item in items or ():
         key, sep, value = str(item).partition("=")
@@ -206,5 +212,7 @@ def parse_primitive_size(items, option="--primitive-size") -> dict:
         if not sep or not key.strip() or number is None:
             raise TexfuseError(f"{option} '{item}' must be NAME=NUMBER, for example radius=2")
         key = key.strip()
+        if key in size:
+            raise TexfuseError(f"{option} '{item}': {key} is given twice")
         size[key] = int(number) if number.is_integer() and key in _INTEGER_SIZES else number
     return size

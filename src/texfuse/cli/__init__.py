@@ -16,7 +16,6 @@ import contextlib
 import errno
 import importlib
 import importlib.util
-import json
 import logging
 import os
 import signal
@@ -127,22 +126,31 @@ def _os_error(exc: OSError) -> str:
     return f"{where}{reason}"
 
 
-def emit_json(data) -> None:
-    """Write ``data`` as JSON on stdout; a TexfuseError when stdout is closed or full."""
+def emit_json(data, written: bool = True) -> None:
+    """Write ``data`` as JSON on stdout; a TexfuseError when stdout is closed or full (a broken pipe is main's).
+
+    ``written``: the command wrote its results to files too, and the error says so.
+    """
     if sys.stdout is None:
-        raise TexfuseError("--json: standard output is closed (the results are written; drop --json)")
+        raise TexfuseError("--json: standard output is closed" + (" (the results are written; drop --json)"
+                                                                  if written else ""))
+    from ..report import report_json
+
     try:
-        json.dump(data, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        sys.stdout.write(report_json(data))  # as report.json: NaN and inf as null, NumPy values as numbers
         sys.stdout.flush()
+    except BrokenPipeError:  # the reader has gone (| head): quiet, as for any other output (see main)
+        raise
     except (OSError, ValueError) as exc:
         with contextlib.suppress(OSError, ValueError):
             sys.stdout = open(os.devnull, "w")  # nothing more to write there, even at exit
         why = _os_error(exc) if isinstance(exc, OSError) else "it is closed"
-        raise TexfuseError(f"--json: cannot write to standard output ({why}); the results are written") from None
+        raise TexfuseError(f"--json: cannot write to standard output ({why})"
+                           + ("; the results are written" if written else "")) from None
 
 
 def _error(prefix: str, message: str) -> int:
+    message = message.replace("\r", "\\r").replace("\n", "\\n")  # a file name holding a newline: still one line
     with contextlib.suppress(OSError, ValueError, AttributeError):
         print(f"{prefix}: error: {message}", file=sys.stderr)
     return 2
