@@ -17,6 +17,7 @@ def main() -> None:
     except KeyboardInterrupt:
         sys.stderr.write("texfuse: interrupted; no partial output was left\n")
         code = 130
+    _release_semaphores()
     for stream in (sys.stdout, sys.stderr):
         try:
             if stream is not None:
@@ -24,3 +25,21 @@ def main() -> None:
         except (OSError, ValueError):
             pass
     os._exit(code)
+
+
+def _release_semaphores() -> None:
+    """Unlink the named semaphores of a process pool (``batch``) as interpreter exit would.
+
+    ``os._exit`` skips multiprocessing's exit finalizers. After an interrupted
+    batch the pool's queue locks were then still registered, and
+    multiprocessing's resource tracker printed "There appear to be N leaked
+    semaphore objects" on stderr once texfuse had gone: a second line after
+    the one-line message. ``_run_finalizers(0)`` is what multiprocessing's
+    own exit function runs first.
+    """
+    util = sys.modules.get("multiprocessing.util")
+    if util is not None:
+        try:
+            util._run_finalizers(0)
+        except Exception:  # noqa: BLE001 - leaving anyway: never let the cleanup change the exit status
+            pass

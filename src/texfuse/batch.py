@@ -560,6 +560,7 @@ def process_pool(workers: int | None = None, threads: int | None = None):
 
     workers = workers or cores()
     threads = threads or max(1, cores() // workers)
+    _start_resource_tracker()
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_init_worker, initargs=(threads,))
     clean = False
@@ -571,6 +572,29 @@ def process_pool(workers: int | None = None, threads: int | None = None):
             pool.shutdown(wait=True)
         else:
             _terminate(pool)
+
+
+def _start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker without its "leaked semaphore" warning.
+
+    A pool stopped by Ctrl-C or SIGTERM can leave a queue lock still
+    registered (a worker killed while it held it, a pool being replaced);
+    the tracker unlinks it once texfuse has gone, which is its job, but it
+    also printed "There appear to be N leaked semaphore objects" on stderr,
+    after the one-line message. Only the tracker's own process gets the
+    warning filter (its environment at start); the workers do not.
+    """
+    from multiprocessing import resource_tracker
+
+    old = os.environ.get("PYTHONWARNINGS")
+    os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [old, "ignore:resource_tracker:UserWarning"]))
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        if old is None:
+            del os.environ["PYTHONWARNINGS"]
+        else:
+            os.environ["PYTHONWARNINGS"] = old
 
 
 def _terminate(pool, timeout: float = 30.0) -> None:
