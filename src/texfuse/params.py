@@ -476,7 +476,7 @@ class MeshParams(_Params):
     mesh: Any = param(None, "path", "the object: OBJ, PLY, STL, OFF, GLB or glTF (quads and polygons are triangulated)", optional=True, metavar="FILE")
     primitive: str | None = param(None, "choice", "a built-in object: sphere, torus, cube, plane, cylinder", choices=PRIMITIVES,
                                   optional=True, metavar="NAME")
-    primitive_size: tuple = param((), "texts", "a size of the primitive, repeatable: sphere `radius`, `subdivisions`; torus `major_radius`, `minor_radius`, `major_sections`, `minor_sections`; cube `size`; plane `size`, `segments`; cylinder `radius`, `height`, `sections`",
+    primitive_size: tuple = param((), "texts", "a size of the primitive, repeatable (each name once): sphere `radius`, `subdivisions`; torus `major_radius`, `minor_radius`, `major_sections`, `minor_sections`; cube `size`; plane `size`, `segments`; cylinder `radius`, `height`, `sections`",
                                   metavar="NAME=NUMBER")
 
     def _check_together(self) -> None:
