@@ -455,6 +455,12 @@ def point_bounds(points, lo, hi):
                     hi[k] = v
 
 
+#: the (u, v) world axes of box projection by ``_box_axis`` (2 main + positive):
+#: -x (z, y), +x (y, z), -y (x, z), +y (z, x), -z (y, x), +z (x, y)
+BOX_U = (2, 1, 0, 2, 1, 0)
+BOX_V = (1, 2, 2, 0, 0, 1)
+
+
 @ngjit
 def box_texels(corners, normal, lo, scale, offset, use_offset, out):
     """Box projection of triangle corners: ``out[n, c] = (corners[n, c, (a, b)] - lo[(a, b)]) * scale``
@@ -476,18 +482,8 @@ def box_texels(corners, normal, lo, scale, offset, use_offset, out):
         Output.
     """
     for n in range(corners.shape[0]):
-        main = 0
-        best = abs(normal[n, 0])
-        for k in range(1, 3):
-            if abs(normal[n, k]) > best:
-                main, best = k, abs(normal[n, k])
-        positive = normal[n, main] >= 0
-        if main == 0:
-            a, b = (1, 2) if positive else (2, 1)
-        elif main == 1:
-            a, b = (2, 0) if positive else (0, 2)
-        else:
-            a, b = (0, 1) if positive else (1, 0)
+        axis = _box_axis(normal, n)
+        a, b = BOX_U[axis], BOX_V[axis]
         for c in range(3):
             x = (corners[n, c, a] - lo[a]) * scale
             y = (corners[n, c, b] - lo[b]) * scale
