@@ -6,6 +6,7 @@ writes its own batch folder. Inputs are 48 x 48 crops of scikit-image's
 photographs, made here.
 """
 
+import contextlib
 import csv
 import json
 import os
@@ -313,6 +314,54 @@ def test_a_killed_worker_fails_no_other_job(folder, tmp_path):
     assert listing(out) == [RECORDS, "astro", "batch.csv", "batch.json", "cat"]  # its staged folder is gone
 
 
+def proc_status(pid: int, key: str) -> str:
+    """A field of /proc/PID/status ("" once the process is gone)."""
+    try:
+        lines = Path(f"/proc/{pid}/status").read_text().splitlines()
+    except OSError:
+        return ""
+    return next((line.split(":", 1)[1].strip() for line in lines if line.startswith(key + ":")), "")
+
+
+def pending(pid: int) -> int:
+    """The signals sent to process ``pid`` and not yet delivered (a bit mask, bit n-1 for signal n)."""
+    return int(proc_status(pid, "ShdPnd") or "0", 16) | int(proc_status(pid, "SigPnd") or "0", 16)
+
+
+def wait_for(condition, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.005)
+
+
+def freeze_two_workers(out: Path, deadline: float) -> list:
+    """Stop (SIGSTOP) two pool workers, each in the middle of a job: their staged folders stay until SIGCONT.
+
+    A job is fast, so it is not enough to look for two staged folders at one
+    moment: a worker is stopped when its folder is seen, and kept stopped only
+    if, once it is stopped, the folder is still there.
+    """
+    frozen = []
+    while time.monotonic() < deadline and len(frozen) < 2:
+        for owner in out.glob(".*.part/.texfuse-owner"):
+            try:
+                pid = json.loads(owner.read_text())["pid"]
+            except (OSError, ValueError, KeyError):
+                continue
+            if pid in frozen:
+                continue
+            os.kill(pid, signal.SIGSTOP)
+            wait_for(lambda: proc_status(pid, "State")[:1] in ("T", ""))
+            if owner.parent.is_dir():
+                frozen.append(pid)
+            else:
+                os.kill(pid, signal.SIGCONT)
+        time.sleep(0.005)
+    return frozen
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads signal state from /proc (Linux)")
 @pytest.mark.parametrize("how", ["SIGTERM to the batch", "Ctrl-C to the process group"])
 def test_interrupt_keeps_finished_jobs_and_leaves_no_partial_folder(folder, tmp_path, how):
     body = "".join(toml_job(f"job{k}", PHOTOS[k % 3]) for k in range(6))
@@ -323,17 +372,23 @@ def test_interrupt_keeps_finished_jobs_and_leaves_no_partial_folder(folder, tmp_
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     proc = subprocess.Popen([sys.executable, "-m", "texfuse", "batch", str(manifest), "-o", str(out), "--workers", "2",
                              "-q"], env=env, start_new_session=True, stderr=subprocess.PIPE, text=True)
+    frozen = []
     try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and len(list(out.glob(".*.part"))) < 2:
-            time.sleep(0.05)
-        assert len(list(out.glob(".*.part"))) == 2, "the two workers were not seen running jobs"
-        if how.startswith("SIGTERM"):
-            proc.send_signal(signal.SIGTERM)
+        frozen = freeze_two_workers(out, time.monotonic() + 120)
+        assert len(frozen) == 2, "the two workers were not seen running jobs"
+        signum = signal.SIGTERM if how.startswith("SIGTERM") else signal.SIGINT
+        if signum == signal.SIGTERM:
+            proc.send_signal(signum)  # the batch then terminates the workers
         else:
-            os.killpg(proc.pid, signal.SIGINT)
+            os.killpg(proc.pid, signum)
+        for pid in frozen:  # each has the signal waiting, mid-job, before it runs on
+            wait_for(lambda: pending(pid) & (1 << (signal.SIGTERM - 1) | 1 << (signal.SIGINT - 1)))
+            os.kill(pid, signal.SIGCONT)
         _, err = proc.communicate(timeout=120)
     finally:
+        for pid in frozen:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGCONT)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == (143 if how.startswith("SIGTERM") else 130), err
