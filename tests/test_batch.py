@@ -127,6 +127,10 @@ def test_pool_and_dask_give_the_same_folders_counts_and_textures(folder, tmp_pat
     assert pool.submit(eval, "__import__('numba').config.NUMBA_NUM_THREADS").result() == threads
     assert set(client.run(eval, "__import__('numba').config.NUMBA_NUM_THREADS").values()) == {threads}
     assert len({r["worker"] for r in la.values()}) <= 2
+    # no statistical profiler in the workers (7 % of a job's CPU time), and no profile was taken
+    settings = "__import__('dask').config.get('distributed.worker.profile.enabled')"
+    assert set(client.run(eval, settings).values()) == {False}
+    assert client.profile() == client.profile(start=0) and not client.profile().get("children")
     # Dask's default MALLOC_TRIM_THRESHOLD_ (1.5 x slower jobs) is not given to the workers; its thread limits are
     if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
         assert set(client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_")).values()) == {None}

@@ -689,8 +689,8 @@ def dask_client(scheduler: str):
     """A dask.distributed Client: a LocalCluster on 127.0.0.1 for ``local:N``, else the scheduler at the address.
 
     A LocalCluster has N worker processes (started by spawn) of one thread
-    each, with ``NUMBA_NUM_THREADS`` = cores // N, and no dashboard; it is
-    closed on exit.
+    each, with ``NUMBA_NUM_THREADS`` = cores // N, no dashboard and no
+    statistical profiler; it is closed on exit.
     """
     import logging
 
@@ -704,7 +704,13 @@ def dask_client(scheduler: str):
         # Dask's default MALLOC_TRIM_THRESHOLD_=65536 makes a texfuse job about 1.5 x slower (bench/batch.py):
         # the workers keep glibc's default, as the local pool's do
         with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
-                              "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+                              "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                              # no dashboard reads them: the statistical profiler (it samples every thread's
+                              # stack every 10 ms, 7 % of a job's CPU time) is off, and the event-loop and
+                              # system monitors tick less often
+                              "distributed.worker.profile.enabled": False,
+                              "distributed.admin.tick.interval": "500ms",
+                              "distributed.admin.system-monitor.interval": "2s"}):
             try:
                 if "MALLOC_TRIM_THRESHOLD_" not in _USER_ENVIRON:
                     os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
