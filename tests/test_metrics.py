@@ -333,9 +333,10 @@ def test_fusion_metrics_agrees_with_the_single_metrics(astronaut):
     json.dumps(m, allow_nan=False)
     fg, ag, bg = to_gray(f), to_gray(a), to_gray(b)
     assert m["EN"] == entropy(fg)
-    assert m["SF"] == spatial_frequency(fg)
     assert m["SD"] == standard_deviation(fg)
-    assert m["AG"] == average_gradient(fg)
+    # the kernel sums row by row, NumPy pairwise over the image: equal up to rounding
+    assert m["SF"] == pytest.approx(spatial_frequency(fg), rel=1e-13)
+    assert m["AG"] == pytest.approx(average_gradient(fg), rel=1e-13)
     assert m["MI"] == pytest.approx(mutual_information(ag, fg) + mutual_information(bg, fg), abs=1e-12)
     assert m["QMI"] == pytest.approx(qmi([ag, bg], fg), abs=1e-12)
     assert m["QABF"] == pytest.approx(qabf([ag, bg], fg), abs=1e-12)
@@ -402,3 +403,20 @@ def test_bad_shapes_raise():
         entropy(np.zeros((4, 5, 2), dtype=np.uint8))
     with pytest.raises(TexfuseError, match="`gray` has NaN or infinite values"):
         entropy(np.array([[1.0, np.nan]]))
+
+
+@pytest.mark.parametrize("shape", [(13, 9), (13, 9, 3), (1, 7), (6, 1)])
+def test_fusion_metrics_in_blocks_of_rows_equals_one_block(shape):
+    # each block sees one row of context above and below: the sums are those of the whole image
+    rng = np.random.default_rng(sum(shape))
+    sources = [rng.integers(0, 256, shape, dtype=np.uint8) for _ in range(3)]
+    fused = rng.integers(0, 256, shape, dtype=np.uint8)
+    whole = fusion_metrics(sources, fused, block_rows=shape[0])
+    for rows in (1, 2, 5):
+        assert fusion_metrics(sources, fused, block_rows=rows) == pytest.approx(whole, rel=1e-12, nan_ok=True)
+    g = [to_gray(s) if s.ndim == 3 else s.astype(float) for s in sources]
+    f = to_gray(fused) if fused.ndim == 3 else fused.astype(float)
+    assert whole["SF"] == pytest.approx(spatial_frequency(f), rel=1e-13)
+    assert whole["AG"] == pytest.approx(average_gradient(f), rel=1e-13)
+    if shape[0] > 1 and shape[1] > 1:
+        assert whole["QABF"] == pytest.approx(_qabf_slow(g, f), abs=1e-12)

@@ -2,8 +2,10 @@
 
 Every metric but PSNR and SSIM works on the BT.601 gray image (float64 on the
 0..255 scale, :func:`texfuse.images.to_gray`) of each source S_1..S_K and of the
-fused image F. Everything is vectorised NumPy / SciPy and linear in the pixel
-count.
+fused image F. Everything is linear in the pixel count: NumPy for the
+histograms and the single-image metrics, one numba kernel
+(``_kernels.metrics``) for the gradient sums of ``fusion_metrics`` and for
+Q^AB/F.
 
 Conventions where SPEC 11 leaves a choice (each repeated in the function's
 docstring):
@@ -17,8 +19,8 @@ docstring):
 - AG: the image is padded by replicating its last row and column, so the
   forward difference is 0 across the last column (dx) and the last row (dy);
   the mean is over all ``M N`` pixels.
-- Q^AB/F: Sobel 3 x 3 with borders replicated (``scipy.ndimage.sobel``,
-  ``mode="nearest"``); ``s_x`` is the derivative along the columns (to the
+- Q^AB/F: Sobel 3 x 3 with borders replicated (the operations of
+  ``scipy.ndimage.sobel`` with ``mode="nearest"``); ``s_x`` is the derivative along the columns (to the
   right), ``s_y`` along the rows (downwards). Where ``g_S = g_F = 0``, G = 1
   (the pixel's weight ``g_S`` is 0, so this does not change Q). As SPEC and the
   paper write it, alpha = pi/2 wherever ``s_x = 0`` (whatever the sign of
@@ -53,6 +55,7 @@ LEVELS = 256
 # Q^AB/F constants (SPEC 11, Xydeas and Petrovic 2000)
 GAMMA_G, KAPPA_G, SIGMA_G = 0.9994, -15.0, 0.5
 GAMMA_A, KAPPA_A, SIGMA_A = 0.9879, -22.0, 0.8
+_QABF_CONSTANTS = np.array([GAMMA_G, KAPPA_G, SIGMA_G, GAMMA_A, KAPPA_A, SIGMA_A])
 #: Q^AB/F when F equals every source: G = A = 1 in both sigmoids (about 0.97479).
 QABF_CEILING = (GAMMA_G / (1.0 + math.exp(KAPPA_G * (1.0 - SIGMA_G)))
                 * GAMMA_A / (1.0 + math.exp(KAPPA_A * (1.0 - SIGMA_A))))
@@ -86,25 +89,18 @@ class _Accumulator:
         self.m2 += m2 + delta * delta * self.n * n / total
         self.mean += delta * n / total
         self.n = total
-        dx = np.diff(fi, axis=1)
-        self.rf2 += float(np.square(dx).sum())
-        below = f[r0 - e0:r1 - e0 + 1] if r1 < height else fi  # rows r0..r1 (the last image row has no pair)
-        dy_pairs = np.diff(below, axis=0)
-        self.cf2 += float(np.square(dy_pairs).sum())
-        dxa = np.concatenate([dx, np.zeros((fi.shape[0], 1))], axis=1)  # last column replicated: 0
-        dya = dy_pairs if r1 < height else np.concatenate([dy_pairs, np.zeros((1, fi.shape[1]))], axis=0)
-        self.ag += float(np.sqrt((dxa * dxa + dya * dya) / 2.0).sum())
-        gf, alf = _sobel(f)
-        gf, alf = gf[inner], alf[inner]
+        s = np.empty((len(sources),) + f.shape)
         for k, src in enumerate(sources):
-            g = _gray(np.asarray(src)[e0:e1], f"sources[{k}]")
-            sb = _bins(g[inner])
+            s[k] = _gray(np.asarray(src)[e0:e1], f"sources[{k}]")
+            sb = _bins(s[k][inner])
             self.s_hist[k] += np.bincount(sb, minlength=LEVELS)
             self.joint[k] += np.bincount(sb * LEVELS + fb, minlength=LEVELS * LEVELS)
-            gs, als = _sobel(g)
-            gs, als = gs[inner], als[inner]
-            self.q_num += float((_edge_preservation(gs, als, gf, alf) * gs).sum())
-            self.q_den += float(gs.sum())
+        rf2, cf2, ag, q_num, q_den = _gradient_sums(f, s, r0 - e0, r1 - r0)
+        self.rf2 += rf2
+        self.cf2 += cf2
+        self.ag += ag
+        self.q_num += q_num
+        self.q_den += q_den
 
     def metrics(self) -> dict:
         mis = [_mi_joint(j.reshape(LEVELS, LEVELS), self.n) for j in self.joint]
@@ -403,36 +399,27 @@ def qmi(sources, fused) -> float:
 # --------------------------------------------------------------------------- Q^AB/F
 
 
-def _sobel(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sobel edge strength g and angle alpha of a gray image, borders replicated."""
-    from scipy import ndimage as ndi
+def _gradient_sums(f: np.ndarray, s: np.ndarray, top: int, m: int) -> tuple:
+    """Sums over rows top..top+m-1 of the gray block ``f`` (n, W) and the sources' ``s`` (K, n, W).
 
-    sx = ndi.sobel(g, axis=1, mode="nearest")  # d/d column (to the right)
-    sy = ndi.sobel(g, axis=0, mode="nearest")  # d/d row (downwards)
-    strength = np.sqrt(sx * sx + sy * sy)
-    ratio = np.divide(sy, sx, out=np.zeros_like(sy), where=sx != 0)
-    alpha = np.where(sx != 0, np.arctan(ratio), np.pi / 2)
-    return strength, alpha
+    (rf2, cf2, ag, q_num, q_den): the squared differences to the right and
+    downwards, the average-gradient terms, and Q^AB/F's numerator and
+    denominator summed over the K sources (``_kernels.metrics.gradient_rows``,
+    row by row on the shared pool; the rows' sums then added by NumPy).
+    """
+    from ._kernels.metrics import gradient_rows
+    from ._threads import in_parallel
 
-
-def _edge_preservation(gs, als, gf, alf) -> np.ndarray:
-    """Q^{SF}(p) of SPEC 11 for every pixel, given the Sobel strength and angle of S and F."""
-    hi = np.maximum(gs, gf)
-    G = np.divide(np.minimum(gs, gf), hi, out=np.ones_like(hi), where=hi > 0)  # g_F/g_S if g_S > g_F else g_S/g_F
-    A = 1.0 - np.abs(als - alf) / (np.pi / 2)
-    qg = GAMMA_G / (1.0 + np.exp(KAPPA_G * (G - SIGMA_G)))
-    qa = GAMMA_A / (1.0 + np.exp(KAPPA_A * (A - SIGMA_A)))
-    return qg * qa
+    rows = np.empty((3, m))
+    q = np.empty((2, s.shape[0], m))
+    in_parallel(gradient_rows, m, top, np.ascontiguousarray(f), np.ascontiguousarray(s), _QABF_CONSTANTS,
+                rows[0], rows[1], rows[2], q[0], q[1], min_chunk=4)
+    rf2, cf2, ag = (float(r.sum()) for r in rows)
+    return rf2, cf2, ag, float(q[0].sum()), float(q[1].sum())
 
 
 def _qabf(src_gray: list, f_gray: np.ndarray) -> float:
-    gf, alf = _sobel(f_gray)
-    num = 0.0
-    den = 0.0
-    for s in src_gray:
-        gs, als = _sobel(s)
-        num += float((_edge_preservation(gs, als, gf, alf) * gs).sum())
-        den += float(gs.sum())
+    *_, num, den = _gradient_sums(f_gray, np.stack(src_gray), 0, f_gray.shape[0])
     return num / den if den > 0 else float("nan")
 
 
