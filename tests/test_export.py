@@ -33,14 +33,18 @@ def _validator():
 
 
 @pytest.fixture(scope="module")
-def textured():
+def mapped():
     image = data.astronaut()[::2, ::2].copy()
     labels = segmentation.slic(image, n_segments=100, start_label=0).astype(np.int32)
     r = int(labels.max()) + 1
     fr = FusionResult(image, np.zeros(labels.shape, np.int64), labels, np.zeros(labels.shape, bool),
                       np.zeros(r, np.int64), np.zeros((2, r)), np.ones((2, r)), image)
-    mesh, _ = map_texture(primitive("torus"), fr)
-    return mesh
+    return map_texture(primitive("torus"), fr)
+
+
+@pytest.fixture(scope="module")
+def textured(mapped):
+    return mapped[0]
 
 
 def _texture_of(tm):
@@ -221,3 +225,24 @@ def test_coordinates_beyond_float32_are_refused(tmp_path):
     with pytest.raises(TexfuseError, match="too large for glTF's float32"):
         export_glb(m, tmp_path / "a.glb")
     assert not any(tmp_path.iterdir())
+
+
+def test_texture_encoded_once_gives_the_same_files(tmp_path, mapped):
+    from texfuse.export import png_bytes
+    from texfuse.pipeline import write_model
+
+    textured, report = mapped
+    png = png_bytes(textured.texture)
+    for name, kw in (("own", {}), ("given", {"texture_png": png})):
+        (tmp_path / name).mkdir()
+        export_obj(textured, tmp_path / name / "m.obj", **kw)
+        export_glb(textured, tmp_path / name / "m.glb", **kw)
+    for f in ("m.obj", "m.mtl", "m.png", "m.glb"):
+        assert (tmp_path / "own" / f).read_bytes() == (tmp_path / "given" / f).read_bytes(), f
+    assert (tmp_path / "own" / "m.png").read_bytes() == png
+    # run's model files: atlas.png, model.png and the GLB's image are one encoding of the atlas
+    (tmp_path / "run").mkdir()
+    write_model(tmp_path / "run", textured, report)
+    glb = (tmp_path / "run" / "model.glb").read_bytes()
+    assert (tmp_path / "run" / "atlas.png").read_bytes() == (tmp_path / "run" / "model.png").read_bytes() == png
+    assert png in glb

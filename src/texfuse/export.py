@@ -71,8 +71,12 @@ def _corner_table(textured):
     return unique[:, 0].astype(np.int64), unique[:, 1:3], unique[:, 3:], inverse.reshape(-1, 3)
 
 
-def _png_bytes(image) -> bytes:
-    """PNG encoding of an (h, w, 3) uint8 image; zlib level 1 (several times faster than 6, files ~20 % larger)."""
+def png_bytes(image) -> bytes:
+    """PNG encoding of an (h, w, 3) uint8 image; zlib level 1 (several times faster than 6, files ~20 % larger).
+
+    The texture's file of both exporters: encode it once and pass it as
+    their ``texture_png`` when writing several files of one texture.
+    """
     from PIL import Image
 
     buf = io.BytesIO()
@@ -86,7 +90,7 @@ def _rows(fmt: str, array) -> str:
     return (fmt * len(array)) % tuple(array.ravel().tolist()) if len(array) else ""
 
 
-def export_obj(textured_mesh, path, shading="smooth", crease_angle=30.0) -> Path:
+def export_obj(textured_mesh, path, shading="smooth", crease_angle=30.0, texture_png: bytes | None = None) -> Path:
     """Write ``path`` (.obj), its .mtl and the texture as .png beside it.
 
     Parameters
@@ -99,6 +103,8 @@ def export_obj(textured_mesh, path, shading="smooth", crease_angle=30.0) -> Path
     crease_angle : float, degrees in 0..180
         The normals written (``vn``) are the ones ``render`` shades with
         under these options (see the module docstring).
+    texture_png : bytes, optional
+        ``png_bytes(textured_mesh.texture)``, when the caller has it already.
 
     Returns
     -------
@@ -136,7 +142,7 @@ def export_obj(textured_mesh, path, shading="smooth", crease_angle=30.0) -> Path
     ])
 
     with atomic_path(png, "OBJ texture") as tmp:
-        tmp.write_bytes(_png_bytes(textured.texture))
+        tmp.write_bytes(png_bytes(textured.texture) if texture_png is None else texture_png)
     save_text(mtl, f"newmtl {MATERIAL}\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nd 1\nillum 1\nmap_Kd {png.name}\n", "MTL file")
     save_text(path, text, "OBJ file")
     return path
@@ -147,7 +153,7 @@ def _gltf_uv(uv):
     return np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])
 
 
-def export_glb(textured_mesh, path, shading="smooth", crease_angle=30.0) -> Path:
+def export_glb(textured_mesh, path, shading="smooth", crease_angle=30.0, texture_png: bytes | None = None) -> Path:
     """Write a binary glTF 2.0 file (one mesh, one material, the texture embedded as PNG).
 
     Parameters
@@ -158,6 +164,8 @@ def export_glb(textured_mesh, path, shading="smooth", crease_angle=30.0) -> Path
     crease_angle : float, degrees in 0..180
         The normals written (``NORMAL``) are the ones ``render`` shades
         with under these options (see the module docstring).
+    texture_png : bytes, optional
+        ``png_bytes(textured_mesh.texture)``, when the caller has it already.
 
     Returns
     -------
@@ -184,7 +192,7 @@ def export_glb(textured_mesh, path, shading="smooth", crease_angle=30.0) -> Path
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)  # unit in float32 too
     texcoord = _gltf_uv(uv).astype(np.float32)
     index = indices.reshape(-1).astype(np.uint32)
-    png = _png_bytes(textured.texture)
+    png = png_bytes(textured.texture) if texture_png is None else texture_png
 
     blobs, views = [], []
     offset = 0

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import save_image, save_images, save_text
+from ._io import atomic_path, save_image, save_images, save_text
 from .config import DEFAULT_LIGHTS, RUN_SIZE, Job
 from .errors import TexfuseError
 from .outputs import check_output_folder, staged_folder
@@ -209,17 +209,24 @@ def check_mesh(mesh, mapping: MappingParams | None = None, name=None) -> None:
         raise TexfuseError(f"`projection` 'mesh': {label} has no UVs of its own (use --projection auto or box)")
 
 
-def write_intermediates(folder: Path, result) -> dict:
-    """The IF image, segmentation picture, decision map and regions.csv of a FusionResult."""
+def write_intermediates(folder: Path, result, fused: bool = False) -> dict:
+    """The IF image, segmentation picture, decision map and regions.csv of a FusionResult (and fused.png).
+
+    The PNGs are encoded at once on the shared pool.
+    """
     from .pictures import decision_picture, segmentation_picture
     from .region_fusion import region_table, table_csv
 
     pictures = {"intermediate": result.intermediate,
                 "segmentation": segmentation_picture(result.labels, result.dams),
                 "decision": decision_picture(result.labels, result.choice)}
+    if fused:
+        pictures["fused"] = result.fused
     files = dict(zip(pictures, save_images((folder / f"{k}.png", v) for k, v in pictures.items())))
     files["regions"] = save_text(folder / "regions.csv", table_csv(
         region_table(result.labels, result.choice, result.contrast, result.entropy)))
+    if fused:
+        files["fused"] = files.pop("fused")  # listed last, as before
     return files
 
 
@@ -230,9 +237,7 @@ INTERMEDIATE_FILES = ("intermediate.png", "segmentation.png", "decision.png", "r
 def write_fusion(folder: Path, result, progress=None, timings=None) -> dict:
     """The image side's files: the intermediates (``write_intermediates``) and fused.png."""
     with timed(progress, {} if timings is None else timings, "write fusion images"):
-        files = write_intermediates(folder, result)
-        files["fused"] = save_image(folder / "fused.png", result.fused)
-        return files
+        return write_intermediates(folder, result, fused=True)
 
 
 def write_model(folder: Path, textured, mapping_report, render: RenderParams | None = None, progress=None,
@@ -241,17 +246,20 @@ def write_model(folder: Path, textured, mapping_report, render: RenderParams | N
 
     The models carry the normals ``render`` shades with (``render.shading``, ``render.crease_angle``).
     """
-    from .export import export_glb, export_obj
+    from .export import export_glb, export_obj, png_bytes
     from .report import report_json
 
     normals = {} if render is None else dict(shading=render.shading, crease_angle=render.crease_angle)
     with timed(progress, {} if timings is None else timings, "export"):
+        png = png_bytes(textured.texture)  # atlas.png, model.png and the GLB's image: encoded once
+        with atomic_path(folder / "atlas.png", "output image") as tmp:
+            tmp.write_bytes(png)
         return {
-            "atlas": save_image(folder / "atlas.png", textured.texture),
-            "obj": export_obj(textured, folder / "model.obj", **normals),
+            "atlas": folder / "atlas.png",
+            "obj": export_obj(textured, folder / "model.obj", texture_png=png, **normals),
             "mtl": folder / "model.mtl",
             "obj_texture": folder / "model.png",
-            "glb": export_glb(textured, folder / "model.glb", **normals),
+            "glb": export_glb(textured, folder / "model.glb", texture_png=png, **normals),
             "mapping": save_text(folder / "mapping.json", report_json(mapping_report.to_dict())),
         }
 
