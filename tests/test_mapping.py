@@ -122,6 +122,47 @@ def test_exact_matching_count_is_maximal_on_larger_inputs():
     assert np.all(ok[s, c])
 
 
+def _cost_matrices():
+    """Square, wide and tall cost matrices: random floats, few integer levels (many ties), constants,
+    and matching-like ones where incompatible pairs all carry one large price."""
+    rng = np.random.default_rng(42)
+    for n, m in [(1, 1), (1, 5), (5, 1), (2, 2), (3, 7), (7, 3), (6, 6), (12, 9), (9, 30), (40, 40)]:
+        yield rng.random((n, m))
+        yield rng.integers(0, 3, (n, m)).astype(float)
+        yield np.full((n, m), 2.5)
+        cost = rng.random((n, m)) * 3
+        cost[rng.random((n, m)) < 0.6] = (min(n, m) + 1) * 4.0
+        yield cost
+        yield -rng.integers(-5, 5, (n, m)).astype(float)  # negative entries too
+
+
+def test_linear_sum_assignment_equals_scipys():
+    from scipy.optimize import linear_sum_assignment as scipy_lsa
+
+    from texfuse.matching import linear_sum_assignment
+
+    for k, cost in enumerate(_cost_matrices()):
+        rows, cols = linear_sum_assignment(cost)
+        want_rows, want_cols = scipy_lsa(cost)
+        assert rows.dtype == cols.dtype == np.int64
+        np.testing.assert_array_equal(rows, want_rows, err_msg=f"case {k} {cost.shape}")
+        np.testing.assert_array_equal(cols, want_cols, err_msg=f"case {k} {cost.shape}")
+    # optimal against brute force, negative costs included
+    rng = np.random.default_rng(5)
+    for n, m in [(4, 3), (3, 4), (5, 5), (2, 5), (5, 1)] * 6:
+        cost = np.round(rng.normal(0, 2, (n, m)), 1)
+        rows, cols = linear_sum_assignment(cost)
+        assert len(set(rows)) == len(set(cols)) == min(n, m) and list(rows) == sorted(rows)
+        if n <= m:
+            best = min(sum(cost[i, p[i]] for i in range(n)) for p in itertools.permutations(range(m), n))
+        else:
+            best = min(sum(cost[p[j], j] for j in range(m)) for p in itertools.permutations(range(n), m))
+        assert cost[rows, cols].sum() == pytest.approx(best, abs=1e-9)
+    assert [len(a) for a in linear_sum_assignment(np.zeros((0, 4)))] == [0, 0]
+    with pytest.raises(TexfuseError, match="finite"):
+        linear_sum_assignment(np.array([[1.0, np.inf]]))
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_greedy_matches_naive(seed):
     rng = np.random.default_rng(seed)

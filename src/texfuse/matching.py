@@ -4,8 +4,9 @@ A segment of P pixels has the world area P s^2 at the texel scale s (world
 units per texel side). It is compatible with a chart when the chart's area
 over that world area is within [1/tol, tol]. The assignment first maximises
 the number of matched pairs, then minimises the sum of
-``|ln area ratio| + 0.25 |ln elongation ratio|``: exactly (scipy's
-``linear_sum_assignment``) while segments x charts is small, else greedily.
+``|ln area ratio| + 0.25 |ln elongation ratio|``: exactly (a linear
+assignment solver, with scipy's answers) while segments x charts is small,
+else greedily.
 """
 
 from __future__ import annotations
@@ -125,8 +126,8 @@ def match_segments(segment_area, segment_elongation, chart_area, chart_elongatio
     method : str
         ``"exact"``: first the most pairs, then the least total cost
         ``|ln area ratio| + 0.25 |ln elongation ratio|``, by
-        ``scipy.optimize.linear_sum_assignment`` with incompatible pairs
-        priced out. ``"greedy"``: segments, largest first, each take the free
+        :func:`linear_sum_assignment` (the same pairs as scipy's) with
+        incompatible pairs priced out. ``"greedy"``: segments, largest first, each take the free
         chart nearest in log area within ``tol`` (two union-find "next free"
         arrays over the sorted chart areas, O((S + C) log C)); the
         orientation term is not used and the count is not guaranteed maximal.
@@ -137,8 +138,6 @@ def match_segments(segment_area, segment_elongation, chart_area, chart_elongatio
         return np.zeros(0, np.int64), np.zeros(0, np.int64), "none"
     ls, lc = np.log(segment_area), np.log(chart_area)
     if n_s * n_c <= exact_limit:
-        from scipy.optimize import linear_sum_assignment
-
         d_area = np.abs(lc[None, :] - ls[:, None])
         cost = d_area + ORIENTATION_WEIGHT * np.abs(np.log(chart_elongation)[None, :]
                                                    - np.log(segment_elongation)[:, None])
@@ -160,6 +159,32 @@ def match_segments(segment_area, segment_elongation, chart_area, chart_elongatio
     greedy_match(np.ascontiguousarray(lc[order_c]), ls, order_s, log_tol, match)
     seg = np.flatnonzero(match >= 0)
     return seg.astype(np.int64), order_c[match[seg]].astype(np.int64), "greedy"
+
+
+def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-cost assignment of rows to columns: the same (rows, cols) as ``scipy.optimize.linear_sum_assignment``.
+
+    ``cost`` is a finite (n, m) float array; min(n, m) pairs are returned,
+    sorted by row. (A numba kernel, ``_kernels.mapping.min_cost_assignment``,
+    that makes scipy's choices between equal costs; it saves importing
+    ``scipy.optimize``, 0.2-0.4 s of every run's start.)
+    """
+    from ._kernels.mapping import min_cost_assignment
+
+    cost = np.asarray(cost, dtype=np.float64)
+    if cost.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    tall = cost.shape[0] > cost.shape[1]
+    wide = np.ascontiguousarray(cost.T if tall else cost)
+    if not np.all(np.isfinite(wide)):
+        raise TexfuseError("the assignment's costs must be finite")
+    col_of_row = np.empty(wide.shape[0], dtype=np.int64)
+    if not min_cost_assignment(wide, col_of_row):
+        raise TexfuseError("the assignment has no finite solution")
+    if tall:  # rows of ``wide`` are the columns: sort the pairs by their row
+        order = np.argsort(col_of_row)
+        return col_of_row[order], order.astype(np.int64)
+    return np.arange(wide.shape[0], dtype=np.int64), col_of_row
 
 
 def unmatched_reasons(log_a, log_b, matched_a, log_tol, none_reason, taken_reason) -> dict:

@@ -1,4 +1,4 @@
-"""Kernels of stage 6: segment moments, greedy segment -> chart matching, box projection, cover
+"""Kernels of stage 6: segment moments, exact and greedy segment -> chart matching, box projection, cover
 islands and cells, tile packing, atlas filling and UVs, and seam blending."""
 
 import numpy as np
@@ -64,6 +64,94 @@ def greedy_match(chart_log_area, segment_log_area, segment_order, log_tol, match
             right[best] = best + 1
             left[best + 1] = best
     return match
+
+
+@ngjit
+def min_cost_assignment(cost, col_of_row):
+    """The assignment of every row of a wide ``cost`` (n_r <= n_c) to its own column, at the least total cost.
+
+    Parameters
+    ----------
+    cost : (n_r, n_c) float64, finite (negative costs too: the first step
+        from each row takes its cheapest column, whatever its sign)
+    col_of_row : (n_r,) int64, output
+        The column given to each row.
+
+    Returns
+    -------
+    bool
+        False when no finite assignment exists.
+
+    Notes
+    -----
+    The shortest augmenting path method (Jonker-Volgenant, in the form of
+    Crouse 2016, pp. 1685-1686): rows join one at a time; from each, a
+    Dijkstra search over reduced costs ``cost - u - v`` finds the cheapest
+    path to a free column, along which the assignment flips, and the duals
+    ``u``, ``v`` are updated. The choices where paths cost the same are
+    those of ``scipy.optimize.linear_sum_assignment`` (the columns scanned
+    from the last, a free column preferred on a tie), so the two give the
+    same assignment (tested), ties included.
+    """
+    n_r, n_c = cost.shape
+    u = np.zeros(n_r)
+    v = np.zeros(n_c)
+    dist = np.empty(n_c)  # cost of the shortest path found so far to each column
+    came_from = np.full(n_c, -1, dtype=np.int64)  # the row before each column on that path
+    row_of_col = np.full(n_c, -1, dtype=np.int64)
+    col_of_row[:] = -1
+    row_seen = np.zeros(n_r, dtype=np.bool_)
+    col_done = np.zeros(n_c, dtype=np.bool_)
+    todo = np.empty(n_c, dtype=np.int64)  # columns not yet reached, in scan order
+    for start in range(n_r):
+        for t in range(n_c):
+            todo[t] = n_c - 1 - t
+        n_todo = n_c
+        row_seen[:] = False
+        col_done[:] = False
+        dist[:] = np.inf
+        reached = 0.0
+        i = start
+        free = -1
+        while free < 0:
+            row_seen[i] = True
+            pick = -1
+            lowest = np.inf
+            for t in range(n_todo):
+                j = todo[t]
+                d = reached + cost[i, j] - u[i] - v[j]
+                if d < dist[j]:
+                    came_from[j] = i
+                    dist[j] = d
+                if dist[j] < lowest or (dist[j] == lowest and row_of_col[j] < 0):
+                    lowest = dist[j]
+                    pick = t
+            if lowest == np.inf:
+                return False
+            reached = lowest
+            j = todo[pick]
+            col_done[j] = True
+            n_todo -= 1
+            todo[pick] = todo[n_todo]
+            if row_of_col[j] < 0:
+                free = j
+            else:
+                i = row_of_col[j]
+        u[start] += reached
+        for r in range(n_r):
+            if row_seen[r] and r != start:
+                u[r] += reached - dist[col_of_row[r]]
+        for c in range(n_c):
+            if col_done[c]:
+                v[c] -= reached - dist[c]
+        j = free  # flip the path: each row on it takes the column after it
+        while True:
+            i = came_from[j]
+            row_of_col[j] = i
+            j, col_of_row[i] = col_of_row[i], j
+            if i == start:
+                break
+    return True
 
 
 @ngjit
