@@ -48,3 +48,17 @@ def test_demo_start_up_imports_neither_trimesh_nor_scikit_image():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
     assert demo_images(64)[0].shape == (64, 64, 3)
+
+
+@pytest.mark.parametrize("shape", [(64, 48, 3), (5, 7, 3), (3, 40), (40, 2), (1, 1, 3)])
+@pytest.mark.parametrize("sigma", [4.0, 1.3, 0.6, 9.0])
+def test_focus_stack_blur_equals_scipy_gaussian_filter(shape, sigma):
+    from scipy.ndimage import gaussian_filter
+
+    from texfuse.data import _gaussian_filter
+
+    img = (np.random.default_rng(len(shape) * 100 + shape[0]).random(shape) * 255).astype(np.float32)
+    want = gaussian_filter(img, (sigma, sigma, 0) if img.ndim == 3 else sigma)
+    got = _gaussian_filter(img, sigma)
+    assert got.dtype == np.float32 and got.flags.c_contiguous
+    np.testing.assert_array_equal(got, want)  # bit for bit, borders (and lines shorter than the taps) included

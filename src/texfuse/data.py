@@ -52,6 +52,33 @@ def photo(name: str = "astronaut", size: int | None = 512) -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
+def _gaussian_filter(image: np.ndarray, sigma: float) -> np.ndarray:
+    """A float32 image blurred along its rows and columns: ``scipy.ndimage.gaussian_filter`` bit for bit.
+
+    ``gaussian_filter(image, (sigma, sigma, 0)[:image.ndim])`` with its
+    defaults (``mode="reflect"``, ``truncate=4``), made with NumPy as scipy
+    makes it: axis 0, then axis 1, each pass in float64 over the line
+    extended by reflection (d c b a | a b c d), the centre tap times the
+    centre value first, then the pairs of taps from the outermost inwards
+    (each pair of values summed before the product), rounded to float32.
+    Importing scipy.ndimage would cost the demo's start-up 0.1-0.4 s.
+    """
+    radius = int(4.0 * sigma + 0.5)
+    x = np.arange(-radius, radius + 1)
+    taps = np.exp(-0.5 / (sigma * sigma) * x ** 2)
+    taps = taps / taps.sum()
+    out = image
+    for axis in (0, 1):
+        lines = np.moveaxis(out, axis, 0).astype(np.float64)
+        n = lines.shape[0]
+        ext = np.pad(lines, [(radius, radius)] + [(0, 0)] * (lines.ndim - 1), mode="symmetric")
+        acc = ext[radius:radius + n] * taps[radius]
+        for k in range(radius, 0, -1):
+            acc += (ext[radius - k:radius - k + n] + ext[radius + k:radius + k + n]) * taps[radius - k]
+        out = np.moveaxis(acc.astype(np.float32), 0, axis)
+    return np.ascontiguousarray(out)
+
+
 def focus_stack(image: np.ndarray, count: int = 3, sigma: float = 4.0) -> list[np.ndarray]:
     """``count`` differently focused captures of one image.
 
@@ -59,12 +86,10 @@ def focus_stack(image: np.ndarray, count: int = 3, sigma: float = 4.0) -> list[n
     (Gaussian, ``sigma`` pixels) elsewhere, with a soft transition, as a
     camera focused at different depths of a slanted surface would see it.
     """
-    from scipy.ndimage import gaussian_filter
-
     if count < 1:
         raise TexfuseError(f"`count` must be >= 1, got {count}")
     img = np.asarray(image, dtype=np.float32)
-    blur = gaussian_filter(img, (sigma, sigma, 0) if img.ndim == 3 else sigma)
+    blur = _gaussian_filter(img, float(sigma))
     W = img.shape[1]
     x = (np.arange(W) + 0.5) / W * count
     out = []
