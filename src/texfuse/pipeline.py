@@ -39,7 +39,7 @@ class RunResult:
 
 def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=DEFAULT_LIGHTS,
         overwrite: bool = False, renders: bool = True, input_names=None, mesh_name: str = "", protect=(),
-        progress=None) -> RunResult:
+        progress=None, compile_ahead: bool = False) -> RunResult:
     """Fuse ``images``, map the result onto ``mesh``, render it, and write everything to ``output``.
 
     Parameters
@@ -66,6 +66,10 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
         Files the output folder must not hold (the mesh file, the config); image paths are added.
     progress : optional
         A ``texfuse.progress`` object.
+    compile_ahead : bool
+        On a first run (an empty numba cache), compile the kernels of the
+        steps after the fusion in a second process while this one fuses
+        (``texfuse._ahead``): the command line's ``run`` and ``demo`` do.
 
     Returns
     -------
@@ -81,6 +85,7 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
         Any bad parameter, mesh or output folder, before the slow work starts.
     """
     from . import fuse, map_texture
+    from ._ahead import compile_ahead as ahead
     from .fusion import check_fuse_params, read_inputs
     from .images import as_image, to_rgb8
     from .lights import parse_light
@@ -103,7 +108,8 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
     timings = {}
     t_start = time.perf_counter()
 
-    with staged_folder(output, overwrite) as tmp:
+    with staged_folder(output, overwrite) as tmp, ahead(mesh, mapping, render, lights, renders,
+                                                             enabled=compile_ahead):
         result = fuse(images, names=input_names, progress=progress, **fusion.kwargs())
         timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
         files = write_fusion(tmp, result, progress, timings)
@@ -138,7 +144,7 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
     return RunResult(output=output, files={k: output / Path(v).name for k, v in files.items()}, report=report)
 
 
-def run_job(job: Job, *, renders: bool = True, protect=(), progress=None) -> RunResult:
+def run_job(job: Job, *, renders: bool = True, protect=(), progress=None, compile_ahead: bool = False) -> RunResult:
     """``run`` with the options of a :class:`texfuse.config.Job` (the CLI's ``run``, ``map`` and ``batch``).
 
     The mesh is loaded and checked before the images are read, and both before any fusion.
@@ -163,7 +169,8 @@ def run_job(job: Job, *, renders: bool = True, protect=(), progress=None) -> Run
                              max_pixels=job.fusion.max_pixels)
     return run(images, mesh, job.output, fusion=job.fusion, mapping=job.mapping, render=job.render,
                lights=job.lights, overwrite=job.overwrite, renders=renders, input_names=[str(p) for p in job.images],
-               mesh_name=str(job.mesh.mesh or f"primitive {job.mesh.primitive}"), protect=protect, progress=progress)
+               mesh_name=str(job.mesh.mesh or f"primitive {job.mesh.primitive}"), protect=protect, progress=progress,
+               compile_ahead=compile_ahead)
 
 
 def load_object(mesh: MeshParams):

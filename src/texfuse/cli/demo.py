@@ -38,5 +38,5 @@ def run(args) -> int:
         mesh = load_object(mesh_params)
     result = run_pipeline(images, mesh, output, overwrite=bool(args.overwrite),
                           input_names=[f"astronaut, sharp in band {k + 1} of 3" for k in range(3)],
-                          mesh_name=f"primitive {args.primitive}", progress=progress)
+                          mesh_name=f"primitive {args.primitive}", progress=progress, compile_ahead=True)
     return finish(result, args, progress)

@@ -46,5 +46,5 @@ def run(args) -> int:
         args.primitive_size = (args.primitive_size or []) + args.old_size
     job = job_from_options(given_options(args, OPTIONS))
     progress = CliProgress(quiet=args.quiet or args.json)
-    result = run_job(job, renders=False, progress=progress)
+    result = run_job(job, renders=False, progress=progress, compile_ahead=True)
     return finish(result, args, progress)

@@ -82,5 +82,5 @@ def run(args) -> int:
 
     job = job_of(args)
     progress = CliProgress(quiet=args.quiet or args.json)
-    result = run_job(job, protect=[args.config], progress=progress)
+    result = run_job(job, protect=[args.config], progress=progress, compile_ahead=True)
     return finish(result, args, progress)

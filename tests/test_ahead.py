@@ -1,0 +1,81 @@
+"""Compile ahead (texfuse._ahead): a first run compiles the mesh side in a second process."""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="nothing compiles without the JIT")
+
+MESH_SIDE = ("raster", "mapping", "geometry", "charts", "metrics", "pictures")
+
+
+def _env(cache: Path) -> dict:
+    return dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=os.pathsep.join(sys.path))
+
+
+def test_the_stand_in_compiles_every_kernel_of_the_demos_mesh_side(tmp_path):
+    cache = tmp_path / "cache"
+    script = """
+from texfuse._ahead import _cold, _mesh_side
+from texfuse.lights import parse_light
+from texfuse.mesh import primitive
+from texfuse.params import MappingParams, RenderParams
+from texfuse.pipeline import DEFAULT_LIGHTS, RUN_SIZE
+assert _cold()
+_mesh_side(primitive("torus"), MappingParams(), RenderParams(size=RUN_SIZE), [parse_light(x) for x in DEFAULT_LIGHTS])
+"""
+    subprocess.run([sys.executable, "-c", script], env=_env(cache), check=True, timeout=600)
+    assert subprocess.run([sys.executable, "-c", "from texfuse._ahead import _cold; assert not _cold()"],
+                          env=_env(cache), timeout=120).returncode == 0
+    # the demo then compiles only the fusion's kernels: the mesh side loads from the cache
+    done = subprocess.run([sys.executable, "-m", "texfuse", "demo", "-q", "-o", str(tmp_path / "demo")],
+                          env=dict(_env(cache), NUMBA_DEBUG_CACHE="1"), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    compiled = set(re.findall(r"data saved to '[^']*/(\w+)\.\w+-\d+\.py", done.stdout + done.stderr))
+    assert compiled, "nothing compiled: the fusion's kernels should have"
+    assert not compiled & set(MESH_SIDE), compiled
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads process states from /proc (Linux)")
+def test_the_helper_process_ends_with_the_run_and_when_the_run_is_killed(tmp_path):
+    script = """
+import sys, time
+from texfuse._ahead import compile_ahead
+from texfuse.mesh import primitive
+from texfuse.params import MappingParams, RenderParams
+with compile_ahead(primitive("cube"), MappingParams(), RenderParams(), []) as child:
+    print(child.pid if child else -1, flush=True)
+    if sys.argv[1] == "kill":
+        time.sleep(120)
+print("ended", flush=True)
+"""
+    for how in ("end", "kill"):
+        proc = subprocess.Popen([sys.executable, "-c", script, how], env=_env(tmp_path / how), stdout=subprocess.PIPE,
+                                text=True)
+        try:
+            pid = int(proc.stdout.readline())
+            assert pid > 0, "no helper process on an empty cache"
+            if how == "kill":
+                os.kill(proc.pid, signal.SIGKILL)
+            proc.wait(60)
+            deadline = time.monotonic() + 30
+            while _alive(pid) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert not _alive(pid), f"the helper process outlived its run ({how})"
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"  # a zombie has ended; its (dead) parent has not reaped it
