@@ -16,9 +16,15 @@ Vertex positions are snapped to 1/256 pixel, so edge functions are exact in
 float64 and the top-left fill rule draws a shared edge once.
 """
 
+import numba
 import numpy as np
 
 from . import ngjit
+
+#: the helpers of ``shade_rows`` (texture sampling, surface normal, light sum): LLVM always inlines
+#: them (``forceinline``; its cost model would keep the texture sampling a call, 7 % slower), and
+#: they take arrays without reference counting (``_nrt=False``: they must not allocate)
+shadejit = numba.njit(nogil=True, cache=True, _nrt=False, forceinline=True)
 
 #: sub-pixel precision of the snapped vertex positions (8 bits, as GL rasterisers)
 SUBPIXEL = 256.0
@@ -412,6 +418,120 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
                     e2 += by - ay
 
 
+@shadejit
+def texel_index(k, n, repeat):
+    """Texel k of a row or column of n texels: wrapped (repeat) or clamped to the edge."""
+    return k % n if repeat else min(max(k, 0), n - 1)
+
+
+@shadejit
+def sample_texture(texture, u, v, bilinear, repeat):
+    """The colour (0..1) of ``texture`` at texture coordinates (u, v), nearest texel or bilinear.
+
+    The origin is bottom-left and texel centres are at half-integers. ``repeat``
+    wraps u and v to 0..1; otherwise they are clamped to -1..2 (the texel
+    indices stay small) and the texels to the edge.
+    """
+    th, tw = texture.shape[0], texture.shape[1]
+    if repeat:
+        u -= np.floor(u)
+        v -= np.floor(v)
+    else:
+        u = min(max(u, -1.0), 2.0)
+        v = min(max(v, -1.0), 2.0)
+    if not bilinear:
+        ca = texel_index(int(np.floor(u * tw)), tw, repeat)
+        ra = texel_index(int(np.floor((1.0 - v) * th)), th, repeat)
+        return texture[ra, ca, 0] * INV255, texture[ra, ca, 1] * INV255, texture[ra, ca, 2] * INV255
+    x = u * tw - 0.5
+    y = (1.0 - v) * th - 0.5
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    fx, fy = x - x0, y - y0
+    ca, ra = int(x0), int(y0)
+    ca, cb = texel_index(ca, tw, repeat), texel_index(ca + 1, tw, repeat)
+    ra, rb = texel_index(ra, th, repeat), texel_index(ra + 1, th, repeat)
+    w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
+    w10, w11 = (1 - fx) * fy, fx * fy
+    return ((w00 * texture[ra, ca, 0] + w01 * texture[ra, cb, 0]
+             + w10 * texture[rb, ca, 0] + w11 * texture[rb, cb, 0]) * INV255,
+            (w00 * texture[ra, ca, 1] + w01 * texture[ra, cb, 1]
+             + w10 * texture[rb, ca, 1] + w11 * texture[rb, cb, 1]) * INV255,
+            (w00 * texture[ra, ca, 2] + w01 * texture[ra, cb, 2]
+             + w10 * texture[rb, ca, 2] + w11 * texture[rb, cb, 2]) * INV255)
+
+
+@shadejit
+def surface_normal(f, u0, u1, u2, smooth, normals, normal_index, face_n):
+    """The unit normal of face f at weights (u0, u1, u2) of its corners.
+
+    ``smooth``: the corner normals ``normals[normal_index[f]]`` interpolated and
+    renormalised (the face normal where they cancel); else ``face_n[f]``.
+    """
+    if smooth:
+        na, nb, nc = normal_index[f, 0], normal_index[f, 1], normal_index[f, 2]
+        nx = u0 * normals[na, 0] + u1 * normals[nb, 0] + u2 * normals[nc, 0]
+        ny = u0 * normals[na, 1] + u1 * normals[nb, 1] + u2 * normals[nc, 1]
+        nz = u0 * normals[na, 2] + u1 * normals[nb, 2] + u2 * normals[nc, 2]
+        nl = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if nl > 0.0:
+            nl = 1.0 / nl
+            return nx * nl, ny * nl, nz * nl
+    return face_n[f, 0], face_n[f, 1], face_n[f, 2]
+
+
+@shadejit
+def light_sum(s, normal, position, to_eye, ambient, member, dir_l, dir_c, pt_pos, pt_c, pt_att, specular,
+              shininess):
+    """The diffuse and the specular light (r, g, b) of image s at a surface point (paper eq. 7).
+
+    Diffuse: ``ambient[s]`` + the sum over the lights of image s (``member[s]``)
+    of colour x intensity x N . L where positive; point lights attenuate with
+    the distance d as 1 / (a0 + a1 d + a2 d^2). Specular (``specular`` > 0):
+    Blinn-Phong, ``specular`` x (N . H)^shininess with the half vector H of L
+    and ``to_eye`` (the unit vector toward the viewer). ``position`` is the
+    world position (point lights).
+    """
+    nx, ny, nz = normal
+    wx, wy, wz = position
+    ex, ey, ez = to_eye
+    n_dir = dir_l.shape[0]
+    dr, dg, db = ambient[s, 0], ambient[s, 1], ambient[s, 2]  # diffuse light
+    spec_r = spec_g = spec_b = 0.0  # specular light
+    for m in range(n_dir + pt_pos.shape[0]):
+        if not member[s, m]:  # not a light of image s
+            continue
+        if m < n_dir:
+            lx, ly, lz = dir_l[m, 0], dir_l[m, 1], dir_l[m, 2]
+            cr, cg, cb = dir_c[m, 0], dir_c[m, 1], dir_c[m, 2]
+        else:
+            p = m - n_dir
+            lx, ly, lz = pt_pos[p, 0] - wx, pt_pos[p, 1] - wy, pt_pos[p, 2] - wz
+            dist = np.sqrt(lx * lx + ly * ly + lz * lz)
+            if dist == 0.0:
+                continue  # this light does not reach P
+            lx, ly, lz = lx / dist, ly / dist, lz / dist
+            att = 1.0 / (pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist)
+            cr, cg, cb = pt_c[p, 0] * att, pt_c[p, 1] * att, pt_c[p, 2] * att
+        ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L
+        if ndl <= 0.0:
+            continue  # this light does not reach P
+        dr += cr * ndl
+        dg += cg * ndl
+        db += cb * ndl
+        if specular > 0.0:  # Blinn-Phong with the half vector H
+            hx, hy, hz = lx + ex, ly + ey, lz + ez
+            hl = np.sqrt(hx * hx + hy * hy + hz * hz)
+            if hl > 0.0:
+                ndh = (nx * hx + ny * hy + nz * hz) / hl
+                if ndh > 0.0:
+                    w = specular * ndh ** shininess
+                    spec_r += w * cr
+                    spec_g += w * cg
+                    spec_b += w * cb
+    return (dr, dg, db), (spec_r, spec_g, spec_b)
+
+
 @ngjit
 def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices, faces, uvs, face_n, normals,
                normal_index, smooth, texture, bilinear, repeat, dir_l, dir_c, pt_pos, pt_c, pt_att, specular,
@@ -469,8 +589,6 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     """
     n_sets = 1 if many is None else image.shape[0]
     width = image.shape[2]
-    th, tw = texture.shape[0], texture.shape[1]
-    n_dir = dir_l.shape[0]
     scale = 255.0 / (ssaa * ssaa)
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
     acc = np.zeros((n_sets, 3))  # sums over the samples of a pixel, images 1.. (image 0 sums in scalars)
@@ -513,58 +631,11 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                         u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
                         u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
                     va, vb, vc = faces[f, 0], faces[f, 1], faces[f, 2]
-                    # texture coordinates -> texel colour (origin bottom-left, texel centres at half-integers)
+                    # texture coordinates -> texel colour (sample_texture), surface normal N
                     u = u0 * uvs[f, 0, 0] + u1 * uvs[f, 1, 0] + u2 * uvs[f, 2, 0]
                     v = u0 * uvs[f, 0, 1] + u1 * uvs[f, 1, 1] + u2 * uvs[f, 2, 1]
-                    if repeat:
-                        u -= np.floor(u)
-                        v -= np.floor(v)
-                    else:
-                        u = min(max(u, -1.0), 2.0)
-                        v = min(max(v, -1.0), 2.0)
-                    if bilinear:
-                        x = u * tw - 0.5
-                        y = (1.0 - v) * th - 0.5
-                        x0 = np.floor(x)
-                        y0 = np.floor(y)
-                        fx, fy = x - x0, y - y0
-                        ca, ra = int(x0), int(y0)
-                        cb, rb = ca + 1, ra + 1
-                        if repeat:
-                            ca, cb, ra, rb = ca % tw, cb % tw, ra % th, rb % th
-                        else:  # clamp to edge
-                            ca, cb = min(max(ca, 0), tw - 1), min(max(cb, 0), tw - 1)
-                            ra, rb = min(max(ra, 0), th - 1), min(max(rb, 0), th - 1)
-                        w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
-                        w10, w11 = (1 - fx) * fy, fx * fy
-                        tr = (w00 * texture[ra, ca, 0] + w01 * texture[ra, cb, 0]
-                              + w10 * texture[rb, ca, 0] + w11 * texture[rb, cb, 0]) * INV255
-                        tg = (w00 * texture[ra, ca, 1] + w01 * texture[ra, cb, 1]
-                              + w10 * texture[rb, ca, 1] + w11 * texture[rb, cb, 1]) * INV255
-                        tb = (w00 * texture[ra, ca, 2] + w01 * texture[ra, cb, 2]
-                              + w10 * texture[rb, ca, 2] + w11 * texture[rb, cb, 2]) * INV255
-                    else:
-                        ca, ra = int(np.floor(u * tw)), int(np.floor((1.0 - v) * th))
-                        if repeat:
-                            ca, ra = ca % tw, ra % th
-                        else:
-                            ca, ra = min(max(ca, 0), tw - 1), min(max(ra, 0), th - 1)
-                        tr, tg, tb = (texture[ra, ca, 0] * INV255, texture[ra, ca, 1] * INV255,
-                                      texture[ra, ca, 2] * INV255)
-                    # surface normal N
-                    if smooth:
-                        na, nb, nc = normal_index[f, 0], normal_index[f, 1], normal_index[f, 2]
-                        nx = u0 * normals[na, 0] + u1 * normals[nb, 0] + u2 * normals[nc, 0]
-                        ny = u0 * normals[na, 1] + u1 * normals[nb, 1] + u2 * normals[nc, 1]
-                        nz = u0 * normals[na, 2] + u1 * normals[nb, 2] + u2 * normals[nc, 2]
-                        nl = np.sqrt(nx * nx + ny * ny + nz * nz)
-                        if nl > 0.0:
-                            nl = 1.0 / nl
-                            nx, ny, nz = nx * nl, ny * nl, nz * nl
-                        else:
-                            nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
-                    else:
-                        nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+                    tr, tg, tb = sample_texture(texture, u, v, bilinear, repeat)
+                    nx, ny, nz = surface_normal(f, u0, u1, u2, smooth, normals, normal_index, face_n)
                     # world position P (point lights, specular)
                     wx = wy = wz = 0.0
                     if need_position:
@@ -577,39 +648,9 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                         if el > 0.0:
                             ex, ey, ez = ex / el, ey / el, ez / el
                     for s in range(n_sets):  # the light sum of each image
-                        dr, dg, db = ambient[s, 0], ambient[s, 1], ambient[s, 2]  # diffuse light
-                        spec_r = spec_g = spec_b = 0.0  # specular light
-                        for m in range(n_dir + pt_pos.shape[0]):
-                            if not member[s, m]:  # not a light of image s
-                                continue
-                            if m < n_dir:
-                                lx, ly, lz = dir_l[m, 0], dir_l[m, 1], dir_l[m, 2]
-                                cr, cg, cb = dir_c[m, 0], dir_c[m, 1], dir_c[m, 2]
-                            else:
-                                p = m - n_dir
-                                lx, ly, lz = pt_pos[p, 0] - wx, pt_pos[p, 1] - wy, pt_pos[p, 2] - wz
-                                dist = np.sqrt(lx * lx + ly * ly + lz * lz)
-                                if dist == 0.0:
-                                    continue  # this light does not reach P
-                                lx, ly, lz = lx / dist, ly / dist, lz / dist
-                                att = 1.0 / (pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist)
-                                cr, cg, cb = pt_c[p, 0] * att, pt_c[p, 1] * att, pt_c[p, 2] * att
-                            ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L (paper eq. 7)
-                            if ndl <= 0.0:
-                                continue  # this light does not reach P
-                            dr += cr * ndl
-                            dg += cg * ndl
-                            db += cb * ndl
-                            if specular > 0.0:  # Blinn-Phong with the half vector H
-                                hx, hy, hz = lx + ex, ly + ey, lz + ez
-                                hl = np.sqrt(hx * hx + hy * hy + hz * hz)
-                                if hl > 0.0:
-                                    ndh = (nx * hx + ny * hy + nz * hz) / hl
-                                    if ndh > 0.0:
-                                        w = specular * ndh ** shininess
-                                        spec_r += w * cr
-                                        spec_g += w * cg
-                                        spec_b += w * cb
+                        (dr, dg, db), (spec_r, spec_g, spec_b) = light_sum(
+                            s, (nx, ny, nz), (wx, wy, wz), (ex, ey, ez), ambient, member, dir_l, dir_c, pt_pos, pt_c,
+                            pt_att, specular, shininess)
                         cr = min(max(tr * dr + spec_r, 0.0), 1.0)
                         cg = min(max(tg * dg + spec_g, 0.0), 1.0)
                         cb = min(max(tb * db + spec_b, 0.0), 1.0)
