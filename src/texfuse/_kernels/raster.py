@@ -21,10 +21,16 @@ import numpy as np
 
 from . import ngjit
 
-#: the helpers of ``shade_rows`` (texture sampling, surface normal, light sum): LLVM always inlines
-#: them (``forceinline``; its cost model would keep the texture sampling a call, 7 % slower), and
-#: they take arrays without reference counting (``_nrt=False``: they must not allocate)
-shadejit = numba.njit(nogil=True, cache=True, _nrt=False, forceinline=True)
+# The helpers of ``shade_rows`` cost nothing: the kernel's machine code is that of the loop with their
+# code written out (the light sum: up to register allocation). Plain njit helpers are not: LLVM's cost
+# model keeps the texture sampling a call (7 % slower).
+#: texture sampling, surface normal: numba inlines their code before typing (they must call no
+#: helper: that call would stay, 25 % slower)
+inlined = numba.njit(inline="always")
+#: the light sum: LLVM always inlines it (``forceinline``; numba's inlining of a third helper changes
+#: the kernel's block order, 1-3 % slower); its arrays are not reference counted (``_nrt=False``: it
+#: must not allocate)
+llvm_inlined = numba.njit(nogil=True, cache=True, _nrt=False, forceinline=True)
 
 #: sub-pixel precision of the snapped vertex positions (8 bits, as GL rasterisers)
 SUBPIXEL = 256.0
@@ -418,19 +424,13 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
                     e2 += by - ay
 
 
-@shadejit
-def texel_index(k, n, repeat):
-    """Texel k of a row or column of n texels: wrapped (repeat) or clamped to the edge."""
-    return k % n if repeat else min(max(k, 0), n - 1)
-
-
-@shadejit
+@inlined
 def sample_texture(texture, u, v, bilinear, repeat):
     """The colour (0..1) of ``texture`` at texture coordinates (u, v), nearest texel or bilinear.
 
     The origin is bottom-left and texel centres are at half-integers. ``repeat``
-    wraps u and v to 0..1; otherwise they are clamped to -1..2 (the texel
-    indices stay small) and the texels to the edge.
+    wraps u and v to 0..1 and the texels; otherwise u and v are clamped to -1..2
+    (the texel indices stay small) and the texels to the edge.
     """
     th, tw = texture.shape[0], texture.shape[1]
     if repeat:
@@ -439,29 +439,38 @@ def sample_texture(texture, u, v, bilinear, repeat):
     else:
         u = min(max(u, -1.0), 2.0)
         v = min(max(v, -1.0), 2.0)
-    if not bilinear:
-        ca = texel_index(int(np.floor(u * tw)), tw, repeat)
-        ra = texel_index(int(np.floor((1.0 - v) * th)), th, repeat)
-        return texture[ra, ca, 0] * INV255, texture[ra, ca, 1] * INV255, texture[ra, ca, 2] * INV255
-    x = u * tw - 0.5
-    y = (1.0 - v) * th - 0.5
-    x0 = np.floor(x)
-    y0 = np.floor(y)
-    fx, fy = x - x0, y - y0
-    ca, ra = int(x0), int(y0)
-    ca, cb = texel_index(ca, tw, repeat), texel_index(ca + 1, tw, repeat)
-    ra, rb = texel_index(ra, th, repeat), texel_index(ra + 1, th, repeat)
-    w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
-    w10, w11 = (1 - fx) * fy, fx * fy
-    return ((w00 * texture[ra, ca, 0] + w01 * texture[ra, cb, 0]
-             + w10 * texture[rb, ca, 0] + w11 * texture[rb, cb, 0]) * INV255,
-            (w00 * texture[ra, ca, 1] + w01 * texture[ra, cb, 1]
-             + w10 * texture[rb, ca, 1] + w11 * texture[rb, cb, 1]) * INV255,
-            (w00 * texture[ra, ca, 2] + w01 * texture[ra, cb, 2]
-             + w10 * texture[rb, ca, 2] + w11 * texture[rb, cb, 2]) * INV255)
+    if bilinear:
+        x = u * tw - 0.5
+        y = (1.0 - v) * th - 0.5
+        x0 = np.floor(x)
+        y0 = np.floor(y)
+        fx, fy = x - x0, y - y0
+        ca, ra = int(x0), int(y0)
+        cb, rb = ca + 1, ra + 1
+        if repeat:
+            ca, cb, ra, rb = ca % tw, cb % tw, ra % th, rb % th
+        else:  # clamp to edge
+            ca, cb = min(max(ca, 0), tw - 1), min(max(cb, 0), tw - 1)
+            ra, rb = min(max(ra, 0), th - 1), min(max(rb, 0), th - 1)
+        w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
+        w10, w11 = (1 - fx) * fy, fx * fy
+        tr = (w00 * texture[ra, ca, 0] + w01 * texture[ra, cb, 0]
+              + w10 * texture[rb, ca, 0] + w11 * texture[rb, cb, 0]) * INV255
+        tg = (w00 * texture[ra, ca, 1] + w01 * texture[ra, cb, 1]
+              + w10 * texture[rb, ca, 1] + w11 * texture[rb, cb, 1]) * INV255
+        tb = (w00 * texture[ra, ca, 2] + w01 * texture[ra, cb, 2]
+              + w10 * texture[rb, ca, 2] + w11 * texture[rb, cb, 2]) * INV255
+    else:
+        ca, ra = int(np.floor(u * tw)), int(np.floor((1.0 - v) * th))
+        if repeat:
+            ca, ra = ca % tw, ra % th
+        else:
+            ca, ra = min(max(ca, 0), tw - 1), min(max(ra, 0), th - 1)
+        tr, tg, tb = texture[ra, ca, 0] * INV255, texture[ra, ca, 1] * INV255, texture[ra, ca, 2] * INV255
+    return tr, tg, tb
 
 
-@shadejit
+@inlined
 def surface_normal(f, u0, u1, u2, smooth, normals, normal_index, face_n):
     """The unit normal of face f at weights (u0, u1, u2) of its corners.
 
@@ -476,11 +485,15 @@ def surface_normal(f, u0, u1, u2, smooth, normals, normal_index, face_n):
         nl = np.sqrt(nx * nx + ny * ny + nz * nz)
         if nl > 0.0:
             nl = 1.0 / nl
-            return nx * nl, ny * nl, nz * nl
-    return face_n[f, 0], face_n[f, 1], face_n[f, 2]
+            nx, ny, nz = nx * nl, ny * nl, nz * nl
+        else:
+            nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+    else:
+        nx, ny, nz = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+    return nx, ny, nz
 
 
-@shadejit
+@llvm_inlined
 def light_sum(s, normal, position, to_eye, ambient, member, dir_l, dir_c, pt_pos, pt_c, pt_att, specular,
               shininess):
     """The diffuse and the specular light (r, g, b) of image s at a surface point (paper eq. 7).
@@ -540,7 +553,8 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
 
     One pass makes S images of the same view, each under its own set of the
     lights (``member``) and its own ambient light: the interpolation and the
-    texture lookup are done once per sample, the light sum once per image.
+    texture lookup are done once per sample, the light sum once per image
+    (``sample_texture``, ``surface_normal``, ``light_sum``).
 
     Parameters
     ----------
