@@ -12,5 +12,11 @@ import numba
 #: serial kernels
 ngjit = numba.njit(nogil=True, cache=True)
 #: small helpers called from other kernels with arrays: no reference counting (it costs an atomic
-#: operation per call, which doubled the shading time); they must not allocate
+#: operation per call); they must not allocate
 leafjit = numba.njit(nogil=True, cache=True, _nrt=False)
+#: helpers whose code numba writes into the calling kernel before typing (``inline="always"``);
+#: they must call no other helper (that call would stay a call)
+inlined = numba.njit(inline="always")
+#: helpers LLVM always inlines into the calling kernel (``forceinline``), their arrays not reference
+#: counted (``_nrt=False``): they must not allocate
+llvm_inlined = numba.njit(nogil=True, cache=True, _nrt=False, forceinline=True)

@@ -16,21 +16,15 @@ Vertex positions are snapped to 1/256 pixel, so edge functions are exact in
 float64 and the top-left fill rule draws a shared edge once.
 """
 
-import numba
 import numpy as np
 
-from . import ngjit
+from . import inlined, llvm_inlined, ngjit
 
 # The helpers of ``shade_rows`` cost nothing: the kernel's machine code is that of the loop with their
 # code written out (the light sum: up to register allocation). Plain njit helpers are not: LLVM's cost
-# model keeps the texture sampling a call (7 % slower).
-#: texture sampling, surface normal: numba inlines their code before typing (they must call no
-#: helper: that call would stay, 25 % slower)
-inlined = numba.njit(inline="always")
-#: the light sum: LLVM always inlines it (``forceinline``; numba's inlining of a third helper changes
-#: the kernel's block order, 1-3 % slower); its arrays are not reference counted (``_nrt=False``: it
-#: must not allocate)
-llvm_inlined = numba.njit(nogil=True, cache=True, _nrt=False, forceinline=True)
+# model keeps the texture sampling a call (7 % slower). ``sample_texture`` and ``surface_normal`` are
+# ``inlined`` and must call no helper (that call would stay, 25 % slower); ``light_sum`` is
+# ``llvm_inlined`` (numba's inlining of a third helper changes the kernel's block order, 1-3 % slower).
 
 #: sub-pixel precision of the snapped vertex positions (8 bits, as GL rasterisers)
 SUBPIXEL = 256.0
