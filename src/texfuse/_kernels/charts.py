@@ -90,11 +90,8 @@ def chart_sums(corners, cross, area, chart, c_area, c_cross, c_centre, c_lo, c_h
             c_cross[c, k] += cross[f, k]
             c_centre[c, k] += a * (corners[f, 0, k] + corners[f, 1, k] + corners[f, 2, k]) / 3.0
             for i in range(3):
-                x = corners[f, i, k]
-                if x < c_lo[c, k]:
-                    c_lo[c, k] = x
-                if x > c_hi[c, k]:
-                    c_hi[c, k] = x
+                c_lo[c, k] = min(c_lo[c, k], corners[f, i, k])  # (the same as `if x < lo: lo = x`, NaN too)
+                c_hi[c, k] = max(c_hi[c, k], corners[f, i, k])
 
 
 @ngjit

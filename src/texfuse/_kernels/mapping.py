@@ -469,11 +469,8 @@ def group_bounds(group, values, lo, hi):
         g = group[n]
         for c in range(values.shape[1]):
             for k in range(values.shape[2]):
-                v = values[n, c, k]
-                if v < lo[g, k]:
-                    lo[g, k] = v
-                if v > hi[g, k]:
-                    hi[g, k] = v
+                lo[g, k] = min(lo[g, k], values[n, c, k])  # (the same as `if v < lo: lo = v`, NaN too)
+                hi[g, k] = max(hi[g, k], values[n, c, k])
 
 
 @ngjit

@@ -17,7 +17,7 @@ runs them over row ranges or bands on the shared pool (``texfuse._threads``).
 """
 
 import numpy as np
-from . import ngjit
+from . import inlined, ngjit
 
 
 @ngjit
@@ -72,6 +72,20 @@ def seed_row(g, out_f, out_s, ks):
         out_s[j] = bk
 
 
+@inlined
+def _add_three(s, n, row, j):
+    """``s + row[j - 1] + row[j] + row[j + 1]`` (those inside the row, added in that order), and n + their number."""
+    if j > 0:
+        s += row[j - 1]
+        n += 1
+    s += row[j]
+    n += 1
+    if j + 1 < row.shape[0]:
+        s += row[j + 1]
+        n += 1
+    return s, n
+
+
 @ngjit
 def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
     """base[j]: the sum of pixel j's neighbours but the left one; count[j]: the neighbours' number.
@@ -93,26 +107,12 @@ def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
         s = 0.0
         n = 1 if j > 0 else 0  # the left neighbour
         if has_prev:
-            if j > 0:
-                s += prev[j - 1]
-                n += 1
-            s += prev[j]
-            n += 1
-            if j + 1 < W:
-                s += prev[j + 1]
-                n += 1
+            s, n = _add_three(s, n, prev, j)
         if j + 1 < W:
             s += cur[j + 1]
             n += 1
         if has_next:
-            if j > 0:
-                s += nxt[j - 1]
-                n += 1
-            s += nxt[j]
-            n += 1
-            if j + 1 < W:
-                s += nxt[j + 1]
-                n += 1
+            s, n = _add_three(s, n, nxt, j)
         base[j] = s
         count[j] = n
 
