@@ -370,9 +370,15 @@ def fill_rows(lo, hi, labels, feat, first_fill):
     kept pixel (Euclidean), found among the column-nearest rows ``feat`` of
     pass 1 by the lower envelope of parabolas (Maurer et al. 2003), with the
     same comparisons, hence the same ties, as scipy's
-    ``distance_transform_edt``. Only kept pixels are read, and only pixels
-    that are not kept are written, so rows can be filled at once in place.
-    ``first_fill[l]`` becomes the first flat index filled with label l here.
+    ``distance_transform_edt``. A row is done gap by gap: a gap is a stretch
+    of pixels that are not kept, and the kept pixels that bound it in the row
+    (at distance 0 from their own column's parabola) are never taken off the
+    envelope and are strictly nearer to the gap than any site beyond them, so
+    the envelope of the columns from one bound to the other gives the same
+    answers, and ties, as the whole row's; kept stretches cost one test a
+    pixel. Only kept pixels are read, and only pixels that are not kept are
+    written, so rows can be filled at once in place. ``first_fill[l]``
+    becomes the first flat index filled with label l here.
     """
     H, W = labels.shape
     g = np.empty(W, dtype=np.int64)  # columns on the lower envelope
@@ -380,45 +386,52 @@ def fill_rows(lo, hi, labels, feat, first_fill):
     for i in range(lo, hi):
         row = labels[i]
         fi = feat[i]
-        todo = 0
-        for col in range(W):
-            todo += 1 if fi[col] != i else 0
-        if todo == 0:
-            continue
-        # scipy computes these in float64; every quantity is an integer below 2^53 (W^3, W H^2),
-        # so integer arithmetic makes the same comparisons, hence the same ties
-        n = -1
-        for col in range(W):
-            fr = np.int64(fi[col])
-            if fr < 0:
-                continue
-            wR = (fr - i) * (fr - i)
-            while n >= 1:
-                a = g[n] - g[n - 1]
-                b = col - g[n]
-                c = a + b
-                if c * gw[n] - b * gw[n - 1] - a * wR - a * b * c <= 0:
-                    break
-                n -= 1
-            n += 1
-            g[n] = col
-            gw[n] = wR
-        # the nearest envelope column never moves left as col grows, so kept
-        # pixels can be skipped without changing any answer (or tie)
-        l = 0
-        for col in range(W):
-            if fi[col] == i:  # kept
-                continue
-            dc = g[l] - col
-            d1 = dc * dc + gw[l]
-            while l < n:
-                dc2 = g[l + 1] - col
-                d2 = dc2 * dc2 + gw[l + 1]
-                if d1 <= d2:
-                    break
-                d1 = d2
-                l += 1
-            lab = labels[fi[g[l]], g[l]]
-            row[col] = lab
-            if first_fill[lab] < 0:
-                first_fill[lab] = i * W + col
+        x = 0
+        while x < W:
+            while x < W and fi[x] == i:  # kept
+                x += 1
+            if x == W:
+                break
+            gap_lo = x
+            while x < W and fi[x] != i:
+                x += 1
+            gap_hi = x  # the gap is gap_lo .. gap_hi - 1; its bounds gap_lo - 1 and gap_hi, if inside
+            # scipy computes these in float64; every quantity is an integer below 2^53 (W^3, W H^2),
+            # so integer arithmetic makes the same comparisons, hence the same ties
+            n = -1
+            for col in range(max(gap_lo - 1, 0), min(gap_hi, W - 1) + 1):
+                fr = np.int64(fi[col])
+                if fr < 0:
+                    continue
+                wR = (fr - i) * (fr - i)
+                while n >= 1:
+                    a = g[n] - g[n - 1]
+                    b = col - g[n]
+                    c = a + b
+                    if c * gw[n] - b * gw[n - 1] - a * wR - a * b * c <= 0:
+                        break
+                    n -= 1
+                n += 1
+                g[n] = col
+                gw[n] = wR
+            # column x takes envelope entry l, the first one with x <= s_l, where s_l is the last
+            # column at most as far from entry l as from entry l + 1 (exact integer division): the
+            # comparisons of scipy's scan over the columns, made once per span of one entry
+            l = 0
+            col = gap_lo
+            while col < gap_hi:
+                s = W
+                while l < n:
+                    g0 = g[l]
+                    g1 = g[l + 1]
+                    s = (g1 * g1 - g0 * g0 + gw[l + 1] - gw[l]) // (2 * (g1 - g0))
+                    if col <= s:
+                        break
+                    l += 1
+                end = gap_hi if l == n else min(gap_hi, s + 1)
+                lab = labels[fi[g[l]], g[l]]
+                for c in range(col, end):
+                    row[c] = lab
+                if first_fill[lab] < 0:
+                    first_fill[lab] = i * W + col
+                col = end
