@@ -12,6 +12,8 @@ from . import leafjit, ngjit
 
 #: counts below this have their entropy term p ln p computed once per region
 TERM_CACHE = 256
+#: cells a dense region's sweep tests at once
+GROUP = 8
 
 
 @leafjit
@@ -78,14 +80,17 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
     contrast = sum (i - j)^2 P(i, j) (the sum of squares in int64, exact)
     and entropy = -sum P ln P over P > 0; a region with no pair gets 0 and 0.
     The pairs come from the region's row runs (for the right neighbour a
-    run's pairs are its own pixels: no label test), the K images at once. One L x L count matrix per image is reused
+    run's pairs are its own pixels: no label test): per run and image, the
+    pairs' cells are listed first (a loop without branches for the right
+    neighbour), then counted. One L x L count matrix per image is reused
     from region to region. A small region lists the cells it touches as they
     are first touched, and reads back, sums (in that order) and clears only
     those; a region with at least L x L / 8 pixels keeps no list (a branch
     per pair costs more there than it saves) and sweeps the matrix in cell
-    order. Counts under ``TERM_CACHE`` have their term p ln p computed once
-    per region (written out twice: a helper call per cell, even inlined,
-    halves the speed).
+    order, GROUP cells at a time, skipping the groups that are all empty
+    (the empty cells of a group add 0.0, which leaves the sum as it is).
+    Counts under ``TERM_CACHE`` have their term p ln p computed once per
+    region.
     """
     K = g.shape[2]
     H, W = labels.shape
@@ -102,6 +107,7 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
     touched = np.empty((K, max_area), dtype=np.int32)
     n_touched = np.zeros(K, dtype=np.int64)
     csum = np.zeros(K, dtype=np.int64)
+    cells = np.empty(W, dtype=np.int32)  # the cells of one run's pairs in one image
     term = np.empty(TERM_CACHE)
     term_of = np.full(TERM_CACHE, -1, dtype=np.int64)
     right = dr == 0 and dc == 1
@@ -124,34 +130,67 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
             a_row = g[i]
             b_row = g[ii]
             lab = labels[ii]
-            for j in range(j0, j1):
-                jj = j + dc
-                if not right and (jj < 0 or jj >= W or lab[jj] != r):
-                    continue
-                n_pairs += 1
-                for k in range(K):
-                    a = np.int64(a_row[j, k])
-                    b = np.int64(b_row[jj, k])
-                    cell = a * levels + b
-                    if not dense and hist[k, cell] == 0:
-                        touched[k, n_touched[k]] = cell
-                        n_touched[k] += 1
-                    hist[k, cell] += 1
-                    csum[k] += (a - b) * (a - b)
+            for k in range(K):
+                m = 0
+                cs = 0
+                if right:
+                    for j in range(j0, j1):
+                        a = np.int32(a_row[j, k])
+                        b = np.int32(a_row[j + 1, k])
+                        cells[m] = a * levels + b
+                        m += 1
+                        cs += (a - b) * (a - b)
+                else:
+                    for j in range(j0, j1):
+                        jj = j + dc
+                        if jj < 0 or jj >= W or lab[jj] != r:
+                            continue
+                        a = np.int32(a_row[j, k])
+                        b = np.int32(b_row[jj, k])
+                        cells[m] = a * levels + b
+                        m += 1
+                        cs += (a - b) * (a - b)
+                csum[k] += cs
+                if k == 0:
+                    n_pairs += m
+                h = hist[k]
+                if dense:
+                    for s in range(m):
+                        h[cells[s]] += 1
+                else:
+                    tk = touched[k]
+                    nt = n_touched[k]
+                    for s in range(m):
+                        cell = cells[s]
+                        if h[cell] == 0:
+                            tk[nt] = cell
+                            nt += 1
+                        h[cell] += 1
+                    n_touched[k] = nt
         for k in range(K):
             e = 0.0
+            h = hist[k]
             if dense:
-                for cell in range(n_cells):
-                    count = hist[k, cell]
-                    if count > 0:
-                        hist[k, cell] = 0
-                        e -= _p_ln_p(count, n_pairs, r, term, term_of)
+                term[0] = 0.0  # an empty cell's term
+                term_of[0] = r
+                full = n_cells - n_cells % GROUP
+                for base in range(0, full, GROUP):
+                    any_count = np.int32(0)
+                    for cell in range(base, base + GROUP):
+                        any_count |= h[cell]
+                    if any_count == 0:
+                        continue
+                    for cell in range(base, base + GROUP):
+                        e -= _p_ln_p(h[cell], n_pairs, r, term, term_of)
+                        h[cell] = 0
+                for cell in range(full, n_cells):
+                    e -= _p_ln_p(h[cell], n_pairs, r, term, term_of)
+                    h[cell] = 0
             else:
                 for s in range(n_touched[k]):
                     cell = touched[k, s]
-                    count = hist[k, cell]
-                    hist[k, cell] = 0
-                    e -= _p_ln_p(count, n_pairs, r, term, term_of)
+                    e -= _p_ln_p(h[cell], n_pairs, r, term, term_of)
+                    h[cell] = 0
             contrast[k, r] = csum[k] / n_pairs if n_pairs > 0 else 0.0
             entropy[k, r] = e
 
