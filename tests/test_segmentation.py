@@ -53,10 +53,13 @@ def test_dams_of_a_step_reach_the_border():
 
 def test_dams_match_reference_on_random_levels():
     rng = np.random.default_rng(1)
-    for shape in [(1, 1), (1, 5), (4, 1), (7, 9)]:
+    for shape in [(1, 1), (1, 5), (4, 1), (7, 9), (40, 67)]:
         q = rng.integers(0, 4, shape).astype(np.uint8)
-        for t in (0, 2, 5):
+        for t in range(0, 9):  # every threshold the count can reach (the count is uint8 in the kernel)
             assert np.array_equal(arrow_dams(q, t), reference.dams(q, t))
+    q = rng.integers(0, 256, (33, 70)).astype(np.uint8)  # the whole uint8 range
+    for t in (0, 2, 7):
+        assert np.array_equal(arrow_dams(q, t), reference.dams(q, t))
 
 
 def test_close_dams_is_binary_dilation():

@@ -235,7 +235,9 @@ def _fill(labels: np.ndarray, first_kept: np.ndarray, n_fill: int):
     first = first_kept.astype(np.int64)
     if n_fill:
         feat = np.empty((H, W), dtype=np.int16 if H < 2 ** 15 else np.int32)
-        in_parallel(_k.nearest_kept_rows, W, labels, feat, min_chunk=64)
+        # wide column bands: each walks every row, and a narrow one strides across pages (at 4096, 256
+        # columns cost 2.5 times the CPU time of 1024)
+        in_parallel(_k.nearest_kept_rows, W, labels, feat, min_chunk=1024)
 
         def fill(b):
             first_fill = np.full(count, -1, dtype=np.int64)
