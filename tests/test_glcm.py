@@ -192,6 +192,20 @@ def test_entropy_sums_in_the_documented_order_bit_for_bit():
             assert f.entropy[r] == expected, (dr, dc, r)
 
 
+
+def test_dense_sweep_in_cell_order_when_the_cells_are_not_a_multiple_of_its_group():
+    # L * L cells swept GROUP at a time, then the last L * L % GROUP one by one
+    g = np.random.default_rng(8).integers(0, 256, (60, 70), dtype=np.uint8)
+    labels = np.zeros(g.shape, int)
+    labels[20:, 30:] = 1
+    labels[:3, :3] = 2  # 9 pixels: under L * L / 8 cells for L = 13 only
+    for levels in (3, 7, 13):
+        f = glcm_features(g, labels, levels=levels)
+        for r in range(3):
+            mask = labels == r
+            expected = _entropy_in_order(g, mask, 0, 1, levels, dense=mask.sum() >= max(levels * levels // 8, 1))
+            assert f.entropy[r] == expected, (levels, r)
+
 def test_regions_with_several_runs_per_row():
     # a U and a comb: pairs at distance 2 jump across other regions' pixels
     g = np.random.default_rng(4).integers(0, 256, (40, 50), dtype=np.uint8)
