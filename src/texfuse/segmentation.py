@@ -176,7 +176,9 @@ def _find_runs(dams: np.ndarray, bands: int | None = None) -> _Runs:
     ``scipy.ndimage.label(~dams)`` numbers them.
     """
     H, W = dams.shape
-    n_bands = max(1, min(thread_count() if bands is None else bands, H))
+    if bands is None:  # four a thread, handed out as threads free up: on a shared machine a thread
+        bands = 4 * thread_count()  # that waits for a core holds the others back less
+    n_bands = max(1, min(bands, H))
     bands = [(H * t // n_bands, H * (t + 1) // n_bands) for t in range(n_bands)]
     counts = map_tasks(lambda b: _k.count_runs(b[0], b[1], dams), bands)
     n_runs = int(sum(counts))
