@@ -176,7 +176,9 @@ def _find_runs(dams: np.ndarray, bands: int | None = None) -> _Runs:
     ``scipy.ndimage.label(~dams)`` numbers them.
     """
     H, W = dams.shape
-    n_bands = max(1, min(thread_count() if bands is None else bands, H))
+    if bands is None:  # four a thread, handed out as threads free up: on a shared machine a thread
+        bands = 4 * thread_count()  # that waits for a core holds the others back less
+    n_bands = max(1, min(bands, H))
     bands = [(H * t // n_bands, H * (t + 1) // n_bands) for t in range(n_bands)]
     counts = map_tasks(lambda b: _k.count_runs(b[0], b[1], dams), bands)
     n_runs = int(sum(counts))
@@ -235,7 +237,9 @@ def _fill(labels: np.ndarray, first_kept: np.ndarray, n_fill: int):
     first = first_kept.astype(np.int64)
     if n_fill:
         feat = np.empty((H, W), dtype=np.int16 if H < 2 ** 15 else np.int32)
-        in_parallel(_k.nearest_kept_rows, W, labels, feat, min_chunk=64)
+        # wide column bands: each walks every row, and a narrow one strides across pages (at 4096, 256
+        # columns cost 2.5 times the CPU time of 1024)
+        in_parallel(_k.nearest_kept_rows, W, labels, feat, min_chunk=1024)
 
         def fill(b):
             first_fill = np.full(count, -1, dtype=np.int64)
