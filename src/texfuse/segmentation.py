@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage as ndi
 
 from ._kernels import segmentation as _k
 from ._threads import in_parallel, map_tasks, thread_count
@@ -400,6 +399,7 @@ def _marker_watershed(smoothed):
 
     Labels are 1..n; region boundaries are the dams (label 0 is never used).
     """
+    from scipy import ndimage as ndi  # only here: the default path does not import it (0.1-0.4 s)
     from skimage.filters import sobel
     from skimage.segmentation import find_boundaries, watershed
 
