@@ -311,16 +311,15 @@ def write_labels(lo, hi, row_start, run_lo, run_hi, final, lut, labels):
 
 @ngjit
 def label_stats(lo, hi, labels, sizes, first_pixel):
-    """sizes[l] += pixels of label l in rows lo..hi-1; first_pixel[l] = min(its first flat index there)."""
-    W = labels.shape[1]
-    for i in range(lo, hi):
-        row = labels[i]
-        for j in range(W):
-            lab = row[j]
-            sizes[lab] += 1
-            p = i * W + j
-            if p < first_pixel[lab]:
-                first_pixel[lab] = p
+    """sizes[l] += pixels of label l in rows lo..hi-1; first_pixel[l] = min(its first flat index there).
+
+    ``labels`` is C-contiguous (H, W): flat index p is pixel (p // W, p % W).
+    """
+    flat = labels.reshape(-1)
+    for p in range(lo * labels.shape[1], hi * labels.shape[1]):
+        lab = flat[p]
+        sizes[lab] += 1
+        first_pixel[lab] = min(first_pixel[lab], p)
 
 
 @ngjit
