@@ -324,13 +324,10 @@ def label_stats(lo, hi, labels, sizes, first_pixel):
 
 @ngjit
 def map_rows(lo, hi, labels, lut, out):
-    """out[i] = lut[labels[i]] for rows lo..hi-1 (in place when out is labels)."""
-    W = labels.shape[1]
-    for i in range(lo, hi):
-        src = labels[i]
-        dst = out[i]
-        for j in range(W):
-            dst[j] = lut[src[j]]
+    """out[i] = lut[labels[i]] for rows lo..hi-1 (in place when out is labels); both C-contiguous (H, W)."""
+    src, dst = labels.reshape(-1), out.reshape(-1)
+    for p in range(lo * labels.shape[1], hi * labels.shape[1]):
+        dst[p] = lut[src[p]]
 
 
 # --------------------------------------------------------------------------- filling (nearest kept pixel)
