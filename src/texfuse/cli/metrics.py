@@ -11,7 +11,6 @@ reference (on colour) when one is given.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 #: (key, label, meaning) in the order the table lists them
@@ -48,11 +47,6 @@ def _load_one(path: Path, role: str, size):
     return image
 
 
-def _finite(value):
-    """JSON has no inf / NaN: write them as null."""
-    return value if math.isfinite(value) else None
-
-
 def run(args) -> int:
     from ..errors import TexfuseError
     from ..metrics import fusion_metrics
@@ -71,8 +65,8 @@ def run(args) -> int:
         out = {"sources": [str(p) for p in args.sources], "fused": str(args.fused),
                "reference": None if args.reference is None else str(args.reference),
                "size": [int(size[1]), int(size[0])],
-               "metrics": {k: _finite(v) for k, v in values.items()}}
-        emit_json(out, written=False)
+               "metrics": values}
+        emit_json(out, written=False)  # inf and NaN (no edge anywhere) as null, as in report.json
         return 0
     if args.quiet:
         return 0
