@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import TexfuseError
-from .geometry import face_geometry, weld
+from .geometry import face_checks
 from .mesh import Mesh
 from .params import CHART_METHODS
 
@@ -213,7 +213,7 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
     (6, [4.0, 4.0, 4.0, 4.0, 4.0, 4.0])
     """
     from .progress import ensure
-    from ._kernels.charts import grow_planar_charts, repeated_faces
+    from ._kernels.charts import grow_planar_charts
 
     # validate
     chart_angle = check_chart_parameters(method, chart_angle)
@@ -226,19 +226,7 @@ def compute_charts(mesh: Mesh, method: str = "planar", chart_angle: float = 30.0
         vertices = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
         faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
         n_faces = faces.shape[0]
-        corners, cross, area, non_finite, zero_area = face_geometry(vertices, faces)
-        # non-finite vertices all weld into one id of their own (their faces are skipped anyway)
-        welded = weld(np.where(np.isfinite(vertices), vertices, np.inf))[0][faces] if n_faces else faces.copy()
-        duplicate = np.zeros(n_faces, dtype=bool)
-        ok = ~(non_finite | zero_area)
-        if ok.any():
-            ids = np.flatnonzero(ok).astype(np.int64)
-            n_ids = int(welded.max()) + 1
-            repeated_faces(np.ascontiguousarray(welded, dtype=np.int64), ids, n_ids,
-                           np.empty(n_ids + 1, dtype=np.int64), duplicate)
-        valid = ok & ~duplicate
-        skipped = {"non_finite": int(non_finite.sum()), "zero_area": int(zero_area.sum()),
-                   "duplicate": int(duplicate.sum())}
+        corners, cross, area, welded, valid, skipped = face_checks(vertices, faces)
 
         normals = np.zeros((n_faces, 3))
         normals[valid] = cross[valid] / (2.0 * area[valid, None])

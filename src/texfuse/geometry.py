@@ -336,14 +336,43 @@ def unit_rows(vectors) -> np.ndarray:
 # ---------------------------------------------------------------------------
 # checks
 
+def face_checks(vertices: np.ndarray, faces: np.ndarray):
+    """:func:`face_geometry`'s arrays, the welded faces, and which faces the chart stage can use.
+
+    A face is skipped when a corner is not finite (``non_finite``), when it has
+    no area (``zero_area``) or when it repeats an earlier face on the same
+    welded positions, in any corner order (``duplicate``). ``vertices``
+    (V, 3) float64 and ``faces`` (F, 3) int64 are C-contiguous and in range.
+
+    Returns
+    -------
+    corners, cross, area : as :func:`face_geometry`
+    welded : (F, 3) int64
+        The faces on welded positions (all non-finite vertices weld into one id of their own).
+    valid : (F,) bool
+    counts : dict
+        ``{"non_finite": n, "zero_area": n, "duplicate": n}``.
+    """
+    from ._kernels.charts import repeated_faces
+
+    corners, cross, area, non_finite, zero_area = face_geometry(vertices, faces)
+    welded = weld(np.where(np.isfinite(vertices), vertices, np.inf))[0][faces] if len(faces) else faces.copy()
+    ok = ~(non_finite | zero_area)
+    duplicate = np.zeros(len(faces), dtype=bool)
+    if ok.any():
+        n_ids = int(welded.max()) + 1
+        repeated_faces(np.ascontiguousarray(welded, dtype=np.int64), np.flatnonzero(ok).astype(np.int64), n_ids,
+                       np.empty(n_ids + 1, dtype=np.int64), duplicate)
+    counts = {"non_finite": int(non_finite.sum()), "zero_area": int(zero_area.sum()),
+              "duplicate": int(duplicate.sum())}
+    return corners, cross, area, welded, ok & ~duplicate, counts
+
+
 def usable_faces(vertices, faces) -> tuple[np.ndarray, dict]:
     """Which faces the chart stage can use, and why the others cannot (cheap: no charts made).
 
-    A face is skipped when a corner is not finite (``non_finite``), when it has
-    no area (``zero_area``, as :func:`face_geometry` says) or when it repeats
-    an earlier face on the same welded positions (``duplicate``), as
-    ``texfuse.charts`` counts them. Call it before fusion to refuse a mesh
-    with no usable face at once.
+    The skips of :func:`face_checks`, as ``texfuse.charts`` counts them.
+    Call it before fusion to refuse a mesh with no usable face at once.
 
     Parameters
     ----------
@@ -361,19 +390,8 @@ def usable_faces(vertices, faces) -> tuple[np.ndarray, dict]:
     TexfuseError
         Shapes that are not (V, 3) and (F, 3), or indices out of range.
     """
-    vertices, faces, _ = _mesh_arrays(vertices, faces)
-    _, _, _, non_finite, zero_area = face_geometry(vertices, faces)
-    ok = ~(non_finite | zero_area)
-    duplicate = np.zeros(len(faces), dtype=bool)
-    if ok.any():
-        welded = weld(np.where(np.isfinite(vertices), vertices, np.inf))[0][faces]
-        ids = np.flatnonzero(ok)
-        first = np.zeros(len(ids), dtype=bool)
-        first[group_rows(np.sort(welded[ids], axis=1))[1]] = True
-        duplicate[ids] = ~first
-    counts = {"non_finite": int(non_finite.sum()), "zero_area": int(zero_area.sum()),
-              "duplicate": int(duplicate.sum())}
-    return ok & ~duplicate, counts
+    *_, valid, counts = face_checks(*_mesh_arrays(vertices, faces)[:2])
+    return valid, counts
 
 
 def check_vector(value, name: str, n: int = 3) -> np.ndarray:
