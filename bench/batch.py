@@ -6,8 +6,8 @@ them onto a torus with run's defaults (768 x 768 renders, two lights). The
 inputs are written once to a temporary folder. Timed, each into a fresh batch
 folder, worker start-up included (what ``texfuse batch`` costs): the local
 pool with 1 and with 2 workers, a LocalCluster on 127.0.0.1 with 1 and with 2
-workers, and, for reference, the pool with 1 worker of 1 numba thread (a
-single worker runs cores // workers threads, here all of them). The numba
+workers, and, for reference, the pool and a LocalCluster with 1 worker of 1
+numba thread (a single worker runs cores // workers threads, here all of them). The numba
 cache is warmed first. The configurations alternate in
 order across repeats; medians are printed.
 
@@ -60,15 +60,21 @@ def write_manifest(folder: Path, inputs: dict, jobs: int) -> Path:
 
 
 def one_run(jobs, out: Path, threads=None, **backend):
-    """(wall seconds, rows) of one batch into a fresh folder; ``threads``: a pool of workers with that many each."""
+    """(wall seconds, rows) of one batch into a fresh folder; ``threads``: workers (pool or Dask) with that many each."""
     import contextlib
 
     from texfuse.batch import process_pool, run_batch
 
     shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
-    with process_pool(backend.pop("workers"), threads) if threads else contextlib.nullcontext() as pool:
-        result = run_batch(jobs, out, pool=pool, **backend)
+    from texfuse.batch import dask_client
+
+    if threads and "scheduler" in backend:  # a LocalCluster of workers with that many threads, started in the time
+        with dask_client(backend.pop("scheduler"), threads) as client:
+            result = run_batch(jobs, out, client=client, **backend)
+    else:
+        with process_pool(backend.pop("workers"), threads) if threads else contextlib.nullcontext() as pool:
+            result = run_batch(jobs, out, pool=pool, **backend)
     wall = time.perf_counter() - t0
     bad = [r for r in result.rows if r["status"] != "done"]
     if bad:
@@ -107,7 +113,8 @@ def main():
 
     configs = [("local pool", 1, {"workers": 1}), ("local pool", 2, {"workers": 2}),
                ("Dask LocalCluster", 1, {"scheduler": "local:1"}), ("Dask LocalCluster", 2, {"scheduler": "local:2"}),
-               ("pool, 1 thread", 1, {"workers": 1, "threads": 1})]
+               ("pool, 1 thread", 1, {"workers": 1, "threads": 1}),
+               ("Dask, 1 thread", 1, {"scheduler": "local:1", "threads": 1})]
     share_before = machine_share()
     walls = collections.defaultdict(list)
     rows_of = collections.defaultdict(list)
@@ -149,9 +156,9 @@ def main():
               + ", ".join(f"{w:.1f}" for w in walls[label, n]))
     for label in ("local pool", "Dask LocalCluster"):
         print(f"speed-up 1 -> 2 workers, {label}: {med[label, 1] / med[label, 2]:.2f} x   (target >= 1.7 x)")
-    print(f"speed-up 1 worker of 1 thread -> 2 workers, local pool: "
-          f"{med['pool, 1 thread', 1] / med['local pool', 2]:.2f} x   (the process scaling alone; a single worker "
-          f"runs {cores()} threads by default)")
+    for label, one in (("local pool", "pool, 1 thread"), ("Dask LocalCluster", "Dask, 1 thread")):
+        print(f"speed-up 1 worker of 1 thread -> 2 workers, {label}: {med[one, 1] / med[label, 2]:.2f} x   (the "
+              f"process scaling alone: every worker has 1 thread; a single worker runs {cores()} by default)")
     for n in (1, 2):
         extra = med["Dask LocalCluster", n] - med["local pool", n]
         print(f"Dask over the pool, {n} worker{'s' if n > 1 else ''}: {extra * n / args.jobs:+.2f} s per job "

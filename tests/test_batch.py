@@ -287,6 +287,14 @@ def test_cli_batch_on_a_local_cluster(folder, tmp_path, capsys):
     assert json.loads((out / "batch.json").read_text())["backend"] == "dask local:1"
 
 
+def test_a_local_cluster_takes_the_threads_per_worker(folder, tmp_path):
+    pytest.importorskip("distributed")
+    jobs = read_manifest(write_manifest(folder, "one.toml", toml_job("astro", "astronaut")))
+    with dask_client("local:1", threads=1) as c:
+        result = run_batch(jobs, tmp_path / "out", client=c, progress=False)
+    assert [(r["status"], r["numba_threads"]) for r in result.rows] == [("done", 1)]
+
+
 def test_a_killed_worker_fails_no_other_job(folder, tmp_path):
     """SIGKILL a worker in the middle of a job: the jobs in flight run again alone, and all finish."""
     body = toml_job("astro", "astronaut") + toml_job("cat", "chelsea")

@@ -685,12 +685,14 @@ def parse_scheduler(address: str) -> tuple[str, int | None]:
 
 
 @contextlib.contextmanager
-def dask_client(scheduler: str):
+def dask_client(scheduler: str, threads: int | None = None):
     """A dask.distributed Client: a LocalCluster on 127.0.0.1 for ``local:N``, else the scheduler at the address.
 
     A LocalCluster has N worker processes (started by spawn) of one thread
-    each, with ``NUMBA_NUM_THREADS`` = cores // N, no dashboard and no
-    statistical profiler; it is closed on exit.
+    each, with ``NUMBA_NUM_THREADS`` = ``threads`` (default cores // N, at
+    least 1, as ``process_pool``), no dashboard and no statistical profiler;
+    it is closed on exit. ``threads`` is not used for a running scheduler
+    (its workers are started by whoever runs them).
     """
     import logging
 
@@ -699,7 +701,7 @@ def dask_client(scheduler: str):
 
     address, n = parse_scheduler(scheduler)
     if address == "local":
-        threads = max(1, cores() // n)
+        threads = threads or max(1, cores() // n)
         saved = dict(os.environ)  # the nanny puts its pre-spawn variables into this process's environment
         # Dask's default MALLOC_TRIM_THRESHOLD_=65536 makes a texfuse job about 1.5 x slower (bench/batch.py):
         # the workers keep glibc's default, as the local pool's do
