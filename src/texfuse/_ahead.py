@@ -1,8 +1,8 @@
 """Compile ahead: on a cold numba cache, a spawned process compiles the mesh side while this one fuses.
 
 The first run compiles every kernel, one after the other, on one core. While
-``pipeline.run`` fuses (its kernels compile here), a second process runs the
-steps after the fusion on a small stand-in of the job: the same mesh (or a
+``pipeline.run`` checks the mesh and fuses (those kernels compile here), a
+second process runs the steps after the fusion on a small stand-in of the job: the same mesh (or a
 small sphere in place of a large one), a made-up 64 x 64 fusion result of the
 same types, the job's mapping and render parameters and lights. Its kernels
 compile into the shared cache, and this process loads them from there when

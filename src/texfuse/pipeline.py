@@ -68,8 +68,9 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
         A ``texfuse.progress`` object.
     compile_ahead : bool
         On a first run (an empty numba cache), compile the kernels of the
-        steps after the fusion in a second process while this one fuses
-        (``texfuse._ahead``): the command line's ``run`` and ``demo`` do.
+        steps after the fusion in a second process while this one checks the
+        mesh (its kernels compile here), reads the inputs and fuses
+        (``texfuse._ahead``): the command line's ``run``, ``map`` and ``demo`` do.
 
     Returns
     -------
@@ -89,6 +90,7 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
     from .fusion import check_fuse_params, read_inputs
     from .images import as_image, to_rgb8
     from .lights import parse_light
+    from .mesh import Mesh
 
     # everything is checked before the slow work
     fusion = FusionParams.coerce(fusion, "`fusion`")
@@ -97,51 +99,52 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
                                  else render, "`render`")
     check_fuse_params(fusion)
     lights = [parse_light(x) if isinstance(x, str) else x for x in lights]
-    check_mesh(mesh, mapping, mesh_name)
-    paths = [p for p in images if isinstance(p, (str, os.PathLike))]
-    output = check_output_folder(output, overwrite, protect=[*protect, *paths])
-    if paths and len(paths) == len(images):
-        input_names = input_names or [str(p) for p in images]
-    images = read_inputs(images, fusion)
-    input_names = input_names or [f"input {k}" for k in range(len(images))]
-    progress = ensure(progress)
-    timings = {}
-    t_start = time.perf_counter()
+    # a first run compiles the steps after the fusion in a second process from here on (``texfuse._ahead``)
+    with ahead(mesh, mapping, render, lights, renders, enabled=compile_ahead and isinstance(mesh, Mesh)):
+        check_mesh(mesh, mapping, mesh_name)
+        paths = [p for p in images if isinstance(p, (str, os.PathLike))]
+        output = check_output_folder(output, overwrite, protect=[*protect, *paths])
+        if paths and len(paths) == len(images):
+            input_names = input_names or [str(p) for p in images]
+        images = read_inputs(images, fusion)
+        input_names = input_names or [f"input {k}" for k in range(len(images))]
+        progress = ensure(progress)
+        timings = {}
+        t_start = time.perf_counter()
 
-    with staged_folder(output, overwrite) as tmp, ahead(mesh, mapping, render, lights, renders,
-                                                             enabled=compile_ahead):
-        result = fuse(images, names=input_names, progress=progress, **fusion.kwargs())
-        timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
-        files = write_fusion(tmp, result, progress, timings)
-        textured, mreport = map_texture(mesh, result, progress=progress, **mapping.kwargs())
-        timings.update({f"mapping: {k}": v for k, v in mreport.timings.items()})
-        files.update(write_model(tmp, textured, mreport, render, progress, timings))
-        shown, covered = render_all(textured, lights, render, progress, timings) if renders else ({}, None)
-        files.update(zip(shown, save_images((tmp / f"{name}.png", img) for name, img in shown.items())))
-        sources = [to_rgb8(as_image(im)) for im in images]
-        with timed(progress, timings, "metrics"):
-            metrics = _metrics(sources, result.fused)
-        timings["total"] = time.perf_counter() - t_start
-        report = {
-            "texfuse": versions()["texfuse"],
-            "inputs": list(input_names),
-            "mesh": mesh_name or getattr(mesh, "name", ""),
-            "image_size": [int(result.fused.shape[1]), int(result.fused.shape[0])],
-            "parameters": {"fusion": dict(result.params), "mapping": dict(mreport.params),
-                           "render": render.asdict(), "lights": [repr(x) for x in lights]},
-            "versions": versions(),
-            "timings": timings,
-            "fusion": {"regions": result.count, "mode": fusion.mode,
-                       "regions_per_input": np.bincount(result.choice, minlength=len(sources)).tolist(),
-                       "transforms": np.asarray(result.transforms).tolist(), "registration": result.registration,
-                       "quality": result.quality},
-            "mapping": {k: v for k, v in mreport.to_dict().items() if k not in ("tiles", "params", "timings")},
-            "metrics": metrics,
-            "notes": [] if covered is None or covered else [
-                "the object covers no pixel of the renders (check the mesh's coordinates and size)"],
-        }
-        files.update(write_report(tmp, report, sources, result, shown, len(lights), files, progress))
-    return RunResult(output=output, files={k: output / Path(v).name for k, v in files.items()}, report=report)
+        with staged_folder(output, overwrite) as tmp:
+            result = fuse(images, names=input_names, progress=progress, **fusion.kwargs())
+            timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
+            files = write_fusion(tmp, result, progress, timings)
+            textured, mreport = map_texture(mesh, result, progress=progress, **mapping.kwargs())
+            timings.update({f"mapping: {k}": v for k, v in mreport.timings.items()})
+            files.update(write_model(tmp, textured, mreport, render, progress, timings))
+            shown, covered = render_all(textured, lights, render, progress, timings) if renders else ({}, None)
+            files.update(zip(shown, save_images((tmp / f"{name}.png", img) for name, img in shown.items())))
+            sources = [to_rgb8(as_image(im)) for im in images]
+            with timed(progress, timings, "metrics"):
+                metrics = _metrics(sources, result.fused)
+            timings["total"] = time.perf_counter() - t_start
+            report = {
+                "texfuse": versions()["texfuse"],
+                "inputs": list(input_names),
+                "mesh": mesh_name or getattr(mesh, "name", ""),
+                "image_size": [int(result.fused.shape[1]), int(result.fused.shape[0])],
+                "parameters": {"fusion": dict(result.params), "mapping": dict(mreport.params),
+                               "render": render.asdict(), "lights": [repr(x) for x in lights]},
+                "versions": versions(),
+                "timings": timings,
+                "fusion": {"regions": result.count, "mode": fusion.mode,
+                           "regions_per_input": np.bincount(result.choice, minlength=len(sources)).tolist(),
+                           "transforms": np.asarray(result.transforms).tolist(), "registration": result.registration,
+                           "quality": result.quality},
+                "mapping": {k: v for k, v in mreport.to_dict().items() if k not in ("tiles", "params", "timings")},
+                "metrics": metrics,
+                "notes": [] if covered is None or covered else [
+                    "the object covers no pixel of the renders (check the mesh's coordinates and size)"],
+            }
+            files.update(write_report(tmp, report, sources, result, shown, len(lights), files, progress))
+        return RunResult(output=output, files={k: output / Path(v).name for k, v in files.items()}, report=report)
 
 
 def run_job(job: Job, *, renders: bool = True, protect=(), progress=None, compile_ahead: bool = False) -> RunResult:
