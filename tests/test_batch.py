@@ -584,6 +584,7 @@ def test_bad_files_and_options_run_nothing(folder, tmp_path, capsys):
         (["batch", str(tmp_path / "none.toml"), "-o", str(out)], r"manifest '.*none\.toml' does not exist"),
         (["batch", str(folder / "in" / "astronaut0.png"), "-o", str(out)], r"must be a \.toml or a \.csv file"),
         (["batch", str(good)], r"no output folder"),
+        (["batch", str(good), "-o", ""], r"no output folder: .*, not an empty name"),  # an unset $OUT
         (["batch", str(good), "-o", str(out), "--workers", "0"], r"--workers must be an integer >= 1"),
         (["batch", str(good), "-o", str(out), "--workers", "2", "--scheduler", "local:2"], r"not both"),
         (["batch", str(good), "-o", str(out), "--scheduler", "local:0"], r"local:N needs a number of workers N >= 1"),
@@ -595,6 +596,8 @@ def test_bad_files_and_options_run_nothing(folder, tmp_path, capsys):
         err = capsys.readouterr().err
         assert __import__("re").search(message, err), (argv, err)
     assert not out.exists() and not (tmp_path / "no").exists()
+    with pytest.raises(TexfuseError, match="the output folder is an empty name"):
+        run_batch(read_manifest(good), "")
 
 
 def test_checking_a_manifest_does_not_import_numba(folder, tmp_path):

@@ -656,6 +656,8 @@ def run_batch(jobs, out, *, workers: int | None = None, scheduler: str | None = 
     """
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise TexfuseError(f"`workers` must be an integer >= 1, got {workers!r}")
+    if not str(out).strip():  # Path("") is the current folder: an unset variable, not a choice
+        raise TexfuseError("the output folder is an empty name (give the batch folder; '.' is the current one)")
     out = check_batch_output(Path(out).absolute(), jobs, protect)
     t_start = time.perf_counter()
     with contextlib.ExitStack() as stack:

@@ -125,8 +125,9 @@ def run(args) -> int:
     from ..errors import TexfuseError
     from . import emit_json
 
-    if args.output is None:
-        raise TexfuseError("no output folder: give -o/--output DIR (job NAME writes DIR/NAME/)")
+    if args.output is None or not args.output.strip():
+        raise TexfuseError("no output folder: give -o/--output DIR (job NAME writes DIR/NAME/; '.' is the "
+                           "current folder)" + (", not an empty name" if args.output is not None else ""))
     if args.workers is not None and args.scheduler is not None:
         raise TexfuseError("give --workers (local processes) or --scheduler (Dask), not both")
     if args.workers is not None and args.workers < 1:
