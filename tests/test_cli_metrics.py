@@ -68,11 +68,15 @@ def test_quiet_prints_nothing(files, capsys):
     (["a", "small", "--fused", "f"], "source '.*small.png' is 128x50, the first source is 128x128"),
     (["a", "b", "--fused", "small"], "--fused '.*small.png' is 128x50"),
     (["a", "b", "--fused", "f", "--reference", "small"], "--reference '.*small.png' is 128x50"),
-    (["a", "b", "--fused", "missing"], "missing.png' does not exist"),
+    (["a", "b", "--fused", "missing"], "--fused: image '.*missing.png' does not exist"),
+    (["a", "b", "--fused", "dir"], "--fused: image '.*dir' is a folder"),
+    (["a", "b", "--fused", "f", "--reference", "dir"], "--reference: image '.*dir' is a folder"),
 ])
 def test_bad_input_is_one_line_and_exit_2(files, tmp_path, capsys, args, match):
     paths, _ = files
-    argv = ["metrics"] + [a if a.startswith("--") else str(paths.get(a, tmp_path / f"{a}.png")) for a in args]
+    (tmp_path / "dir").mkdir()
+    argv = ["metrics"] + [a if a.startswith("--") else str(paths.get(a, tmp_path / (a if a == "dir" else f"{a}.png")))
+                          for a in args]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("texfuse: error:")

@@ -40,7 +40,10 @@ def _load_one(path: Path, role: str, size):
     from ..errors import TexfuseError
     from ..images import load_images
 
-    image = load_images([path], allow_single=True)[0]
+    try:
+        image = load_images([path], allow_single=True)[0]
+    except TexfuseError as exc:  # "image 'x' ...": say which option gave it
+        raise TexfuseError(f"{role}: {exc}") from None
     if size is not None and image.shape[:2] != size:
         raise TexfuseError(f"{role} '{path}' is {image.shape[1]}x{image.shape[0]}, "
                            f"the first source is {size[1]}x{size[0]}")
