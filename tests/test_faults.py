@@ -269,11 +269,16 @@ def test_a_mesh_without_usable_faces_is_refused_before_fusing(tmp_path, pair, ca
     assert f"mesh '{line}' has no usable face (2 faces: 2 with zero area)" in err
 
 
-def test_a_mesh_too_large_to_map_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion):
-    # it was fused, then failed in the atlas: "`texture` must have shape (h, w, 3), got (0, 0, 3)"
-    assert main(["run", *map(str, pair), "--primitive", "torus", "--primitive-size", "major_radius=1e300",
+@pytest.mark.parametrize("command,mesh,size", [
+    ("run", "torus", "major_radius=1e300"),  # it was fused, then failed in the atlas: "`texture` must have shape"
+    ("map", "sphere", "radius=1e100"),  # under 1e150 it was fused, then the charts overflowed (the same error)
+    ("map", "sphere", "radius=1e50"),  # it was fused and mapped, then model.glb refused it (float32)
+])
+def test_a_mesh_too_large_to_map_is_refused_before_fusing(tmp_path, pair, capsys, no_fusion, command, mesh, size):
+    assert main([command, *map(str, pair), "--primitive", mesh, "--primitive-size", size,
                  "-o", str(tmp_path / "o")]) == 2
-    assert "mesh 'torus': the mesh's coordinates are too large" in _one_line(capsys)
+    assert (f"mesh '{mesh}': the mesh's coordinates are too large to export: the largest is "
+            f"{float(size.split('=')[1]):.3g} (at most 3.4e+38") in _one_line(capsys)
     assert list(tmp_path.iterdir()) == []
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import TexfuseError
-from .geometry import MAX_COORDINATE, check_vector
+from .geometry import MAX_COORDINATE, MAX_MODEL_COORDINATE, check_vector
 from .params import show
 
 
@@ -29,8 +29,13 @@ def _number(value, name) -> float:
         raise TexfuseError(f"camera `{name}` must be a number, got {show(value)}") from None
 
 
-def check_extent(vertices, what: str = "the mesh") -> None:
-    """Refuse a mesh whose finite coordinates are too large to render (more than 1e150 in size)."""
+def check_extent(vertices, what: str = "the mesh", limit: float = MAX_COORDINATE, to: str = "render") -> None:
+    """Refuse a mesh whose finite coordinates are too large ``to`` render (more than ``limit``, 1e150, in size).
+
+    ``run`` and ``map`` check against ``MAX_MODEL_COORDINATE`` (float32's
+    largest, ``to="export"``): they write a glTF file, and their chart stage
+    overflows well before 1e150.
+    """
     v = np.asarray(vertices)
     if v.size == 0:
         return
@@ -39,9 +44,9 @@ def check_extent(vertices, what: str = "the mesh") -> None:
         with np.errstate(invalid="ignore"):
             lo = hi = float(np.max(np.abs(np.where(np.isfinite(v), v, 0.0))))
     largest = max(abs(lo), abs(hi))
-    if largest > MAX_COORDINATE:
-        raise TexfuseError(f"{what}'s coordinates are too large to render: the largest is {largest:.3g} "
-                           f"(at most {MAX_COORDINATE:.0e}; scale the mesh down)")
+    if largest > limit:
+        raise TexfuseError(f"{what}'s coordinates are too large to {to}: the largest is {largest:.3g} "
+                           f"(at most {limit:.2g}; scale the mesh down)")
 
 
 def _normalize(v: np.ndarray) -> np.ndarray:

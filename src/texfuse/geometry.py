@@ -158,6 +158,8 @@ def scratch_array(workspace, name, shape, dtype=np.float64) -> np.ndarray:
 
 #: largest |coordinate| texfuse renders: squares of differences must stay finite in float64
 MAX_COORDINATE = 1e150
+#: largest |coordinate| of a mesh ``run`` and ``map`` take: glTF stores positions in float32
+MAX_MODEL_COORDINATE = float(np.finfo(np.float32).max)
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None = None, workspace=None,

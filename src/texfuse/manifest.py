@@ -259,11 +259,12 @@ def _check_job(job, where: str, sizes_checked: dict) -> None:
         key = (job.mesh.primitive, job.mesh.primitive_size)
         if key not in sizes_checked:
             from .camera import check_extent
+            from .geometry import MAX_MODEL_COORDINATE
             from .mesh import primitive
 
             try:
                 mesh = primitive(job.mesh.primitive, **parse_primitive_size(job.mesh.primitive_size, "primitive_size"))
-                check_extent(mesh.vertices, f"mesh '{mesh.name}': the mesh")  # as pipeline.check_mesh, without numba
+                check_extent(mesh.vertices, f"mesh '{mesh.name}': the mesh", MAX_MODEL_COORDINATE, "export")  # as check_mesh
             except TexfuseError as exc:
                 raise TexfuseError(f"{where}: key 'primitive_size': {exc}") from None
             sizes_checked[key] = True

@@ -194,7 +194,7 @@ def check_mesh(mesh, mapping: MappingParams | None = None, name=None) -> None:
     ``name`` (the file) names the mesh in the message.
     """
     from .camera import check_extent
-    from .geometry import usable_faces
+    from .geometry import MAX_MODEL_COORDINATE, usable_faces
     from .mesh import Mesh, checked_arrays
 
     if not isinstance(mesh, Mesh):
@@ -211,7 +211,7 @@ def check_mesh(mesh, mapping: MappingParams | None = None, name=None) -> None:
         reasons = ", ".join(f"{n} {words.get(reason, reason)}" for reason, n in skipped.items() if n)
         raise TexfuseError(f"{label} has no usable face ({len(faces)} faces: {reasons})")
     try:
-        check_extent(vertices)  # larger ones overflow in the charts and the atlas (float64 squares)
+        check_extent(vertices, limit=MAX_MODEL_COORDINATE, to="export")  # model.glb holds float32 positions
     except TexfuseError as exc:
         raise TexfuseError(f"{label}: {exc}") from None
     mapping = MappingParams.coerce(mapping)
