@@ -410,7 +410,7 @@ class MappingParams(_Params):
     chart_angle: float = param(30.0, "float", "largest angle, in degrees, between a planar chart's faces and its seed face",
                                lo=0.0, hi=180.0, metavar="DEG")
     texel_scale: Any = param("auto", "scale", "world units per texel side: `auto` (typical charts fit typical segments, at most `--max-magnification` times `cover`), `cover` (the texture covers the mesh's area once) or a number",
-                             choices=TEXEL_SCALES, lo=0.0, lo_open=True, metavar="SCALE")
+                             choices=TEXEL_SCALES, lo=1e-100, hi=1e100, metavar="SCALE")  # squares stay finite
     tol: float = param(2.0, "float", "a segment and a chart are compatible when their area ratio is within [1/tol, tol]",
                        lo=1.0, lo_open=True, hi=1e6, metavar="TOL")
     max_magnification: float = param(2.0, "float", "`--texel-scale auto` magnifies a segment at most this many times beyond `cover`; charts that no segment fits then get the fused texture at the `cover` scale (a large number: SPEC's rule)",
