@@ -2,6 +2,7 @@
 
 import itertools
 import json
+import re
 
 import numpy as np
 import pytest
@@ -797,3 +798,12 @@ def test_progress_stages(astronaut):
     recorder = Recorder()
     map_texture(primitive("cube"), astronaut, progress=recorder)
     assert recorder.names == ["charts", "matching", "atlas"]
+
+
+@pytest.mark.parametrize("radius", [1e39, 1e78])
+def test_a_mesh_beyond_float32_is_refused_with_its_size(radius):
+    # from about 1e77 the chart sums overflowed: "`texture` must have shape (h, w, 3), got (0, 0, 3)", with warnings
+    result = fusion_of(data.astronaut()[:64, :64], np.arange(64 * 64).reshape(64, 64) // 1024)
+    with pytest.raises(TexfuseError, match=re.escape(f"`mesh`'s coordinates are too large to map: the largest is {radius:.3g} (at most 3.4e+38")):
+        map_texture(primitive("sphere", radius=radius), result)
+    assert map_texture(primitive("sphere", radius=1e30), result)[0].texture.size > 0

@@ -30,8 +30,10 @@ import numpy as np
 
 from .atlas import (MAX_ATLAS_TEXELS, TILE_FIELDS, atlas_uvs, blend_seams, cover_islands,  # noqa: F401
                     fill_atlas, layout_atlas, seam_edges)
+from .camera import check_extent
 from .charts import chart_borders, compute_charts
 from .errors import TexfuseError
+from .geometry import MAX_MODEL_COORDINATE
 from .matching import EXACT_LIMIT, match_charts
 from .mesh import Mesh, TexturedMesh, checked_arrays
 from .params import MappingParams
@@ -238,8 +240,9 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
     ------
     TexfuseError
         A bad parameter, a fusion result whose labels do not fit its
-        texture, a mesh with no usable face, or an atlas over
-        ``MAX_ATLAS_TEXELS``.
+        texture, a mesh with no usable face or with coordinates beyond
+        float32's range (``geometry.MAX_MODEL_COORDINATE``: no glTF file
+        could hold it), or an atlas over ``MAX_ATLAS_TEXELS``.
 
     Notes
     -----
@@ -291,6 +294,7 @@ def map_texture(mesh, fusion_result, mapping="segments", *, charts="planar", cha
         raise TexfuseError(f"`mesh` must be a texfuse Mesh, got {type(mesh).__name__}")
     # its fields may have been changed since it was made: check them again, and work on that checked copy
     arrays = checked_arrays(mesh, "`mesh`", need_uvs=False)
+    check_extent(arrays["vertices"], "`mesh`", MAX_MODEL_COORDINATE, "map")  # beyond about 1e77 the charts overflow
     mesh = Mesh(arrays["vertices"], arrays["faces"], uvs=arrays["uvs"], texture=arrays["texture"], name=mesh.name,
                 normals=arrays["normals"])
     p = MappingParams(mapping=mapping, charts=charts, chart_angle=chart_angle, texel_scale=texel_scale, tol=tol,
