@@ -494,6 +494,7 @@ BAD_TOML = [
     (toml_job("a", "astronaut", "[job.mapping]\nmapping = \"segments\"\npadding = 2"), DEFAULTS,
      r"job 'a': `padding` must be an integer >= 4"),
     (toml_job("a", "astronaut", 'light = ["sun:1,2,3"]'), DEFAULTS, r"job 'a': .*light"),
+    (toml_job("a", "astronaut", "light = []"), DEFAULTS, r"job 'a': key 'light' is an empty list"),
     (toml_job("a", "astronaut", 'output = "elsewhere"'), DEFAULTS, r"job 'a': key 'output' is not allowed"),
     (toml_job("a", "astronaut", "overwrite = true"), DEFAULTS, r"job 'a': key 'overwrite' is not allowed.*--force"),
     (toml_job("a", "astronaut"), DEFAULTS.replace("[defaults]", '[defaults]\noutput = "x"'),

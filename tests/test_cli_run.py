@@ -109,6 +109,7 @@ light = ["dir:0,0,-1"]
     ("[paint]\ncolour = 1\n", "unknown section [paint]"),
     ("min_region = {a = 1}\n", "`min_region` must be an integer >= 0 or auto, got a dict"),  # not a section
     ("[render]\nshading = 'toon'\n", "must be one of smooth, flat"),
+    ("[render]\nlight = []\n", "config '{cfg}': key 'light' is an empty list: give at least one light"),  # was: defaults
     ("this is = = not toml", "not valid TOML"),
 ])
 def test_bad_config_is_refused_naming_the_key(tmp_path, inputs, capsys, text, message):
@@ -116,7 +117,7 @@ def test_bad_config_is_refused_naming_the_key(tmp_path, inputs, capsys, text, me
     cfg.write_text(text)
     assert _run(inputs, tmp_path / "out", "--config", str(cfg)) == 2
     err = capsys.readouterr().err
-    assert message in err and err.count("\n") == 1
+    assert message.format(cfg=cfg) in err and err.count("\n") == 1
     assert not (tmp_path / "out").exists()
 
 

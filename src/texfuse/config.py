@@ -124,6 +124,9 @@ def options_from_table(table: dict, where: str, base: Path | None = None, allowe
             value = spec.convert(value, key)
         except TexfuseError as exc:
             raise TexfuseError(f"{where}: {exc}") from None
+        if name == "light" and len(value) == 0:  # it meant the default lights, silently
+            raise TexfuseError(f"{where}: key '{key}' is an empty list: give at least one light (dir:X,Y,Z or "
+                               "point:X,Y,Z), or leave the key out for the default lights")
         out[name] = _resolve(value, base) if base is not None and name in PATH_KEYS else value
 
     for key, value in table.items():
