@@ -1,6 +1,7 @@
 """Every fault is one line and exit 2, checked before the slow work (issue 8, items 5-11 and inputs)."""
 
 import errno
+import re
 import struct
 import zlib
 
@@ -121,19 +122,27 @@ def test_file_system_faults_are_one_line_and_leave_nothing(tmp_path, pair, capsy
     assert list(tmp_path.iterdir()) == []  # nothing partial: no temp file, no staged folder, no reservation
 
 
-def test_a_file_system_fault_names_the_output_not_its_temporary_name(tmp_path, pair, capsys, monkeypatch):
+@pytest.mark.parametrize("command", ["fuse", "run"])
+def test_a_file_system_fault_names_the_output_not_its_temporary_name(tmp_path, pair, capsys, monkeypatch, command):
     import os
 
     import texfuse._io
 
+    real = texfuse._io.os.replace
+
     def full(src, dst):  # as the kernel does: the error names the file written, the temporary one
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(src))
+        if str(dst).endswith(".png"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(src))
+        return real(src, dst)
 
     monkeypatch.setattr(texfuse._io.os, "replace", full)
-    out = tmp_path / "f.png"
-    assert main(["fuse", *map(str, pair), "-o", str(out), "-q"]) == 2
+    out = tmp_path / "f.png" if command == "fuse" else tmp_path / "out"
+    args = [] if command == "fuse" else ["--primitive", "cube", "--size", "16x16"]
+    assert main([command, *map(str, pair), "-o", str(out), "-q", *args]) == 2
     err = _one_line(capsys)
-    assert f"'{out}': no space left on the device" in err and ".part" not in err, err
+    # run: a file of the staged folder .out.XXXX.part/ is named as it was to be, in out/
+    assert re.search(rf"'{re.escape(str(out))}(/\w+\.png)?': no space left on the device", err), err
+    assert ".part" not in err, err
 
 
 def test_a_read_only_place_for_intermediates_is_refused_before_fusing(tmp_path, pair, capsys, monkeypatch,

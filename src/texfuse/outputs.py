@@ -263,7 +263,11 @@ def staged_folder(output, overwrite: bool = False):
     try:
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; give the folder the usual mode
         _write_owner(tmp, reserved)
-        yield tmp
+        try:
+            yield tmp
+        except OSError as exc:  # name the file where it was to go, not its staged path
+            _name_final(exc, tmp, output)
+            raise
         write_stamp(tmp)
         with _signals_held():  # the renames below run whole: no old folder is left half moved
             (tmp / OWNER).unlink()
@@ -275,6 +279,14 @@ def staged_folder(output, overwrite: bool = False):
                 with contextlib.suppress(OSError):
                     output.rmdir()  # only when still empty
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _name_final(exc: OSError, tmp: Path, output: Path) -> None:
+    """Point ``exc``'s file names inside the staged folder ``tmp`` at the same names in ``output``."""
+    for attr in ("filename", "filename2"):
+        name = getattr(exc, attr, None)
+        if isinstance(name, str) and (name == str(tmp) or name.startswith(str(tmp) + os.sep)):
+            setattr(exc, attr, str(output) + name[len(str(tmp)):])
 
 
 @contextlib.contextmanager
