@@ -65,6 +65,22 @@ def test_rgba_alpha_is_dropped_and_logged(tmp_path, rgb, caplog):
     assert "alpha" in caplog.text
 
 
+def test_the_same_picture_twice_is_a_warning(tmp_path, rgb, caplog):
+    path, a = rgb
+    copy = _save(tmp_path / "copy.png", a)
+    other = a.copy()
+    other[-1, -1, 2] ^= 1  # one bit differs, in the last row
+    changed = _save(tmp_path / "changed.png", other)
+    with caplog.at_level(logging.WARNING, logger="texfuse"):
+        load_images([path, changed])
+    assert caplog.text == ""
+    with caplog.at_level(logging.WARNING, logger="texfuse"):
+        load_images([path, changed, copy, path])
+    assert caplog.text.count("the same picture") == 2  # each repeat once, against the first it equals
+    assert f"images '{path}' and '{copy}' are the same picture" in caplog.text
+    assert f"images '{path}' and '{path}' are the same picture" in caplog.text
+
+
 def test_sizes_differ_names_every_file(tmp_path, rgb):
     path, a = rgb
     other = _save(tmp_path / "small.png", a[:5, :4])

@@ -173,6 +173,17 @@ def _resize_to(image: np.ndarray, height: int, width: int) -> np.ndarray:
     return np.clip(np.rint(out), 0, np.iinfo(image.dtype).max).astype(image.dtype)
 
 
+def _note_repeats(paths, images) -> None:
+    """Log a warning for each input that is the same picture as an earlier one (a file given twice, a copy)."""
+    for j in range(1, len(images)):
+        for i in range(j):
+            a, b = images[i], images[j]
+            if a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a[:1], b[:1]) and np.array_equal(a, b):
+                log.warning("images '%s' and '%s' are the same picture (fusing it with itself adds nothing)",
+                            paths[i], paths[j])
+                break
+
+
 def load_images(paths, *, resize: bool = False, allow_single: bool = False,
                 max_pixels: int | None = None) -> list[np.ndarray]:
     """Read texture images from disk and check they can be fused.
@@ -208,6 +219,7 @@ def load_images(paths, *, resize: bool = False, allow_single: bool = False,
     paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
     check_count(len(paths), allow_single)
     images = [_read_one(p, max_pixels) for p in paths]
+    _note_repeats(paths, images)
     sizes = [im.shape[:2] for im in images]
     if len(set(sizes)) > 1 and not resize:
         listing = ", ".join(f"'{p}' {w}x{h}" for p, (h, w) in zip(paths, sizes))
