@@ -193,8 +193,8 @@ def test_entropy_sums_in_the_documented_order_bit_for_bit():
 
 
 
-def test_dense_sweep_in_cell_order_when_the_cells_are_not_a_multiple_of_its_group():
-    # L * L cells swept GROUP at a time, then the last L * L % GROUP one by one
+def test_dense_sweep_in_cell_order_when_the_cells_are_not_a_multiple_of_its_block():
+    # L * L cells swept in blocks of BLOCK cells, the last one padded with empty cells
     g = np.random.default_rng(8).integers(0, 256, (60, 70), dtype=np.uint8)
     labels = np.zeros(g.shape, int)
     labels[20:, 30:] = 1

@@ -8,25 +8,56 @@ and releases the GIL; ``texfuse.glcm`` runs them on the shared pool.
 
 import numpy as np
 
-from . import leafjit, ngjit
+from . import llvm_inlined, ngjit
 
-#: counts below this have their entropy term p ln p computed once per region
+#: counts below this have their entropy term p ln p read from a table made once per region
 TERM_CACHE = 256
-#: cells a dense region's sweep tests at once
-GROUP = 8
+#: a dense region's count matrix is swept in blocks of 2**BLOCK_SHIFT cells, skipping the unmarked ones
+BLOCK_SHIFT = 4
+BLOCK = 1 << BLOCK_SHIFT
 
 
-@leafjit
-def _p_ln_p(count, n_pairs, r, term, term_of):
-    """p ln p of a cell holding ``count`` of ``n_pairs`` pairs; small counts' terms are kept for region r."""
+@llvm_inlined
+def _term(count, n_pairs, term):
+    """p ln p of a cell holding ``count`` of ``n_pairs`` pairs (small counts from the region's table)."""
     if count < TERM_CACHE:
-        if term_of[count] != r:
-            pr = count / n_pairs
-            term[count] = pr * np.log(pr)
-            term_of[count] = r
         return term[count]
     pr = count / n_pairs
     return pr * np.log(pr)
+
+
+@ngjit
+def level_rows(lo, hi, values, colours, tables, levels, out):
+    """out[i, j, k] = floor(clip(rint(gray_k(i, j)), 0, 255) * levels / 256), rows lo..hi-1.
+
+    The K gray images (stored in ``values``, or computed from ``colours``
+    as ``pixel_fusion.gray_row`` does) quantised for the GLCM and
+    interleaved (H, W, K).
+    """
+    K = len(colours)  # known when compiling: the interleaving below unrolls
+    W = out.shape[1]
+    q = np.empty((K, W), np.uint8)
+    for i in range(lo, hi):
+        for k in range(K):
+            dst = q[k]
+            if values.shape[1] > 0:
+                src = values[k, i]
+                for j in range(W):
+                    v = min(max(np.rint(src[j]), 0.0), 255.0)
+                    dst[j] = (np.int32(v) * levels) >> 8
+            else:
+                t0 = tables[k, 0]
+                t1 = tables[k, 1]
+                t2 = tables[k, 2]
+                rgb = colours[k][i].reshape(3 * W)
+                for j in range(W):
+                    v = (t0[rgb[3 * j]] + t1[rgb[3 * j + 1]]) + t2[rgb[3 * j + 2]]
+                    v = min(max(np.rint(v), 0.0), 255.0)
+                    dst[j] = (np.int32(v) * levels) >> 8
+        out_row = out[i]
+        for j in range(W):
+            for k in range(K):
+                out_row[j, k] = q[k, j]
 
 
 @ngjit
@@ -73,24 +104,25 @@ def fill_row_runs(lo, hi, labels, fill, run_row, run_lo, run_hi):
 def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc, levels, contrast, entropy):
     """Contrast and entropy of the GLCM of each region in ``regions``, in each of K images, for (dr, dc).
 
-    g : (H, W, K) gray levels, the K images interleaved so that one pixel's
-    K values share a cache line; contrast, entropy : (K, R) outputs.
+    g : (H, W, K) gray levels, the K images interleaved (as ``level_rows``
+    writes them); contrast, entropy : (K, R) outputs.
     For region r, the matrix counts the pairs (p, p + (dr, dc)) with both
     pixels in r (not symmetric) and is normalised to probabilities P. Then
     contrast = sum (i - j)^2 P(i, j) (the sum of squares in int64, exact)
     and entropy = -sum P ln P over P > 0; a region with no pair gets 0 and 0.
     The pairs come from the region's row runs (for the right neighbour a
-    run's pairs are its own pixels: no label test): per run and image, the
-    pairs' cells are listed first (a loop without branches for the right
-    neighbour), then counted. One L x L count matrix per image is reused
-    from region to region. A small region lists the cells it touches as they
-    are first touched, and reads back, sums (in that order) and clears only
-    those; a region with at least L x L / 8 pixels keeps no list (a branch
-    per pair costs more there than it saves) and sweeps the matrix in cell
-    order, GROUP cells at a time, skipping the groups that are all empty
-    (the empty cells of a group add 0.0, which leaves the sum as it is).
-    Counts under ``TERM_CACHE`` have their term p ln p computed once per
-    region.
+    run's pairs are its own pixels: no label test) and are counted straight
+    into one L x L count matrix, reused from image to image and region to
+    region (one image at a time: the matrix stays in the core's cache).
+    The entropy's terms are summed in a fixed order: a small region lists
+    the cells it touches as they are first touched, and reads back, sums (in
+    that order) and clears only those; a region with at least L x L / 8
+    pixels keeps no list (a branch per pair costs more there than it saves)
+    but marks the block of BLOCK cells each pair falls in, and sweeps the
+    marked blocks in cell order (an empty cell adds 0.0, which leaves the
+    sum as it is). Counts under ``TERM_CACHE`` read their term p ln p from a
+    table made once per region. Cells are unsigned indices (no wraparound
+    test for negative ones).
     """
     K = g.shape[2]
     H, W = labels.shape
@@ -103,13 +135,13 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
         for u in range(starts[r], starts[r + 1]):
             area += run_hi[u] - run_lo[u]
         max_area = max(max_area, min(area, dense_from))
-    hist = np.zeros((K, n_cells), dtype=np.int32)
-    touched = np.empty((K, max_area), dtype=np.int32)
-    n_touched = np.zeros(K, dtype=np.int64)
-    csum = np.zeros(K, dtype=np.int64)
-    cells = np.empty(W, dtype=np.int32)  # the cells of one run's pairs in one image
-    term = np.empty(TERM_CACHE)
-    term_of = np.full(TERM_CACHE, -1, dtype=np.int64)
+    n_blocks = (n_cells + BLOCK - 1) // BLOCK
+    hist = np.zeros(n_blocks * BLOCK, dtype=np.int32)
+    marked_words = np.zeros((n_blocks + 7) // 8, dtype=np.uint64)  # 8 block marks a word: swept 8 at once
+    marked = marked_words.view(np.uint8)
+    touched = np.empty(max_area, dtype=np.uint32)
+    term = np.zeros(TERM_CACHE)  # term[c] = p ln p of a cell holding c pairs; term[0] = 0.0
+    shift = np.uint32(BLOCK_SHIFT)
     right = dr == 0 and dc == 1
     for t in range(regions.shape[0]):
         r = regions[t]
@@ -117,113 +149,70 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
         for u in range(starts[r], starts[r + 1]):
             area += run_hi[u] - run_lo[u]
         dense = area >= dense_from
-        n_touched[:] = 0
-        csum[:] = 0
-        n_pairs = 0
-        for u in range(starts[r], starts[r + 1]):
-            i = run_row[u]
-            ii = i + dr
-            if ii < 0 or ii >= H:
-                continue
-            j0 = run_lo[u]
-            j1 = run_hi[u] - 1 if right else run_hi[u]  # right: the last pixel's neighbour is not in r
-            a_row = g[i]
-            b_row = g[ii]
-            lab = labels[ii]
-            for k in range(K):
-                m = 0
-                cs = 0
-                if right:
-                    for j in range(j0, j1):
-                        a = np.int32(a_row[j, k])
-                        b = np.int32(a_row[j + 1, k])
-                        cells[m] = a * levels + b
-                        m += 1
-                        cs += (a - b) * (a - b)
+        for k in range(K):
+            n_pairs = 0
+            n_touched = 0
+            csum = 0
+            for u in range(starts[r], starts[r + 1]):
+                i = run_row[u]
+                ii = i + dr
+                if ii < 0 or ii >= H:
+                    continue
+                j0 = run_lo[u]
+                j1 = run_hi[u]
+                a_row = g[i]
+                if right:  # the pairs (j - 1, j) of the run
+                    n_pairs += j1 - j0 - 1
+                    a = np.int32(a_row[j0, k])
+                    for j in range(j0 + 1, j1):
+                        b = np.int32(a_row[j, k])
+                        cell = np.uint32(a * levels + b)
+                        if dense:
+                            marked[cell >> shift] = 1
+                        elif hist[cell] == 0:
+                            touched[n_touched] = cell
+                            n_touched += 1
+                        hist[cell] += 1
+                        csum += (a - b) * (a - b)
+                        a = b
                 else:
+                    b_row = g[ii]
+                    lab = labels[ii]
                     for j in range(j0, j1):
                         jj = j + dc
                         if jj < 0 or jj >= W or lab[jj] != r:
                             continue
                         a = np.int32(a_row[j, k])
                         b = np.int32(b_row[jj, k])
-                        cells[m] = a * levels + b
-                        m += 1
-                        cs += (a - b) * (a - b)
-                csum[k] += cs
-                if k == 0:
-                    n_pairs += m
-                h = hist[k]
-                if dense:
-                    for s in range(m):
-                        h[cells[s]] += 1
-                else:
-                    tk = touched[k]
-                    nt = n_touched[k]
-                    for s in range(m):
-                        cell = cells[s]
-                        if h[cell] == 0:
-                            tk[nt] = cell
-                            nt += 1
-                        h[cell] += 1
-                    n_touched[k] = nt
-        for k in range(K):
+                        cell = np.uint32(a * levels + b)
+                        if dense:
+                            marked[cell >> shift] = 1
+                        elif hist[cell] == 0:
+                            touched[n_touched] = cell
+                            n_touched += 1
+                        hist[cell] += 1
+                        csum += (a - b) * (a - b)
+                        n_pairs += 1
+            if k == 0:  # the same pairs, so the same n_pairs, in every image
+                for c in range(1, min(TERM_CACHE, n_pairs + 1)):
+                    pr = c / n_pairs
+                    term[c] = pr * np.log(pr)
             e = 0.0
-            h = hist[k]
             if dense:
-                term[0] = 0.0  # an empty cell's term
-                term_of[0] = r
-                full = n_cells - n_cells % GROUP
-                for base in range(0, full, GROUP):
-                    any_count = np.int32(0)
-                    for cell in range(base, base + GROUP):
-                        any_count |= h[cell]
-                    if any_count == 0:
+                for w in range(marked_words.shape[0]):
+                    if marked_words[w] == 0:
                         continue
-                    for cell in range(base, base + GROUP):
-                        e -= _p_ln_p(h[cell], n_pairs, r, term, term_of)
-                        h[cell] = 0
-                for cell in range(full, n_cells):
-                    e -= _p_ln_p(h[cell], n_pairs, r, term, term_of)
-                    h[cell] = 0
+                    for block in range(8 * w, 8 * w + 8):
+                        if marked[block] == 0:
+                            continue
+                        for cell in range(block * BLOCK, block * BLOCK + BLOCK):
+                            e -= _term(hist[cell], n_pairs, term)
+                            hist[cell] = 0
+                    marked_words[w] = 0
             else:
-                for s in range(n_touched[k]):
-                    cell = touched[k, s]
-                    e -= _p_ln_p(h[cell], n_pairs, r, term, term_of)
-                    h[cell] = 0
-            contrast[k, r] = csum[k] / n_pairs if n_pairs > 0 else 0.0
+                for s in range(n_touched):
+                    cell = touched[s]
+                    e -= _term(hist[cell], n_pairs, term)
+                    hist[cell] = 0
+            contrast[k, r] = csum / n_pairs if n_pairs > 0 else 0.0
             entropy[k, r] = e
-
-
-@ngjit
-def level_rows(lo, hi, values, colours, tables, levels, out):
-    """out[i, j, k] = floor(clip(rint(gray_k(i, j)), 0, 255) * levels / 256), rows lo..hi-1.
-
-    The K gray images (stored in ``values``, or computed from ``colours``
-    as ``pixel_fusion.gray_row`` does) quantised for the GLCM and
-    interleaved (H, W, K).
-    """
-    K = len(colours)  # known when compiling: the interleaving below unrolls
-    W = out.shape[1]
-    q = np.empty((K, W), np.uint8)
-    for i in range(lo, hi):
-        for k in range(K):
-            dst = q[k]
-            if values.shape[1] > 0:
-                src = values[k, i]
-                for j in range(W):
-                    v = min(max(np.rint(src[j]), 0.0), 255.0)
-                    dst[j] = (np.int32(v) * levels) >> 8
-            else:
-                t0 = tables[k, 0]
-                t1 = tables[k, 1]
-                t2 = tables[k, 2]
-                rgb = colours[k][i].reshape(3 * W)
-                for j in range(W):
-                    v = (t0[rgb[3 * j]] + t1[rgb[3 * j + 1]]) + t2[rgb[3 * j + 2]]
-                    v = min(max(np.rint(v), 0.0), 255.0)
-                    dst[j] = (np.int32(v) * levels) >> 8
-        out_row = out[i]
-        for j in range(W):
-            for k in range(K):
-                out_row[j, k] = q[k, j]
