@@ -17,49 +17,6 @@ BLOCK_SHIFT = 4
 BLOCK = 1 << BLOCK_SHIFT
 
 
-@llvm_inlined
-def _term(count, n_pairs, term):
-    """p ln p of a cell holding ``count`` of ``n_pairs`` pairs (small counts from the region's table)."""
-    if count < TERM_CACHE:
-        return term[count]
-    pr = count / n_pairs
-    return pr * np.log(pr)
-
-
-@ngjit
-def level_rows(lo, hi, values, colours, tables, levels, out):
-    """out[i, j, k] = floor(clip(rint(gray_k(i, j)), 0, 255) * levels / 256), rows lo..hi-1.
-
-    The K gray images (stored in ``values``, or computed from ``colours``
-    as ``pixel_fusion.gray_row`` does) quantised for the GLCM and
-    interleaved (H, W, K).
-    """
-    K = len(colours)  # known when compiling: the interleaving below unrolls
-    W = out.shape[1]
-    q = np.empty((K, W), np.uint8)
-    for i in range(lo, hi):
-        for k in range(K):
-            dst = q[k]
-            if values.shape[1] > 0:
-                src = values[k, i]
-                for j in range(W):
-                    v = min(max(np.rint(src[j]), 0.0), 255.0)
-                    dst[j] = (np.int32(v) * levels) >> 8
-            else:
-                t0 = tables[k, 0]
-                t1 = tables[k, 1]
-                t2 = tables[k, 2]
-                rgb = colours[k][i].reshape(3 * W)
-                for j in range(W):
-                    v = (t0[rgb[3 * j]] + t1[rgb[3 * j + 1]]) + t2[rgb[3 * j + 2]]
-                    v = min(max(np.rint(v), 0.0), 255.0)
-                    dst[j] = (np.int32(v) * levels) >> 8
-        out_row = out[i]
-        for j in range(W):
-            for k in range(K):
-                out_row[j, k] = q[k, j]
-
-
 @ngjit
 def count_row_runs(lo, hi, labels, counts, area):
     """counts[l] += the number of row runs of label l in rows lo..hi-1, area[l] += its pixels there."""
@@ -98,6 +55,15 @@ def fill_row_runs(lo, hi, labels, fill, run_row, run_lo, run_hi):
                 run_hi[t] = j
                 fill[lab] = t + 1
                 start = j
+
+
+@llvm_inlined
+def _term(count, n_pairs, term):
+    """p ln p of a cell holding ``count`` of ``n_pairs`` pairs (small counts from the region's table)."""
+    if count < TERM_CACHE:
+        return term[count]
+    pr = count / n_pairs
+    return pr * np.log(pr)
 
 
 @ngjit
@@ -216,3 +182,32 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
                     hist[cell] = 0
             contrast[k, r] = csum / n_pairs if n_pairs > 0 else 0.0
             entropy[k, r] = e
+
+
+@ngjit
+def level_rows(lo, hi, values, colours, tables, levels, out):
+    """out[i, j, k] = floor(clip(rint(gray_k(i, j)), 0, 255) * levels / 256), rows lo..hi-1.
+
+    The K gray images (stored in ``values``, or computed from ``colours``
+    as ``pixel_fusion.gray_row`` does) quantised for the GLCM and written
+    straight into their interleaved (H, W, K) places.
+    """
+    K = len(colours)
+    W = out.shape[1]
+    for i in range(lo, hi):
+        out_row = out[i]
+        for k in range(K):
+            if values.shape[1] > 0:
+                src = values[k, i]
+                for j in range(W):
+                    v = min(max(np.rint(src[j]), 0.0), 255.0)
+                    out_row[j, k] = (np.int32(v) * levels) >> 8
+            else:
+                t0 = tables[k, 0]
+                t1 = tables[k, 1]
+                t2 = tables[k, 2]
+                rgb = colours[k][i].reshape(3 * W)
+                for j in range(W):
+                    v = (t0[rgb[3 * j]] + t1[rgb[3 * j + 1]]) + t2[rgb[3 * j + 2]]
+                    v = min(max(np.rint(v), 0.0), 255.0)
+                    out_row[j, k] = (np.int32(v) * levels) >> 8
