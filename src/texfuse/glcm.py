@@ -72,12 +72,21 @@ class RegionIndex:
         labels = np.asarray(labels)
         if labels.ndim != 2 or not np.issubdtype(labels.dtype, np.integer):
             raise TexfuseError(f"`labels` must be an (H, W) integer array, got {labels.dtype} shape {labels.shape}")
-        if labels.size and labels.min() < 0:
-            raise TexfuseError("`labels` must be >= 0")
         self.labels = np.ascontiguousarray(labels, dtype=np.int32)
-        self.count = int(self.labels.max()) + 1 if labels.size else 0
         H = self.labels.shape[0]
         bands = _ranges(H)
+        self.count = 0
+        if labels.size:
+            def label_range(b):
+                out = np.empty(2, dtype=np.int64)
+                _k.label_range(b[0], b[1], self.labels, out)
+                return out
+
+            ranges = np.array(map_tasks(label_range, bands))
+            smallest = ranges[:, 0].min() if labels.dtype == np.int32 else labels.min()  # before any cast
+            if smallest < 0:
+                raise TexfuseError("`labels` must be >= 0")
+            self.count = int(ranges[:, 1].max()) + 1
 
         def count(b):
             c = np.zeros((2, self.count), dtype=np.int64)

@@ -18,6 +18,20 @@ BLOCK = 1 << BLOCK_SHIFT
 
 
 @ngjit
+def label_range(lo, hi, labels, out):
+    """out[0], out[1] = the smallest and the largest label in rows lo..hi-1 (rows of at least one label)."""
+    smallest = labels[lo, 0]
+    largest = smallest
+    for i in range(lo, hi):
+        row = labels[i]
+        for j in range(row.shape[0]):
+            smallest = min(smallest, row[j])
+            largest = max(largest, row[j])
+    out[0] = smallest
+    out[1] = largest
+
+
+@ngjit
 def count_row_runs(lo, hi, labels, counts, area):
     """counts[l] += the number of row runs of label l in rows lo..hi-1, area[l] += its pixels there."""
     W = labels.shape[1]
