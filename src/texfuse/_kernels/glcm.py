@@ -101,8 +101,8 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
     but marks the block of BLOCK cells each pair falls in, and sweeps the
     marked blocks in cell order (an empty cell adds 0.0, which leaves the
     sum as it is). Counts under ``TERM_CACHE`` read their term p ln p from a
-    table made once per region. Cells are unsigned indices (no wraparound
-    test for negative ones).
+    table made once per region. Cells, and the right neighbour's reads of
+    ``g``, are unsigned indices (no wraparound test for negative ones).
     """
     K = g.shape[2]
     H, W = labels.shape
@@ -122,6 +122,8 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
     touched = np.empty(max_area, dtype=np.uint32)
     term = np.zeros(TERM_CACHE)  # term[c] = p ln p of a cell holding c pairs; term[0] = 0.0
     shift = np.uint32(BLOCK_SHIFT)
+    flat = g.reshape(g.size)
+    step = np.uint64(K)
     right = dr == 0 and dc == 1
     for t in range(regions.shape[0]):
         r = regions[t]
@@ -140,12 +142,13 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
                     continue
                 j0 = run_lo[u]
                 j1 = run_hi[u]
-                a_row = g[i]
                 if right:  # the pairs (j - 1, j) of the run
                     n_pairs += j1 - j0 - 1
-                    a = np.int32(a_row[j0, k])
-                    for j in range(j0 + 1, j1):
-                        b = np.int32(a_row[j, k])
+                    at = np.uint64((i * W + j0) * K + k)  # flat[at] = g[i, j, k]
+                    a = np.int32(flat[at])
+                    for _ in range(j0 + 1, j1):
+                        at += step
+                        b = np.int32(flat[at])
                         cell = np.uint32(a * levels + b)
                         if dense:
                             marked[cell >> shift] = 1
@@ -156,6 +159,7 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
                         csum += (a - b) * (a - b)
                         a = b
                 else:
+                    a_row = g[i]
                     b_row = g[ii]
                     lab = labels[ii]
                     for j in range(j0, j1):
