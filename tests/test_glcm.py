@@ -136,6 +136,20 @@ def test_region_index_runs_cover_each_region_in_raster_order():
         assert idx.area[r] == len(pixels)
 
 
+def test_region_index_count_and_label_checks_over_many_row_bands():
+    from texfuse.glcm import RegionIndex
+
+    labels = np.zeros((200, 7), np.int32)  # rows cut into several bands for the pool
+    labels[150, 3] = 9
+    assert RegionIndex(labels).count == 10
+    assert RegionIndex(labels.astype(np.uint8)).count == 10
+    labels[170, 6] = -1
+    for dtype in (np.int32, np.int64):
+        with pytest.raises(TexfuseError, match=">= 0"):
+            RegionIndex(labels.astype(dtype))
+    assert RegionIndex(np.zeros((0, 5), np.int32)).count == 0
+
+
 def test_quantise_gray_of_a_stack_equals_quantise_gray_of_its_gray():
     from skimage import data
     from texfuse.glcm import quantise_gray
