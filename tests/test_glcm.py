@@ -147,7 +147,9 @@ def test_region_index_count_and_label_checks_over_many_row_bands():
     for dtype in (np.int32, np.int64):
         with pytest.raises(TexfuseError, match=">= 0"):
             RegionIndex(labels.astype(dtype))
-    assert RegionIndex(np.zeros((0, 5), np.int32)).count == 0
+    for shape in ((0, 5), (5, 0)):  # no pixel: no run (and no read of row[0] in an empty row)
+        idx = RegionIndex(np.zeros(shape, np.int32))
+        assert idx.count == 0 and idx.starts.tolist() == [0]
 
 
 def test_quantise_gray_of_a_stack_equals_quantise_gray_of_its_gray():

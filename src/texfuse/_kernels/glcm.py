@@ -33,21 +33,31 @@ def label_range(lo, hi, labels, out):
 
 @ngjit
 def count_row_runs(lo, hi, labels, counts, area):
-    """counts[l] += the number of row runs of label l in rows lo..hi-1, area[l] += its pixels there."""
+    """counts[l] += the number of row runs of label l in rows lo..hi-1, area[l] += its pixels there.
+
+    Pixels are read through an unsigned flat index (no wraparound test per
+    pixel), as in ``fill_row_runs``.
+    """
     W = labels.shape[1]
+    if W == 0:
+        return
+    flat = labels.reshape(labels.size)
+    one = np.uint64(1)
     for i in range(lo, hi):
-        row = labels[i]
-        prev = row[0]
-        start = 0
+        start = np.uint64(i * W)  # flat index of the current run's first pixel
+        end = start + np.uint64(W)
+        prev = flat[start]
         counts[prev] += 1
-        for j in range(1, W):
-            lab = row[j]
+        at = start + one
+        while at < end:
+            lab = flat[at]
             if lab != prev:
-                area[prev] += j - start
+                area[prev] += np.int64(at - start)
                 counts[lab] += 1
                 prev = lab
-                start = j
-        area[prev] += W - start
+                start = at
+            at += one
+        area[prev] += np.int64(end - start)
 
 
 @ngjit
@@ -57,18 +67,34 @@ def fill_row_runs(lo, hi, labels, fill, run_row, run_lo, run_hi):
     Runs are visited in raster order, so each label's runs stay in raster order.
     """
     W = labels.shape[1]
+    if W == 0:
+        return
+    flat = labels.reshape(labels.size)
+    one = np.uint64(1)
     for i in range(lo, hi):
-        row = labels[i]
-        start = 0
-        for j in range(1, W + 1):
-            if j == W or row[j] != row[start]:
-                lab = row[start]
-                t = fill[lab]
-                run_row[t] = i
-                run_lo[t] = start
-                run_hi[t] = j
-                fill[lab] = t + 1
-                start = j
+        row = np.uint64(i * W)
+        end = row + np.uint64(W)
+        start = row  # flat index of the current run's first pixel
+        prev = flat[start]
+        at = start + one
+        while at < end:
+            lab = flat[at]
+            if lab != prev:
+                _place_run(i, start - row, at - row, prev, fill, run_row, run_lo, run_hi)
+                prev = lab
+                start = at
+            at += one
+        _place_run(i, start - row, end - row, prev, fill, run_row, run_lo, run_hi)
+
+
+@llvm_inlined
+def _place_run(i, lo, hi, lab, fill, run_row, run_lo, run_hi):
+    """Run (i, lo..hi-1) of label ``lab`` goes to fill[lab], then fill[lab] += 1."""
+    t = fill[lab]
+    run_row[t] = i
+    run_lo[t] = lo
+    run_hi[t] = hi
+    fill[lab] = t + 1
 
 
 @llvm_inlined
