@@ -234,24 +234,35 @@ def level_rows(lo, hi, values, colours, tables, levels, out):
 
     The K gray images (stored in ``values``, or computed from ``colours``
     as ``pixel_fusion.gray_row`` does) quantised for the GLCM and written
-    straight into their interleaved (H, W, K) places.
+    straight into their interleaved (H, W, K) places. The colours and the
+    output are read and written through unsigned flat indices (no
+    wraparound test per pixel).
     """
     K = len(colours)
     W = out.shape[1]
+    flat = out.reshape(out.size)
+    step = np.uint64(K)
+    one = np.uint64(1)
+    two = np.uint64(2)
+    three = np.uint64(3)
     for i in range(lo, hi):
-        out_row = out[i]
         for k in range(K):
+            at = np.uint64((i * W) * K + k)  # flat[at] = out[i, 0, k], then j by j
             if values.shape[1] > 0:
                 src = values[k, i]
                 for j in range(W):
                     v = min(max(np.rint(src[j]), 0.0), 255.0)
-                    out_row[j, k] = (np.int32(v) * levels) >> 8
+                    flat[at] = (np.int32(v) * levels) >> 8
+                    at += step
             else:
                 t0 = tables[k, 0]
                 t1 = tables[k, 1]
                 t2 = tables[k, 2]
-                rgb = colours[k][i].reshape(3 * W)
-                for j in range(W):
-                    v = (t0[rgb[3 * j]] + t1[rgb[3 * j + 1]]) + t2[rgb[3 * j + 2]]
+                rgb = colours[k].reshape(colours[k].size)
+                c = np.uint64(i * W * 3)  # rgb[c] = colours[k][i, 0, 0], then j by j
+                for _ in range(W):
+                    v = (t0[rgb[c]] + t1[rgb[c + one]]) + t2[rgb[c + two]]
                     v = min(max(np.rint(v), 0.0), 255.0)
-                    out_row[j, k] = (np.int32(v) * levels) >> 8
+                    flat[at] = (np.int32(v) * levels) >> 8
+                    at += step
+                    c += three
