@@ -136,6 +136,22 @@ def test_region_index_runs_cover_each_region_in_raster_order():
         assert idx.area[r] == len(pixels)
 
 
+def test_region_index_count_and_label_checks_over_many_row_bands():
+    from texfuse.glcm import RegionIndex
+
+    labels = np.zeros((200, 7), np.int32)  # rows cut into several bands for the pool
+    labels[150, 3] = 9
+    assert RegionIndex(labels).count == 10
+    assert RegionIndex(labels.astype(np.uint8)).count == 10
+    labels[170, 6] = -1
+    for dtype in (np.int32, np.int64):
+        with pytest.raises(TexfuseError, match=">= 0"):
+            RegionIndex(labels.astype(dtype))
+    for shape in ((0, 5), (5, 0)):  # no pixel: no run (and no read of row[0] in an empty row)
+        idx = RegionIndex(np.zeros(shape, np.int32))
+        assert idx.count == 0 and idx.starts.tolist() == [0]
+
+
 def test_quantise_gray_of_a_stack_equals_quantise_gray_of_its_gray():
     from skimage import data
     from texfuse.glcm import quantise_gray
@@ -193,8 +209,8 @@ def test_entropy_sums_in_the_documented_order_bit_for_bit():
 
 
 
-def test_dense_sweep_in_cell_order_when_the_cells_are_not_a_multiple_of_its_group():
-    # L * L cells swept GROUP at a time, then the last L * L % GROUP one by one
+def test_dense_sweep_in_cell_order_when_the_cells_are_not_a_multiple_of_its_block():
+    # L * L cells swept in blocks of BLOCK cells, the last one padded with empty cells
     g = np.random.default_rng(8).integers(0, 256, (60, 70), dtype=np.uint8)
     labels = np.zeros(g.shape, int)
     labels[20:, 30:] = 1
