@@ -67,9 +67,13 @@ class Stack:
         in_parallel(_k.gray_rows, self.shape[1], *self.kernel_args(), out, min_chunk=8)
         return out
 
-    def picked(self, index: np.ndarray) -> "PickedGray":
-        """The gray image taking pixel (i, j) from input ``index[i, j]`` (read on the fly)."""
-        return PickedGray(self, index)
+    def picked(self, index: np.ndarray, colour: np.ndarray | None = None) -> "PickedGray":
+        """The gray image taking pixel (i, j) from input ``index[i, j]`` (read on the fly).
+
+        ``colour``: the (H, W, 3) uint8 image of those pixels' colours
+        (``gather(self.colours, index)``) when the caller has it, as stage 1 does.
+        """
+        return PickedGray(self, index, colour)
 
 
 def readonly(array: np.ndarray) -> np.ndarray:
@@ -83,23 +87,31 @@ class PickedGray:
     """An (H, W) gray image picked pixel by pixel from a ``Stack``: the IF image's gray.
 
     ``stack.picked(source_map)`` equals ``np.take_along_axis(stack.gray(),
-    source_map[None], 0)[0]`` without making the stack or the image:
-    ``segmentation`` reads its rows straight from the inputs.
+    source_map[None], 0)[0]`` without making the gray stack or the image:
+    ``segmentation`` reads its rows on the fly. For 8-bit inputs each value
+    is made from the picked pixel's colour (the IF image, ``colour``) by its
+    input's tables, as ``Stack.gray`` makes it; for 16-bit ones it is read
+    from the stored gray stack.
     """
 
-    def __init__(self, stack: Stack, index: np.ndarray):
+    def __init__(self, stack: Stack, index: np.ndarray, colour: np.ndarray | None = None):
         self.stack = stack
         self.index = np.ascontiguousarray(index, dtype=np.int32)
         self.shape = self.index.shape
+        if stack.values is not None:
+            colour = np.empty((0, 0, 3), dtype=np.uint8)  # not read
+        elif colour is None:
+            colour = gather(stack.colours, self.index)
+        self.colour = readonly(colour)
 
     def kernel_args(self):
-        """(values, colours, tables, index), as ``_kernels.pixel_fusion.picked_gray_row`` takes them."""
-        return (*self.stack.kernel_args(), self.index)
+        """(values, colour, tables, index), as ``_kernels.pixel_fusion.picked_gray_row`` takes them."""
+        return self.stack._values, self.colour, self.stack.tables, self.index
 
     def array(self) -> np.ndarray:
         """The (H, W) float64 image."""
         out = np.empty(self.shape, dtype=np.float64)
-        in_parallel(_k.picked_gray_rows, self.shape[0], *self.stack.kernel_args(), self.index, out, min_chunk=8)
+        in_parallel(_k.picked_gray_rows, self.shape[0], *self.kernel_args(), out, min_chunk=8)
         return out
 
 
@@ -208,8 +220,9 @@ def fuse_inputs(stack: Stack, rule: str = "scan", seed: str = "max", valid=None)
     source_map : (H, W) int32
         -1 everywhere for ``mean``.
     if_gray : PickedGray or (H, W) float64
-        The IF image's gray values: picked from the stack by ``source_map``
-        (``mean``: the mean of the gray images, an array).
+        The IF image's gray values: picked from the stack by ``source_map``,
+        made from ``intermediate``'s colours (``mean``: the mean of the gray
+        images, an array).
     """
     K, H, W = stack.shape
     valid = _check_valid(valid, (K, H, W))
@@ -232,7 +245,7 @@ def fuse_inputs(stack: Stack, rule: str = "scan", seed: str = "max", valid=None)
         source = np.empty((H, W), dtype=np.int32)
         intermediate = np.empty((H, W, 3), dtype=np.uint8)
         in_parallel(_k.pick_rows, H, *stack.kernel_args(), valid, rule == "max", source, intermediate, min_chunk=8)
-    return intermediate, source, stack.picked(source)
+    return intermediate, source, stack.picked(source, intermediate)
 
 
 def scan_gray(gray: np.ndarray, seed: str = "max", chunks: int | None = None):

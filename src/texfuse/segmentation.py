@@ -61,7 +61,7 @@ def _ranges(n: int, min_chunk: int = 16) -> list[tuple[int, int]]:
 
 _NO_PLAIN = np.empty((0, 0))
 _NO_Q = np.empty((0, 0), dtype=np.uint8)
-_NO_PICK = (np.empty((0, 0, 0)), (readonly(np.empty((0, 0, 3), dtype=np.uint8)),), np.empty((0, 3, 256)),
+_NO_PICK = (np.empty((0, 0, 0)), readonly(np.empty((0, 0, 3), dtype=np.uint8)), np.empty((0, 3, 256)),
             np.empty((0, 0), dtype=np.int32))
 
 
@@ -69,7 +69,7 @@ def _smooth(gray, passes: int, levels: int, reduced: bool = True, smoothed: bool
     """The gray image smoothed ``passes`` times (eq. 1) and reduced (eq. 2), in one streaming pass.
 
     ``gray`` is an (H, W) array or a ``pixel_fusion.PickedGray`` (the IF
-    image's gray, read from the input stack). Returns (q (H, W) uint8 or
+    image's gray, made from its colours as it is read). Returns (q (H, W) uint8 or
     None, smoothed (H, W) float64 or None, the number of non-finite gray values).
     """
     if isinstance(gray, PickedGray):
@@ -328,7 +328,7 @@ def segment(gray, method: str = "arrows", smooth_passes: int = 2, levels: int = 
     gray : (H, W) float or pixel_fusion.PickedGray
         Gray image on the 0..255 scale (the BT.601 gray of the IF image),
         or the IF image's gray as ``pixel_fusion.fuse_inputs`` returns it
-        (read from the input stack, never stored).
+        (made from its colours by the source map as it is read, never stored).
     method : {"arrows", "marker"}
         ``arrows``: the paper's watershed. The image is smoothed by the 3 x 3
         mean filter (eq. 1) ``smooth_passes`` times, reduced to

@@ -313,10 +313,12 @@ def gather_row(colours, i, which, out):
 
 
 @ngjit
-def picked_gray_row(values, colours, tables, index, i, rgb, out):
+def picked_gray_row(values, colour, tables, index, i, out):
     """out[j] = the gray value of input index[i, j] at (i, j) (the IF image's gray, row i).
 
-    rgb : a (W, 3) uint8 scratch row (the picked colours, for 8-bit inputs).
+    colour : (H, W, 3) uint8, the picked pixels' colours (the IF image), for
+    8-bit inputs: the value is made from them by input index[i, j]'s tables,
+    as ``gray_row`` makes it. Stored gray values (16-bit inputs) are read instead.
     """
     W = out.shape[0]
     which = index[i]
@@ -324,18 +326,17 @@ def picked_gray_row(values, colours, tables, index, i, rgb, out):
         for j in range(W):
             out[j] = values[which[j], i, j]
     else:
-        gather_row(colours, i, which, rgb)
+        rgb = colour[i]
         for j in range(W):
             k = which[j]
             out[j] = (tables[k, 0, rgb[j, 0]] + tables[k, 1, rgb[j, 1]]) + tables[k, 2, rgb[j, 2]]
 
 
 @ngjit
-def picked_gray_rows(lo, hi, values, colours, tables, index, out):
+def picked_gray_rows(lo, hi, values, colour, tables, index, out):
     """out[i] = picked_gray_row(..., i) for rows lo..hi-1."""
-    rgb = np.empty((out.shape[1], 3), np.uint8)
     for i in range(lo, hi):
-        picked_gray_row(values, colours, tables, index, i, rgb, out[i])
+        picked_gray_row(values, colour, tables, index, i, out[i])
 
 
 @ngjit

@@ -38,11 +38,11 @@ def level(v, levels):
 
 
 @ngjit
-def smooth_reduce_rows(lo, hi, plain, values, colours, tables, index, passes, levels, smoothed, q):
+def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, levels, smoothed, q):
     """Rows lo..hi-1 of the gray image smoothed ``passes`` times (eq. 1) and reduced (eq. 2).
 
-    The gray rows are ``plain[i]`` when ``plain`` is not empty, else picked
-    from the input stack by ``index`` (``pixel_fusion.picked_gray_row``).
+    The gray rows are ``plain[i]`` when ``plain`` is not empty, else the
+    gray of the inputs picked by ``index`` (``pixel_fusion.picked_gray_row``).
     Each pass is the 3 x 3 mean with replicated borders. The rows stream
     through three-row rings, one per pass, each row computed once: pass p's
     row m is made as soon as pass p - 1's row m + 1 exists. Writes
@@ -52,7 +52,6 @@ def smooth_reduce_rows(lo, hi, plain, values, colours, tables, index, passes, le
     H = q.shape[0] if q.shape[0] > 0 else smoothed.shape[0]
     W = q.shape[1] if q.shape[0] > 0 else smoothed.shape[1]
     ring = np.empty((passes + 1, 3, W))
-    rgb = np.empty((W, 3), np.uint8)
     bad = 0
     first = max(0, lo - passes)
     for r in range(first, hi + passes):
@@ -65,7 +64,7 @@ def smooth_reduce_rows(lo, hi, plain, values, colours, tables, index, passes, le
                 for j in range(W):
                     bad += 0 if np.isfinite(row[j]) else 1
             else:
-                picked_gray_row(values, colours, tables, index, r, rgb, row)
+                picked_gray_row(values, colour, tables, index, r, row)
         for p in range(1, passes + 1):
             m = r - p  # pass p's row m needs pass p - 1's rows m - 1, m, m + 1 (clamped)
             if m < max(0, lo - (passes - p)) or m > min(H - 1, hi - 1 + passes - p):
