@@ -5,10 +5,12 @@ arrays (the inputs themselves when they are 8-bit RGB: no stack is copied);
 its length K is part of the kernels' type, so K is a constant when a kernel
 compiles (one version per K, each cached). Gray values are never stored for
 8-bit inputs: a row of the K gray images is made when it is needed
-(``gray_row``) from the colours and per-input tables ``tables[k, c, v] = weight_c * v`` (BT.601 weights, or 1, 0, 0 for a
-gray input), as ``(tables[k, 0, R] + tables[k, 1, G]) + tables[k, 2, B]``:
-the same products and sums, in the same order, as ``luma``, so the same
-float64 values bit for bit. For 16-bit inputs the float64 gray stack is kept
+(``gray_row``) from the colours and per-input tables ``tables[k, c, v] =
+weight_c * v`` (BT.601 weights, or 1, 0, 0 for a gray input), as
+``(tables[k, 0, R] + tables[k, 1, G]) + tables[k, 2, B]`` (``gray_row``
+makes the products again from the weights ``tables[k, c, 1]``): the same
+products and sums, in the same order, as ``luma``, so the same float64
+values bit for bit. For 16-bit inputs the float64 gray stack is kept
 (``values``) and rows are copied from it. A kernel tells the two apart by
 ``values.shape[1] > 0``.
 
@@ -39,16 +41,20 @@ def gray_row(values, colours, tables, negate, valid, i, out):
                 for j in range(W):
                     dst[j] = src[j]
         else:
-            t0 = tables[k, 0]
-            t1 = tables[k, 1]
-            t2 = tables[k, 2]
+            # the tables' products made again: tables[k, c, v] is w_c * v, w_c is tables[k, c, 1], and
+            # the products are vector code where the look-ups are not (twice as fast)
+            w0 = tables[k, 0, 1]
+            w1 = tables[k, 1, 1]
+            w2 = tables[k, 2, 1]
             rgb = colours[k][i].reshape(3 * W)
             if negate:  # (-a - b) - c == -((a + b) + c): rounding is symmetric
                 for j in range(W):
-                    dst[j] = (-t0[rgb[3 * j]] - t1[rgb[3 * j + 1]]) - t2[rgb[3 * j + 2]]
+                    dst[j] = (-(w0 * np.float64(rgb[3 * j])) - w1 * np.float64(rgb[3 * j + 1])) \
+                        - w2 * np.float64(rgb[3 * j + 2])
             else:
                 for j in range(W):
-                    dst[j] = (t0[rgb[3 * j]] + t1[rgb[3 * j + 1]]) + t2[rgb[3 * j + 2]]
+                    dst[j] = (w0 * np.float64(rgb[3 * j]) + w1 * np.float64(rgb[3 * j + 1])) \
+                        + w2 * np.float64(rgb[3 * j + 2])
         if k > 0 and valid.shape[1] > 0:
             ok = valid[k, i]
             for j in range(W):
