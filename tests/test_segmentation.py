@@ -254,7 +254,7 @@ def test_segment_of_picked_gray_equals_segment_of_the_array():
 
 
 def test_fill_of_a_tall_image_uses_wide_row_indices():
-    # 40,000 rows do not fit the int16 nearest-row map: the int32 one is used
+    # 40,000 rows: row indices and squared distances beyond int16
     rng = np.random.default_rng(10)
     raw = rng.integers(0, 4, (40000, 2)).astype(np.int32)
     raw[raw == 3] = 0

@@ -228,27 +228,33 @@ def _fill(labels: np.ndarray, first_kept: np.ndarray, n_fill: int):
     Euclidean distance transform, computed by the two-pass algorithm of
     Maurer et al. (2003) that ``scipy.ndimage.distance_transform_edt`` uses,
     with its comparisons, hence its ties (and without its (2, H, W) index
-    array). Regions are then renumbered in raster order of their first pixel.
+    array, nor any (H, W) map of nearest rows: on bands of rows at once,
+    ``_kernels.segmentation.mark_below`` marks the pixels to fill with the
+    nearest kept row below, then ``fill_rows`` streams down the band, from
+    the kept rows nearest the band that the marking found in the others).
+    Regions are then renumbered in raster order of their first pixel.
     Returns (labels, R).
     """
     H, W = labels.shape
     count = len(first_kept)
     first = first_kept.astype(np.int64)
     if n_fill:
-        feat = np.empty((H, W), dtype=np.int16 if H < 2 ** 15 else np.int32)
-        # wide column bands: each walks every row, and a narrow one strides across pages (at 4096, 256
-        # columns cost 2.5 times the CPU time of 1024)
-        in_parallel(_k.nearest_kept_rows, W, labels, feat, min_chunk=1024)
+        bands = _ranges(H)
+        firsts = np.empty((len(bands), W), dtype=np.int64)
+        lasts = np.empty((len(bands), W), dtype=np.int64)
+        map_tasks(lambda t: _k.mark_below(*bands[t], labels, firsts[t], lasts[t]), range(len(bands)))
+        # per band and column, the last kept row above the band (-1: none) and the first below it (H)
+        above = np.maximum.accumulate(np.concatenate([np.full((1, W), -1), lasts[:-1]]), axis=0)
+        below = np.minimum.accumulate(np.concatenate([firsts[1:], np.full((1, W), H)])[::-1], axis=0)[::-1]
 
-        def fill(b):
+        def fill(t):
             first_fill = np.full(count, -1, dtype=np.int64)
-            _k.fill_rows(b[0], b[1], labels, feat, first_fill)
+            _k.fill_rows(*bands[t], labels, above[t].copy(), below[t].copy(), first_fill)
             return first_fill
 
-        for first_fill in map_tasks(fill, _ranges(H)):
+        for first_fill in map_tasks(fill, range(len(bands))):
             filled = first_fill >= 0
             first[filled] = np.minimum(first[filled], first_fill[filled])
-        del feat
     order = np.argsort(first, kind="stable")
     if np.any(order != np.arange(count)):
         new_id = np.empty(count, dtype=np.int32)

@@ -1,7 +1,7 @@
 """Kernels of stage 2: smoothing and level reduction, dams and their closing, labelling, filling.
 
 Every kernel is serial and releases the GIL; ``texfuse.segmentation`` runs
-them over row ranges, column ranges or bands on the shared pool. Inner loops
+them over row ranges or bands on the shared pool. Inner loops
 read 1-D row views and handle the border columns apart, so that they are
 vector code without clamped indices.
 """
@@ -332,64 +332,63 @@ def map_rows(lo, hi, labels, lut, out):
 # --------------------------------------------------------------------------- filling (nearest kept pixel)
 
 @ngjit
-def nearest_kept_rows(lo, hi, labels, feat):
-    """Pass 1 of the feature transform for columns lo..hi-1: per column, the row of the nearest kept pixel.
+def mark_below(lo, hi, labels, first, last):
+    """Pass 1 of the fill, upwards over rows lo..hi-1: mark each pixel to fill with the nearest kept row below.
 
-    Kept pixels are those with ``labels >= 0``. Ties go to the upper row, as
-    in scipy's ``distance_transform_edt``; -1 where the column has none.
-    ``feat[i, j] == i`` exactly where (i, j) is kept. Branch-free vector code
-    over the columns of each row.
+    A pixel that is not kept (label -1) becomes -2 - b, b the first row
+    below it in rows lo..hi-1 with a kept pixel (``labels >= 0``) in its
+    column, H for none there. Also first[j] and last[j], the first and the
+    last such row of column j (H and -1 for none), which ``fill_rows``
+    needs from the other bands. Vector code.
     """
-    H = labels.shape[0]
-    n = hi - lo
-    if n <= 0:
-        return
-    f = feat[0, lo:hi]
-    lab = labels[0, lo:hi]
-    for t in range(n):
-        f[t] = 0 if lab[t] >= 0 else -1
-    for i in range(1, H):  # nearest kept row above (or at) i
-        f = feat[i, lo:hi]
-        fp = feat[i - 1, lo:hi]
-        lab = labels[i, lo:hi]
-        for t in range(n):
-            f[t] = i if lab[t] >= 0 else fp[t]
-    below = np.full(n, -1, dtype=np.int64)
-    for i in range(H - 1, -1, -1):  # nearest kept row below i, if nearer
-        f = feat[i, lo:hi]
-        lab = labels[i, lo:hi]
-        for t in range(n):
-            b = i if lab[t] >= 0 else below[t]
-            below[t] = b
-            a = np.int64(f[t])
-            nearer = (b >= 0) & ((a < 0) | (b - i < i - a))  # a <= i <= b: no products needed
-            f[t] = b if nearer else a
+    H, W = labels.shape
+    first[:] = H
+    last[:] = -1
+    for i in range(hi - 1, lo - 1, -1):
+        row = labels[i]
+        for j in range(W):
+            if row[j] < 0:
+                row[j] = -2 - first[j]
+            else:
+                first[j] = i
+                last[j] = i if last[j] < 0 else last[j]
 
 
 @ngjit
-def fill_rows(lo, hi, labels, feat, first_fill):
-    """Pass 2 of the feature transform, per row, then the fill, in place: rows lo..hi-1.
+def fill_rows(lo, hi, labels, above, below, first_fill):
+    """The fill of rows lo..hi-1 after ``mark_below``, in place: each marked pixel takes its nearest kept pixel's label.
 
-    Each pixel that is not kept (label -1) takes the label of its nearest
-    kept pixel (Euclidean), found among the column-nearest rows ``feat`` of
-    pass 1 by the lower envelope of parabolas (Maurer et al. 2003), with the
-    same comparisons, hence the same ties, as scipy's
-    ``distance_transform_edt``. A row is done gap by gap: a gap is a stretch
-    of pixels that are not kept, and the kept pixels that bound it in the row
-    (at distance 0 from their own column's parabola) are never taken off the
-    envelope and are strictly nearer to the gap than any site beyond them, so
-    the envelope of the columns from one bound to the other gives the same
-    answers, and ties, as the whole row's; kept stretches cost one test a
-    pixel. Only kept pixels are read, and only pixels that are not kept are
-    written, so rows can be filled at once in place. ``first_fill[l]``
-    becomes the first flat index filled with label l here.
+    Nearest is Euclidean, by the two passes of Maurer et al. (2003) with the
+    comparisons, hence the ties, of scipy's ``distance_transform_edt``. Pass
+    1 per column, the nearest kept row (ties to the upper row), ends here as
+    the rows stream downwards: ``above[j]`` is the last kept row above in
+    column j (-1 for none; on entry the one above row lo), the mark the
+    nearest below in the band, else ``below[j]``, the first below row hi - 1
+    (H for none). Pass 2, per row, is the lower envelope of parabolas, gap
+    by gap: a gap is a stretch of pixels that are not kept, and the kept
+    pixels that bound it in the row (at distance 0 from their own column's
+    parabola) are never taken off the envelope and are strictly nearer to
+    the gap than any site beyond them, so the envelope of the columns from
+    one bound to the other gives the same answers, and ties, as the whole
+    row's; kept stretches cost one test a pixel. Only kept pixels are read
+    outside rows lo..hi-1, and only pixels that are not kept are written, so
+    bands of rows can be filled at once in place. ``first_fill[l]`` becomes
+    the first flat index filled with label l here.
     """
     H, W = labels.shape
+    fi = np.empty(W, dtype=np.int64)  # pass 1's row i: the row of each column's nearest kept pixel, -1 for none
     g = np.empty(W, dtype=np.int64)  # columns on the lower envelope
     gw = np.empty(W, dtype=np.int64)  # their squared row distance to row i
     for i in range(lo, hi):
         row = labels[i]
-        fi = feat[i]
+        for j in range(W):  # vector code
+            v = row[j]
+            a = above[j]
+            b = np.int64(-2 - v)
+            b = below[j] if b == H else b
+            nearer = (b < H) & ((a < 0) | (b - i < i - a))  # a < i < b: no products needed
+            fi[j] = i if v >= 0 else (b if nearer else a)
+            above[j] = i if v >= 0 else a
         x = 0
         while x < W:
             while x < W and fi[x] == i:  # kept
@@ -404,7 +403,7 @@ def fill_rows(lo, hi, labels, feat, first_fill):
             # so integer arithmetic makes the same comparisons, hence the same ties
             n = -1
             for col in range(max(gap_lo - 1, 0), min(gap_hi, W - 1) + 1):
-                fr = np.int64(fi[col])
+                fr = fi[col]
                 if fr < 0:
                     continue
                 wR = (fr - i) * (fr - i)
