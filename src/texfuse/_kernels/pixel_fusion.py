@@ -123,37 +123,57 @@ def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
         count[j] = n
 
 
-@ngjit
-def choices_after(base, ng, g, left, word, shift, ks):
-    """The input chosen at pixel j when its left neighbour took value ``left[j - 1]``, into ``word[j]``.
+@inlined
+def _nearest(g, n, j, s, K):
+    """The k with the least |n g[k, j] - s|, ties to the larger g[k, j], then to the lowest k."""
+    bd = abs(n * g[0, j] - s)
+    bg = g[0, j]
+    bk = 0
+    for k in range(1, K):
+        d = abs(n * g[k, j] - s)
+        gk = g[k, j]
+        better = (d < bd) | ((d == bd) & (gk > bg))
+        bd = d if better else bd
+        bg = gk if better else bg
+        bk = k if better else bk
+    return bk
 
-    Pixel j takes the k with the least |n g_k - (base_j + left)| (``ng``
-    holds n g_k), ties to the larger g_k, then to the lowest k: the test of
-    the sequential scan, for one of the K values the left neighbour can take.
-    The choice is or-ed into bits ``shift`` and up of ``word[j]`` (columns
-    1..W-1). K = len(ks) is known when compiling, so the k loop unrolls and
-    the j loop is vector code (with 2-D indexing: offsets computed as k * W + j
-    defeat it).
+
+@ngjit
+def choices_after(base, count, g, bits, word, ks):
+    """The input chosen at pixel j for each input the left neighbour can take, packed into ``word``.
+
+    Pixel j takes the k with the least |n g_k - (base_j + g_left)| (n:
+    ``count[j]``, g_left the left neighbour's value, ``g[left, j - 1]``), ties
+    to the larger g_k, then to the lowest k: the test of the sequential scan.
+    The choice after ``left`` is put in bits ``bits * (left % per)`` and up
+    of ``word[(left // per) * W + j]``, per = 64 // bits (columns 1..W-1).
+    K = len(ks) is known when compiling: with one word (K <= per, so K <= 16
+    at least) the left and k loops unroll and the j loop is vector code, each
+    pixel's values read once for its K choices (with 2-D indexing: offsets
+    computed as k * W + j defeat it).
     """
     K = len(ks)
     W = base.shape[0]
-    for j in range(1, W):
-        s = base[j] + left[j - 1]
-        bd = abs(ng[0, j] - s)
-        bg = g[0, j]
-        bk = 0
-        for k in range(1, K):
-            d = abs(ng[k, j] - s)
-            gk = g[k, j]
-            better = (d < bd) | ((d == bd) & (gk > bg))
-            bd = d if better else bd
-            bg = gk if better else bg
-            bk = k if better else bk
-        word[j] |= np.uint64(bk) << shift
+    per = 64 // bits
+    if K <= per:
+        for j in range(1, W):
+            packed = np.uint64(0)
+            for left in range(K):
+                packed |= np.uint64(_nearest(g, count[j], j, base[j] + g[left, j - 1], K)) << np.uint64(bits * left)
+            word[j] = packed
+    else:
+        for j in range((K + per - 1) // per * W):
+            word[j] = 0
+        for left in range(K):
+            w = word[(left // per) * W:(left // per + 1) * W]
+            shift = np.uint64(bits * (left % per))
+            for j in range(1, W):
+                w[j] |= np.uint64(_nearest(g, count[j], j, base[j] + g[left, j - 1], K)) << shift
 
 
 @ngjit
-def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word, out_s, out_f, ks):
+def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, word, out_s, out_f, ks):
     """One row of the scan: out_s (W,) the inputs chosen, out_f (W,) their gray values.
 
     g : (K, W) the row's gray values; prev : the final
@@ -173,36 +193,16 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word
     K = len(ks)
     W = cur.shape[0]
     neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count)
-    for k in range(K):
-        gk = g[k]
-        nk = ng[k]
-        for j in range(W):
-            nk[j] = count[j] * gk[j]
     c = cur_s[0]
     if count[0] > 0.0:  # pixel 0 has no left neighbour
-        s = base[0]
-        bd = abs(ng[0, 0] - s)
-        bg = g[0, 0]
-        c = 0
-        for k in range(1, K):
-            d = abs(ng[k, 0] - s)
-            gk = g[k, 0]
-            if (d < bd) | ((d == bd) & (gk > bg)):
-                bd = d
-                bg = gk
-                c = k
+        c = _nearest(g, count[0], 0, base[0], K)
     # the K choices of a pixel packed in words of 64 bits, ``per`` choices of ``bits`` bits a word
     bits = 1
     while (1 << bits) < K:
         bits += 1
     per = 64 // bits
     n_words = (K + per - 1) // per
-    for j in range(n_words * W):
-        word[j] = 0
-    for left in range(K):
-        wi = left // per
-        choices_after(base, ng, g, g[left], word[wi * W:(wi + 1) * W],
-                      np.uint64(bits * (left - wi * per)), ks)
+    choices_after(base, count, g, bits, word, ks)
     out_s[0] = c
     out_f[0] = g[c, 0]
     mask = np.uint64((1 << bits) - 1)
@@ -253,7 +253,6 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
     new_f = np.empty(W)
     base = np.empty(W)
     count = np.empty(W)
-    ng = np.empty((K, W))
     bits = 1
     while (1 << bits) < K:
         bits += 1
@@ -272,7 +271,7 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
         if has_next:
             gray_row(values, colours, tables, negate, valid, i + 1, g_nxt)
             seed_row(g_nxt, nxt, nxt_s, ks)
-        scan_row(g_cur, prev, i > 0, cur, cur_s, nxt, has_next, base, count, ng, word, new_s, new_f, ks)
+        scan_row(g_cur, prev, i > 0, cur, cur_s, nxt, has_next, base, count, word, new_s, new_f, ks)
         if mend:
             same = True
             for j in range(W):
