@@ -257,6 +257,7 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
     while (1 << bits) < K:
         bits += 1
     word = np.empty((K + 64 // bits - 1) // (64 // bits) * W, np.uint64)
+    rows = np.empty((K, 3 * W) if gather else (K, 0), np.uint8)  # the colour rows for gather_row
     if r0 > 0:
         gray_row(values, colours, tables, negate, valid, r0 - 1, g_nxt)
         if mend:
@@ -284,7 +285,7 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
         for j in range(W):
             src[j] = new_s[j]
         if gather:
-            gather_row(colours, i, new_s, intermediate[i])
+            gather_row(colours, i, new_s, rows, intermediate[i])
         prev, new_f = new_f, prev
         g_cur, g_nxt = g_nxt, g_cur
         cur, nxt = nxt, cur
@@ -300,21 +301,33 @@ def pick_rows(lo, hi, values, colours, tables, valid, use_max, source, intermedi
     W = source.shape[1]
     g = np.empty((K, W))
     f = np.empty(W)
+    rows = np.empty((K, 3 * W), np.uint8)
     for i in range(lo, hi):
         gray_row(values, colours, tables, not use_max, valid, i, g)
         seed_row(g, f, source[i], ks)
-        gather_row(colours, i, source[i], intermediate[i])
+        gather_row(colours, i, source[i], rows, intermediate[i])
 
 
 @ngjit
-def gather_row(colours, i, which, out):
-    """out[j] = colours[which[j]][i, j] (W, 3)."""
+def gather_row(colours, i, which, rows, out):
+    """out[j] = colours[which[j]][i, j] (W, 3); rows: a (K, 3 W) uint8 scratch.
+
+    The K rows i are copied into ``rows`` first: picking from the tuple of
+    inputs per pixel branches on the input, picking from the copy does not
+    (two thirds of the time for three inputs).
+    """
+    K = len(colours)
     W = which.shape[0]
+    for k in range(K):
+        src = colours[k][i].reshape(3 * W)
+        dst = rows[k]
+        for j in range(3 * W):
+            dst[j] = src[j]
     for j in range(W):
-        src = colours[which[j]]
-        out[j, 0] = src[i, j, 0]
-        out[j, 1] = src[i, j, 1]
-        out[j, 2] = src[i, j, 2]
+        k = which[j]
+        out[j, 0] = rows[k, 3 * j]
+        out[j, 1] = rows[k, 3 * j + 1]
+        out[j, 2] = rows[k, 3 * j + 2]
 
 
 @ngjit
@@ -368,11 +381,12 @@ def gather_rows(lo, hi, colours, index, lut, out):
     """
     W = out.shape[1]
     which = np.empty(W, np.int32)
+    rows = np.empty((len(colours), 3 * W), np.uint8)
     for i in range(lo, hi):
         idx = index[i]
         for j in range(W):
             which[j] = lut[idx[j]]
-        gather_row(colours, i, which, out[i])
+        gather_row(colours, i, which, rows, out[i])
 
 
 @ngjit
