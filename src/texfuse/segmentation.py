@@ -61,7 +61,7 @@ def _ranges(n: int, min_chunk: int = 16) -> list[tuple[int, int]]:
 
 _NO_PLAIN = np.empty((0, 0))
 _NO_Q = np.empty((0, 0), dtype=np.uint8)
-_NO_PICK = (np.empty((0, 0, 0)), (readonly(np.empty((0, 0, 3), dtype=np.uint8)),), np.empty((0, 3, 256)),
+_NO_PICK = (np.empty((0, 0, 0)), readonly(np.empty((0, 0, 3), dtype=np.uint8)), np.empty((0, 3, 256)),
             np.empty((0, 0), dtype=np.int32))
 
 
@@ -69,7 +69,7 @@ def _smooth(gray, passes: int, levels: int, reduced: bool = True, smoothed: bool
     """The gray image smoothed ``passes`` times (eq. 1) and reduced (eq. 2), in one streaming pass.
 
     ``gray`` is an (H, W) array or a ``pixel_fusion.PickedGray`` (the IF
-    image's gray, read from the input stack). Returns (q (H, W) uint8 or
+    image's gray, made from its colours as it is read). Returns (q (H, W) uint8 or
     None, smoothed (H, W) float64 or None, the number of non-finite gray values).
     """
     if isinstance(gray, PickedGray):
@@ -228,27 +228,33 @@ def _fill(labels: np.ndarray, first_kept: np.ndarray, n_fill: int):
     Euclidean distance transform, computed by the two-pass algorithm of
     Maurer et al. (2003) that ``scipy.ndimage.distance_transform_edt`` uses,
     with its comparisons, hence its ties (and without its (2, H, W) index
-    array). Regions are then renumbered in raster order of their first pixel.
+    array, nor any (H, W) map of nearest rows: on bands of rows at once,
+    ``_kernels.segmentation.mark_below`` marks the pixels to fill with the
+    nearest kept row below, then ``fill_rows`` streams down the band, from
+    the kept rows nearest the band that the marking found in the others).
+    Regions are then renumbered in raster order of their first pixel.
     Returns (labels, R).
     """
     H, W = labels.shape
     count = len(first_kept)
     first = first_kept.astype(np.int64)
     if n_fill:
-        feat = np.empty((H, W), dtype=np.int16 if H < 2 ** 15 else np.int32)
-        # wide column bands: each walks every row, and a narrow one strides across pages (at 4096, 256
-        # columns cost 2.5 times the CPU time of 1024)
-        in_parallel(_k.nearest_kept_rows, W, labels, feat, min_chunk=1024)
+        bands = _ranges(H)
+        firsts = np.empty((len(bands), W), dtype=np.int64)
+        lasts = np.empty((len(bands), W), dtype=np.int64)
+        map_tasks(lambda t: _k.mark_below(*bands[t], labels, firsts[t], lasts[t]), range(len(bands)))
+        # per band and column, the last kept row above the band (-1: none) and the first below it (H)
+        above = np.maximum.accumulate(np.concatenate([np.full((1, W), -1), lasts[:-1]]), axis=0)
+        below = np.minimum.accumulate(np.concatenate([firsts[1:], np.full((1, W), H)])[::-1], axis=0)[::-1]
 
-        def fill(b):
+        def fill(t):
             first_fill = np.full(count, -1, dtype=np.int64)
-            _k.fill_rows(b[0], b[1], labels, feat, first_fill)
+            _k.fill_rows(*bands[t], labels, above[t].copy(), below[t].copy(), first_fill)
             return first_fill
 
-        for first_fill in map_tasks(fill, _ranges(H)):
+        for first_fill in map_tasks(fill, range(len(bands))):
             filled = first_fill >= 0
             first[filled] = np.minimum(first[filled], first_fill[filled])
-        del feat
     order = np.argsort(first, kind="stable")
     if np.any(order != np.arange(count)):
         new_id = np.empty(count, dtype=np.int32)
@@ -328,7 +334,7 @@ def segment(gray, method: str = "arrows", smooth_passes: int = 2, levels: int = 
     gray : (H, W) float or pixel_fusion.PickedGray
         Gray image on the 0..255 scale (the BT.601 gray of the IF image),
         or the IF image's gray as ``pixel_fusion.fuse_inputs`` returns it
-        (read from the input stack, never stored).
+        (made from its colours by the source map as it is read, never stored).
     method : {"arrows", "marker"}
         ``arrows``: the paper's watershed. The image is smoothed by the 3 x 3
         mean filter (eq. 1) ``smooth_passes`` times, reduced to

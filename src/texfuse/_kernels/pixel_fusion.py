@@ -5,10 +5,12 @@ arrays (the inputs themselves when they are 8-bit RGB: no stack is copied);
 its length K is part of the kernels' type, so K is a constant when a kernel
 compiles (one version per K, each cached). Gray values are never stored for
 8-bit inputs: a row of the K gray images is made when it is needed
-(``gray_row``) from the colours and per-input tables ``tables[k, c, v] = weight_c * v`` (BT.601 weights, or 1, 0, 0 for a
-gray input), as ``(tables[k, 0, R] + tables[k, 1, G]) + tables[k, 2, B]``:
-the same products and sums, in the same order, as ``luma``, so the same
-float64 values bit for bit. For 16-bit inputs the float64 gray stack is kept
+(``gray_row``) from the colours and per-input tables ``tables[k, c, v] =
+weight_c * v`` (BT.601 weights, or 1, 0, 0 for a gray input), as
+``(tables[k, 0, R] + tables[k, 1, G]) + tables[k, 2, B]`` (``gray_row``
+makes the products again from the weights ``tables[k, c, 1]``): the same
+products and sums, in the same order, as ``luma``, so the same float64
+values bit for bit. For 16-bit inputs the float64 gray stack is kept
 (``values``) and rows are copied from it. A kernel tells the two apart by
 ``values.shape[1] > 0``.
 
@@ -39,16 +41,20 @@ def gray_row(values, colours, tables, negate, valid, i, out):
                 for j in range(W):
                     dst[j] = src[j]
         else:
-            t0 = tables[k, 0]
-            t1 = tables[k, 1]
-            t2 = tables[k, 2]
+            # the tables' products made again: tables[k, c, v] is w_c * v, w_c is tables[k, c, 1], and
+            # the products are vector code where the look-ups are not (twice as fast)
+            w0 = tables[k, 0, 1]
+            w1 = tables[k, 1, 1]
+            w2 = tables[k, 2, 1]
             rgb = colours[k][i].reshape(3 * W)
             if negate:  # (-a - b) - c == -((a + b) + c): rounding is symmetric
                 for j in range(W):
-                    dst[j] = (-t0[rgb[3 * j]] - t1[rgb[3 * j + 1]]) - t2[rgb[3 * j + 2]]
+                    dst[j] = (-(w0 * np.float64(rgb[3 * j])) - w1 * np.float64(rgb[3 * j + 1])) \
+                        - w2 * np.float64(rgb[3 * j + 2])
             else:
                 for j in range(W):
-                    dst[j] = (t0[rgb[3 * j]] + t1[rgb[3 * j + 1]]) + t2[rgb[3 * j + 2]]
+                    dst[j] = (w0 * np.float64(rgb[3 * j]) + w1 * np.float64(rgb[3 * j + 1])) \
+                        + w2 * np.float64(rgb[3 * j + 2])
         if k > 0 and valid.shape[1] > 0:
             ok = valid[k, i]
             for j in range(W):
@@ -117,37 +123,57 @@ def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
         count[j] = n
 
 
-@ngjit
-def choices_after(base, ng, g, left, word, shift, ks):
-    """The input chosen at pixel j when its left neighbour took value ``left[j - 1]``, into ``word[j]``.
+@inlined
+def _nearest(g, n, j, s, K):
+    """The k with the least |n g[k, j] - s|, ties to the larger g[k, j], then to the lowest k."""
+    bd = abs(n * g[0, j] - s)
+    bg = g[0, j]
+    bk = 0
+    for k in range(1, K):
+        d = abs(n * g[k, j] - s)
+        gk = g[k, j]
+        better = (d < bd) | ((d == bd) & (gk > bg))
+        bd = d if better else bd
+        bg = gk if better else bg
+        bk = k if better else bk
+    return bk
 
-    Pixel j takes the k with the least |n g_k - (base_j + left)| (``ng``
-    holds n g_k), ties to the larger g_k, then to the lowest k: the test of
-    the sequential scan, for one of the K values the left neighbour can take.
-    The choice is or-ed into bits ``shift`` and up of ``word[j]`` (columns
-    1..W-1). K = len(ks) is known when compiling, so the k loop unrolls and
-    the j loop is vector code (with 2-D indexing: offsets computed as k * W + j
-    defeat it).
+
+@ngjit
+def choices_after(base, count, g, bits, word, ks):
+    """The input chosen at pixel j for each input the left neighbour can take, packed into ``word``.
+
+    Pixel j takes the k with the least |n g_k - (base_j + g_left)| (n:
+    ``count[j]``, g_left the left neighbour's value, ``g[left, j - 1]``), ties
+    to the larger g_k, then to the lowest k: the test of the sequential scan.
+    The choice after ``left`` is put in bits ``bits * (left % per)`` and up
+    of ``word[(left // per) * W + j]``, per = 64 // bits (columns 1..W-1).
+    K = len(ks) is known when compiling: with one word (K <= per, so K <= 16
+    at least) the left and k loops unroll and the j loop is vector code, each
+    pixel's values read once for its K choices (with 2-D indexing: offsets
+    computed as k * W + j defeat it).
     """
     K = len(ks)
     W = base.shape[0]
-    for j in range(1, W):
-        s = base[j] + left[j - 1]
-        bd = abs(ng[0, j] - s)
-        bg = g[0, j]
-        bk = 0
-        for k in range(1, K):
-            d = abs(ng[k, j] - s)
-            gk = g[k, j]
-            better = (d < bd) | ((d == bd) & (gk > bg))
-            bd = d if better else bd
-            bg = gk if better else bg
-            bk = k if better else bk
-        word[j] |= np.uint64(bk) << shift
+    per = 64 // bits
+    if K <= per:
+        for j in range(1, W):
+            packed = np.uint64(0)
+            for left in range(K):
+                packed |= np.uint64(_nearest(g, count[j], j, base[j] + g[left, j - 1], K)) << np.uint64(bits * left)
+            word[j] = packed
+    else:
+        for j in range((K + per - 1) // per * W):
+            word[j] = 0
+        for left in range(K):
+            w = word[(left // per) * W:(left // per + 1) * W]
+            shift = np.uint64(bits * (left % per))
+            for j in range(1, W):
+                w[j] |= np.uint64(_nearest(g, count[j], j, base[j] + g[left, j - 1], K)) << shift
 
 
 @ngjit
-def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word, out_s, out_f, ks):
+def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, word, out_s, out_f, ks):
     """One row of the scan: out_s (W,) the inputs chosen, out_f (W,) their gray values.
 
     g : (K, W) the row's gray values; prev : the final
@@ -167,36 +193,16 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, ng, word
     K = len(ks)
     W = cur.shape[0]
     neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count)
-    for k in range(K):
-        gk = g[k]
-        nk = ng[k]
-        for j in range(W):
-            nk[j] = count[j] * gk[j]
     c = cur_s[0]
     if count[0] > 0.0:  # pixel 0 has no left neighbour
-        s = base[0]
-        bd = abs(ng[0, 0] - s)
-        bg = g[0, 0]
-        c = 0
-        for k in range(1, K):
-            d = abs(ng[k, 0] - s)
-            gk = g[k, 0]
-            if (d < bd) | ((d == bd) & (gk > bg)):
-                bd = d
-                bg = gk
-                c = k
+        c = _nearest(g, count[0], 0, base[0], K)
     # the K choices of a pixel packed in words of 64 bits, ``per`` choices of ``bits`` bits a word
     bits = 1
     while (1 << bits) < K:
         bits += 1
     per = 64 // bits
     n_words = (K + per - 1) // per
-    for j in range(n_words * W):
-        word[j] = 0
-    for left in range(K):
-        wi = left // per
-        choices_after(base, ng, g, g[left], word[wi * W:(wi + 1) * W],
-                      np.uint64(bits * (left - wi * per)), ks)
+    choices_after(base, count, g, bits, word, ks)
     out_s[0] = c
     out_f[0] = g[c, 0]
     mask = np.uint64((1 << bits) - 1)
@@ -247,11 +253,11 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
     new_f = np.empty(W)
     base = np.empty(W)
     count = np.empty(W)
-    ng = np.empty((K, W))
     bits = 1
     while (1 << bits) < K:
         bits += 1
     word = np.empty((K + 64 // bits - 1) // (64 // bits) * W, np.uint64)
+    rows = np.empty((K, 3 * W) if gather else (K, 0), np.uint8)  # the colour rows for gather_row
     if r0 > 0:
         gray_row(values, colours, tables, negate, valid, r0 - 1, g_nxt)
         if mend:
@@ -266,7 +272,7 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
         if has_next:
             gray_row(values, colours, tables, negate, valid, i + 1, g_nxt)
             seed_row(g_nxt, nxt, nxt_s, ks)
-        scan_row(g_cur, prev, i > 0, cur, cur_s, nxt, has_next, base, count, ng, word, new_s, new_f, ks)
+        scan_row(g_cur, prev, i > 0, cur, cur_s, nxt, has_next, base, count, word, new_s, new_f, ks)
         if mend:
             same = True
             for j in range(W):
@@ -279,7 +285,7 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
         for j in range(W):
             src[j] = new_s[j]
         if gather:
-            gather_row(colours, i, new_s, intermediate[i])
+            gather_row(colours, i, new_s, rows, intermediate[i])
         prev, new_f = new_f, prev
         g_cur, g_nxt = g_nxt, g_cur
         cur, nxt = nxt, cur
@@ -295,28 +301,42 @@ def pick_rows(lo, hi, values, colours, tables, valid, use_max, source, intermedi
     W = source.shape[1]
     g = np.empty((K, W))
     f = np.empty(W)
+    rows = np.empty((K, 3 * W), np.uint8)
     for i in range(lo, hi):
         gray_row(values, colours, tables, not use_max, valid, i, g)
         seed_row(g, f, source[i], ks)
-        gather_row(colours, i, source[i], intermediate[i])
+        gather_row(colours, i, source[i], rows, intermediate[i])
 
 
 @ngjit
-def gather_row(colours, i, which, out):
-    """out[j] = colours[which[j]][i, j] (W, 3)."""
+def gather_row(colours, i, which, rows, out):
+    """out[j] = colours[which[j]][i, j] (W, 3); rows: a (K, 3 W) uint8 scratch.
+
+    The K rows i are copied into ``rows`` first: picking from the tuple of
+    inputs per pixel branches on the input, picking from the copy does not
+    (two thirds of the time for three inputs).
+    """
+    K = len(colours)
     W = which.shape[0]
+    for k in range(K):
+        src = colours[k][i].reshape(3 * W)
+        dst = rows[k]
+        for j in range(3 * W):
+            dst[j] = src[j]
     for j in range(W):
-        src = colours[which[j]]
-        out[j, 0] = src[i, j, 0]
-        out[j, 1] = src[i, j, 1]
-        out[j, 2] = src[i, j, 2]
+        k = which[j]
+        out[j, 0] = rows[k, 3 * j]
+        out[j, 1] = rows[k, 3 * j + 1]
+        out[j, 2] = rows[k, 3 * j + 2]
 
 
 @ngjit
-def picked_gray_row(values, colours, tables, index, i, rgb, out):
+def picked_gray_row(values, colour, tables, index, i, out):
     """out[j] = the gray value of input index[i, j] at (i, j) (the IF image's gray, row i).
 
-    rgb : a (W, 3) uint8 scratch row (the picked colours, for 8-bit inputs).
+    colour : (H, W, 3) uint8, the picked pixels' colours (the IF image), for
+    8-bit inputs: the value is made from them by input index[i, j]'s tables,
+    as ``gray_row`` makes it. Stored gray values (16-bit inputs) are read instead.
     """
     W = out.shape[0]
     which = index[i]
@@ -324,18 +344,17 @@ def picked_gray_row(values, colours, tables, index, i, rgb, out):
         for j in range(W):
             out[j] = values[which[j], i, j]
     else:
-        gather_row(colours, i, which, rgb)
+        rgb = colour[i]
         for j in range(W):
             k = which[j]
             out[j] = (tables[k, 0, rgb[j, 0]] + tables[k, 1, rgb[j, 1]]) + tables[k, 2, rgb[j, 2]]
 
 
 @ngjit
-def picked_gray_rows(lo, hi, values, colours, tables, index, out):
+def picked_gray_rows(lo, hi, values, colour, tables, index, out):
     """out[i] = picked_gray_row(..., i) for rows lo..hi-1."""
-    rgb = np.empty((out.shape[1], 3), np.uint8)
     for i in range(lo, hi):
-        picked_gray_row(values, colours, tables, index, i, rgb, out[i])
+        picked_gray_row(values, colour, tables, index, i, out[i])
 
 
 @ngjit
@@ -362,11 +381,12 @@ def gather_rows(lo, hi, colours, index, lut, out):
     """
     W = out.shape[1]
     which = np.empty(W, np.int32)
+    rows = np.empty((len(colours), 3 * W), np.uint8)
     for i in range(lo, hi):
         idx = index[i]
         for j in range(W):
             which[j] = lut[idx[j]]
-        gather_row(colours, i, which, out[i])
+        gather_row(colours, i, which, rows, out[i])
 
 
 @ngjit
