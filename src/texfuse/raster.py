@@ -488,12 +488,15 @@ def _shade(scene: Scene, visibility: Visibility, light_sets, return_depth=False)
     ambient = np.array([np.broadcast_to(np.asarray(a, np.float64), (3,)) for _, a in light_sets]).reshape(-1, 3)
     images = np.empty((len(light_sets), height, width, 3), np.uint8)
     depth = np.empty((height, width) if return_depth else (1, 1))
-    _in_parallel(shade_rows, height, visibility.ids, ssaa, visibility.plane, visibility.n_faces,
-                 visibility.clip_face, visibility.clip_bary, scene.vertices, scene.faces, scene.uvs, scene.face_n,
-                 scene.normals, scene.normal_index, p.shading == "smooth", scene.texture, p.sampling == "bilinear",
-                 p.wrap == "repeat", dir_l, dir_c, pt_pos, pt_c, pt_att, p.specular, p.shininess, scene.camera.eye,
+    # options as True (or a value) or None: constants to numba, see shade_rows
+    flag = lambda on: True if on else None
+    _in_parallel(shade_rows, height, visibility.ids, ssaa if ssaa > 1 else None, visibility.plane,
+                 visibility.n_faces, visibility.clip_face, visibility.clip_bary, scene.vertices, scene.faces,
+                 scene.uvs, scene.face_n, scene.normals, scene.normal_index, flag(p.shading == "smooth"),
+                 scene.texture, flag(p.sampling == "bilinear"), flag(p.wrap == "repeat"), dir_l, dir_c, pt_pos,
+                 pt_c, pt_att, float(p.specular) if p.specular > 0 else None, p.shininess, scene.camera.eye,
                  np.array(p.background), ambient, member, images, depth, bool(return_depth),
-                 None if len(light_sets) == 1 else True)
+                 flag(len(light_sets) > 1))
     return list(images), (depth if return_depth else None)
 
 

@@ -556,7 +556,8 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
         The output rows to shade (rows are independent: run them in parallel).
     ids : (ssaa H, ssaa W) int32
         Triangle at each sample, -1 for background.
-    ssaa : int
+    ssaa : int or None
+        None for 1 (see ``many``).
     plane : (T, 3, 3) float64
         Interpolation planes of the triangles, from ``setup_range``.
     n_faces : int
@@ -570,15 +571,18 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     normals : (N, 3) float64
     normal_index : (F, 3) int64
         Smooth shading interpolates ``normals[normal_index[f, k]]`` (renormalised per pixel).
-    smooth : bool
-        Interpolated corner normals instead of ``face_n``.
+    smooth : True or None
+        Interpolated corner normals instead of ``face_n`` (None: not; see ``many``).
     texture : (h, w, 3) uint8
-    bilinear, repeat : bool
+    bilinear, repeat : True or None
+        Bilinear sampling, repeating texture (None: not; see ``many``).
     dir_l, dir_c : (D, 3) float64
         Unit vectors toward directional lights; their colour x intensity.
     pt_pos, pt_c, pt_att : (P, 3) float64
         Point light positions, colour x intensity, attenuation coefficients.
-    specular, shininess : float
+    specular : float or None
+        None for 0 (see ``many``).
+    shininess : float
     eye : (3,) float64
     background : (3,) float64, 0..255
     ambient : (S, 3) float64
@@ -592,10 +596,16 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
         where nothing is drawn.
     want_depth : bool
     many : None or True
-        None when there is one image: numba then compiles the loops over the
-        images away (inlined, one set: the shading is 10-15 % faster).
+        None when there is one image. The options given as None are constants
+        to numba, which compiles the kernel once per combination, with their
+        branches and loops folded away: one set of lights (10-15 % faster),
+        ``ssaa`` 1, no specular light, and the texture and normal options of
+        the common case (scene A of bench/render.py: 30 % faster).
     """
     n_sets = 1 if many is None else image.shape[0]
+    ssaa = 1 if ssaa is None else ssaa
+    specular = 0.0 if specular is None else specular
+    smooth, bilinear, repeat = smooth is not None, bilinear is not None, repeat is not None
     width = image.shape[2]
     scale = 255.0 / (ssaa * ssaa)
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
