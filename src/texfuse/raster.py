@@ -42,7 +42,7 @@ from .progress import ensure
 log = logging.getLogger("texfuse")
 
 #: rows per band of the parallel z-buffer pass
-BAND_ROWS = 16
+BAND_ROWS = 32
 #: faces reaching further than this outside the image are clipped (exact edge functions)
 GUARD_PIXELS = 32768
 

@@ -18,7 +18,7 @@ float64 and the top-left fill rule draws a shared edge once.
 
 import numpy as np
 
-from . import inlined, llvm_inlined, ngjit
+from . import inlined, leafjit, llvm_inlined, ngjit
 
 # The helpers of ``shade_rows`` cost nothing: the kernel's machine code is that of the loop with their
 # code written out (the light sum: up to register allocation). Plain njit helpers are not: LLVM's cost
@@ -30,6 +30,10 @@ from . import inlined, llvm_inlined, ngjit
 SUBPIXEL = 256.0
 #: the smallest positive edge-function value: (p - a) is on the 1/256 grid, so is (b - a): 2^-16
 EDGE_STEP = 2.0 ** -16
+#: side in pixels of the tiles whose nearest depth lets ``raster_bands`` skip hidden back faces
+ZTILE = 8
+#: relative bound of the rounding of an interpolated 1 / w above its corners' largest (a few ulps, generously)
+Z_SLACK = 1e-12
 #: 1 / 255: texel bytes to 0..1
 INV255 = 1.0 / 255.0
 
@@ -348,9 +352,72 @@ def bin_fill_range(c0, c1, chunk, bbox, ok, band_h, offsets, items):
                     fill[b] += 1
 
 
+@leafjit
+def draw_triangle(t, ax, ay, wa, bx, by, wb, cx, cy, wc, inv_area, j0, j1, i0, i1, r0, inv_far, zbuf, ids):
+    """Z-buffer triangle t, counter-clockwise on screen, over rows i0..i1 and columns j0..j1 of its band.
+
+    Corners (x, y, 1 / w); ``inv_area`` is 1 / twice its (positive) area;
+    ``zbuf`` (rows of the band from row r0) holds the interpolated 1 / w of
+    what ``ids`` shows. A pixel takes t where t is nearer than what is there,
+    or as near and earlier in triangle order (so the result does not depend
+    on the order the triangles are drawn in), and not beyond the far plane.
+    """
+    # edge functions E(p) = (p.x - s.x) (e.y - s.y) - (p.y - s.y) (e.x - s.x)
+    # of the edges b->c, c->a, a->b (each opposite corner a, b, c)
+    # top-left rule: a pixel centre exactly on an edge belongs to the triangle
+    # when the edge is a left edge (dy > 0) or a top edge (dy == 0, dx < 0);
+    # y points down and the inside is where the edge functions are positive.
+    # Edge functions are exact multiples of 2^-16 (centres on a 1/2 grid,
+    # corners on a 1/256 grid), so "e > 0" is "e >= 2^-16".
+    bias0 = 0.0 if (cy - by) > 0.0 or ((cy - by) == 0.0 and (cx - bx) < 0.0) else EDGE_STEP
+    bias1 = 0.0 if (ay - cy) > 0.0 or ((ay - cy) == 0.0 and (ax - cx) < 0.0) else EDGE_STEP
+    bias2 = 0.0 if (by - ay) > 0.0 or ((by - ay) == 0.0 and (bx - ax) < 0.0) else EDGE_STEP
+    px = j0 + 0.5
+    for i in range(i0, i1 + 1):
+        py = i + 0.5
+        e0 = (px - bx) * (cy - by) - (py - by) * (cx - bx)
+        e1 = (px - cx) * (ay - cy) - (py - cy) * (ax - cx)
+        e2 = (px - ax) * (by - ay) - (py - ay) * (bx - ax)
+        zrow = i - r0
+        inside = False
+        for j in range(j0, j1 + 1):
+            if (e0 >= bias0) & (e1 >= bias1) & (e2 >= bias2):
+                inside = True
+                z = (e0 * wa + e1 * wb + e2 * wc) * inv_area  # 1 / w at the pixel
+                zb = zbuf[zrow, j]
+                if (z > zb or (z == zb and t < ids[i, j])) and z >= inv_far:
+                    zbuf[zrow, j] = z
+                    ids[i, j] = t
+            elif inside:  # the pixels inside a row of a triangle are consecutive: the rest are outside
+                break
+            # one pixel right: each edge function grows by its edge's dy
+            e0 += cy - by
+            e1 += ay - cy
+            e2 += by - ay
+
+
+@leafjit
+def tile_minima(zbuf, n_rows, zmin):
+    """``zmin[ti, tj]``: the smallest of ``zbuf`` (its first n_rows rows) over each ZTILE x ZTILE tile."""
+    width = zbuf.shape[1]
+    for ti in range(zmin.shape[0]):
+        for tj in range(zmin.shape[1]):
+            m = np.inf
+            for i in range(ti * ZTILE, min((ti + 1) * ZTILE, n_rows)):
+                for j in range(tj * ZTILE, min((tj + 1) * ZTILE, width)):
+                    m = min(m, zbuf[i, j])
+            zmin[ti, tj] = m
+
+
 @ngjit
 def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     """Z-buffer rasterisation: the nearest triangle at every pixel centre.
+
+    Each band draws its front faces (counter-clockwise on screen) first, then
+    its back faces, skipping those that lie behind what is drawn in every
+    ZTILE x ZTILE tile of their box (most of a closed mesh's: the 1 / w of a
+    triangle is at most its corners' largest). As ``draw_triangle`` breaks ties
+    by triangle order, the image is that of drawing the triangles in order.
 
     Parameters
     ----------
@@ -361,7 +428,7 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     bbox : (T, 4) int32
     starts : (B + 1,) int64
     items : (N,) int64
-        Triangles per band, from ``bin_fill_kernel``.
+        Triangles per band, from ``bin_fill_range``.
     band_h : int
         Rows per band.
     inv_far : float
@@ -371,51 +438,54 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     """
     height, width = ids.shape
     zbuf = np.empty((band_h, width))  # interpolated 1 / w of the band: larger is nearer
+    zmin = np.empty((-(-band_h // ZTILE), -(-width // ZTILE)))
+    most = 0
+    for b in range(b0, b1):
+        most = max(most, starts[b + 1] - starts[b])
+    back = np.empty(most, np.int64)  # the band's back faces
     for b in range(b0, b1):
         r0 = b * band_h
+        r1 = min(r0 + band_h, height)
         zbuf[:] = -1.0
-        for i in range(r0, min(r0 + band_h, height)):  # background until a triangle is drawn
+        for i in range(r0, r1):  # background until a triangle is drawn
             for j in range(width):
                 ids[i, j] = -1
+        n_back = 0
         for q in range(starts[b], starts[b + 1]):
             t = items[q]
             ax, ay, wa = sxy[t, 0, 0], sxy[t, 0, 1], inv_w[t, 0]
             bx, by, wb = sxy[t, 1, 0], sxy[t, 1, 1], inv_w[t, 1]
             cx, cy, wc = sxy[t, 2, 0], sxy[t, 2, 1], inv_w[t, 2]
             area2 = (cx - ax) * (by - ay) - (cy - ay) * (bx - ax)
-            if area2 < 0.0:  # wind it positively: swap corners b and c
-                bx, by, wb, cx, cy, wc = cx, cy, wc, bx, by, wb
-                area2 = -area2
-            inv_area = 1.0 / area2
-            # edge functions E(p) = (p.x - s.x) (e.y - s.y) - (p.y - s.y) (e.x - s.x)
-            # of the edges b->c, c->a, a->b (each opposite corner a, b, c)
-            # top-left rule: a pixel centre exactly on an edge belongs to the triangle
-            # when the edge is a left edge (dy > 0) or a top edge (dy == 0, dx < 0);
-            # y points down and the inside is where the edge functions are positive.
-            # Edge functions are exact multiples of 2^-16 (centres on a 1/2 grid,
-            # corners on a 1/256 grid), so "e > 0" is "e >= 2^-16".
-            bias0 = 0.0 if (cy - by) > 0.0 or ((cy - by) == 0.0 and (cx - bx) < 0.0) else EDGE_STEP
-            bias1 = 0.0 if (ay - cy) > 0.0 or ((ay - cy) == 0.0 and (ax - cx) < 0.0) else EDGE_STEP
-            bias2 = 0.0 if (by - ay) > 0.0 or ((by - ay) == 0.0 and (bx - ax) < 0.0) else EDGE_STEP
+            if area2 < 0.0:  # a back face: later
+                back[n_back] = t
+                n_back += 1
+                continue
+            draw_triangle(t, ax, ay, wa, bx, by, wb, cx, cy, wc, 1.0 / area2, bbox[t, 0], bbox[t, 1],
+                          max(bbox[t, 2], r0), min(bbox[t, 3], r1 - 1), r0, inv_far, zbuf, ids)
+        if n_back == 0:
+            continue
+        tile_minima(zbuf, r1 - r0, zmin)  # a lower bound of zbuf from now on
+        for q in range(n_back):
+            t = back[q]
+            wa, wb, wc = inv_w[t, 0], inv_w[t, 1], inv_w[t, 2]
             j0, j1 = bbox[t, 0], bbox[t, 1]
-            i0, i1 = max(bbox[t, 2], r0), min(bbox[t, 3], r0 + band_h - 1)
-            px = j0 + 0.5
-            for i in range(i0, i1 + 1):
-                py = i + 0.5
-                e0 = (px - bx) * (cy - by) - (py - by) * (cx - bx)
-                e1 = (px - cx) * (ay - cy) - (py - cy) * (ax - cx)
-                e2 = (px - ax) * (by - ay) - (py - ay) * (bx - ax)
-                zrow = i - r0
-                for j in range(j0, j1 + 1):
-                    if (e0 >= bias0) & (e1 >= bias1) & (e2 >= bias2):
-                        z = (e0 * wa + e1 * wb + e2 * wc) * inv_area  # 1 / w at the pixel
-                        if z > zbuf[zrow, j] and z >= inv_far:
-                            zbuf[zrow, j] = z
-                            ids[i, j] = t
-                    # one pixel right: each edge function grows by its edge's dy
-                    e0 += cy - by
-                    e1 += ay - cy
-                    e2 += by - ay
+            i0, i1 = max(bbox[t, 2], r0), min(bbox[t, 3], r1 - 1)
+            nearest = max(wa, wb, wc) * (1.0 + Z_SLACK)  # no pixel of t has a larger interpolated 1 / w
+            hidden = True
+            for ti in range((i0 - r0) // ZTILE, (i1 - r0) // ZTILE + 1):
+                for tj in range(j0 // ZTILE, j1 // ZTILE + 1):
+                    if not zmin[ti, tj] > nearest:
+                        hidden = False
+            if hidden:
+                continue
+            ax, ay = sxy[t, 0, 0], sxy[t, 0, 1]
+            bx, by = sxy[t, 1, 0], sxy[t, 1, 1]
+            cx, cy = sxy[t, 2, 0], sxy[t, 2, 1]
+            area2 = (cx - ax) * (by - ay) - (cy - ay) * (bx - ax)
+            # wound positively: corners b and c swapped
+            draw_triangle(t, ax, ay, wa, cx, cy, wc, bx, by, wb, 1.0 / -area2, j0, j1, i0, i1, r0, inv_far, zbuf,
+                          ids)
 
 
 @inlined
