@@ -378,8 +378,10 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     ws = workspace
     clip_v = scratch_array(ws, "clip_v", (len(vertices), 4))
     outcode = scratch_array(ws, "outcode", len(vertices), np.int64)
+    screen = scratch_array(ws, "screen", (len(vertices), 5))
     state = scratch_array(ws, "state", len(faces), np.int8)
-    _in_parallel(project_range, len(vertices), vertices, mvp, camera.near, gx, gy, clip_v, outcode, min_chunk=65536)
+    _in_parallel(project_range, len(vertices), vertices, mvp, camera.near, gx, gy, width, height, clip_v, outcode,
+                 screen, min_chunk=65536)
     _in_parallel(classify_range, len(faces), faces, face_ok, outcode, state, min_chunk=131072)
     cross = np.flatnonzero(state == 1)
     clip_c = np.empty((7 * len(cross), 3, 4))
@@ -400,7 +402,7 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     chunk = max(16384, -(-n_tri // (8 * _thread_count())))
     n_chunks = -(-n_tri // chunk)
     counts = np.empty((n_chunks, n_bands), np.int64)
-    _in_parallel(setup_count_range, n_chunks, chunk, clip_v, faces, state, clip_c, width, height, bool(cull), sxy,
+    _in_parallel(setup_count_range, n_chunks, chunk, screen, faces, state, clip_c, width, height, bool(cull), sxy,
                  inv_w, plane, bbox, ok, BAND_ROWS, counts)
     per_band = counts.sum(axis=0)
     starts = np.zeros(n_bands + 1, np.int64)

@@ -56,8 +56,17 @@ def _plane_distance(x, y, w, plane, near, gx, gy):
 
 
 @ngjit
-def project_range(lo, hi, vertices, mvp, near, gx, gy, clip_v, outcode):
-    """Clip-space positions of vertices lo..hi-1 and their clip-plane outcodes.
+def screen_point(x, y, w, width, height):
+    """Pixel position (x column, y row down) of the clip-space point (x, y, ., w), w > 0, and its position
+    snapped to the sub-pixel grid: ``fx, fy, sx, sy``."""
+    fx = (x / w + 1.0) * 0.5 * width
+    fy = (1.0 - y / w) * 0.5 * height
+    return fx, fy, np.rint(fx * SUBPIXEL) / SUBPIXEL, np.rint(fy * SUBPIXEL) / SUBPIXEL
+
+
+@ngjit
+def project_range(lo, hi, vertices, mvp, near, gx, gy, width, height, clip_v, outcode, screen):
+    """Clip-space positions of vertices lo..hi-1, their clip-plane outcodes and their screen positions.
 
     Parameters
     ----------
@@ -67,10 +76,15 @@ def project_range(lo, hi, vertices, mvp, near, gx, gy, clip_v, outcode):
         World -> clip (projection x view).
     near, gx, gy : float
         The near plane and the guard band (see ``_plane_distance``).
+    width, height : int
+        Image size in pixels.
     clip_v : (V, 4) float64, output
         Clip w is the distance along the view axis.
     outcode : (V,) int64, output
         Bit p set when the vertex is outside plane p.
+    screen : (V, 5) float64, output
+        ``screen_point`` and 1 / w of the vertices in front of the camera
+        (w > 0), NaN for the others.
     """
     for i in range(lo, hi):
         for r in range(4):
@@ -81,6 +95,13 @@ def project_range(lo, hi, vertices, mvp, near, gx, gy, clip_v, outcode):
             if not _plane_distance(clip_v[i, 0], clip_v[i, 1], clip_v[i, 3], plane, near, gx, gy) >= 0.0:
                 code |= 1 << plane
         outcode[i] = code
+        w = clip_v[i, 3]
+        if w > 0.0:
+            fx, fy, sx, sy = screen_point(clip_v[i, 0], clip_v[i, 1], w, width, height)
+            screen[i, 0], screen[i, 1], screen[i, 2], screen[i, 3], screen[i, 4] = fx, fy, sx, sy, 1.0 / w
+        else:
+            for c in range(5):
+                screen[i, c] = np.nan
 
 
 @ngjit
@@ -198,7 +219,7 @@ def clip_kernel(clip_v, faces, cross, outcode, near, gx, gy, out_clip, out_bary,
 
 
 @ngjit
-def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox, ok):
+def setup_range(lo, hi, screen, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox, ok):
     """Screen positions, 1 / w, interpolation planes and pixel bounding box of triangles lo..hi-1.
 
     Triangles 0..F-1 are the mesh faces (drawn when ``state`` is 0), F..T-1
@@ -208,7 +229,8 @@ def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, 
     ----------
     lo, hi : int
         The triangles to set up.
-    clip_v : (V, 4) float64
+    screen : (V, 5) float64
+        The vertices' screen positions and 1 / w, from ``project_range``.
     faces : (F, 3) int64
     state : (F,) int8
         From ``classify_range``.
@@ -238,25 +260,24 @@ def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, 
             continue
         good = True
         for k in range(3):
-            if t < n_faces:
+            if t < n_faces:  # a vertex: its screen position is made once
                 v = faces[t, k]
-                x, y, w = clip_v[v, 0], clip_v[v, 1], clip_v[v, 3]
+                fx, fy, sx, sy, iw = screen[v, 0], screen[v, 1], screen[v, 2], screen[v, 3], screen[v, 4]
             else:
-                x, y, w = clip_c[t - n_faces, k, 0], clip_c[t - n_faces, k, 1], clip_c[t - n_faces, k, 3]
-            if not w > 0.0:
-                good = False
-                break
-            # NDC -> pixels, then snapped to the sub-pixel grid
-            fx = (x / w + 1.0) * 0.5 * width
-            fy = (1.0 - y / w) * 0.5 * height
-            if not (abs(fx) < 1e9 and abs(fy) < 1e9):
+                w = clip_c[t - n_faces, k, 3]
+                fx = fy = sx = sy = iw = np.nan
+                if w > 0.0:
+                    fx, fy, sx, sy = screen_point(clip_c[t - n_faces, k, 0], clip_c[t - n_faces, k, 1], w, width,
+                                                  height)
+                    iw = 1.0 / w
+            if not (iw > 0.0 and abs(fx) < 1e9 and abs(fy) < 1e9):  # behind the camera, or far outside
                 good = False
                 break
             plane[t, k, 0] = fx  # exact position, kept here until the plane is made
             plane[t, k, 1] = fy
-            sxy[t, k, 0] = np.rint(fx * SUBPIXEL) / SUBPIXEL
-            sxy[t, k, 1] = np.rint(fy * SUBPIXEL) / SUBPIXEL
-            inv_w[t, k] = 1.0 / w
+            sxy[t, k, 0] = sx
+            sxy[t, k, 1] = sy
+            inv_w[t, k] = iw
         if not good:
             continue
         ax, ay = sxy[t, 0, 0], sxy[t, 0, 1]
@@ -321,13 +342,13 @@ def bin_count_range(c0, c1, chunk, bbox, ok, band_h, counts):
 
 
 @ngjit
-def setup_count_range(c0, c1, chunk, clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox,
+def setup_count_range(c0, c1, chunk, screen, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox,
                       ok, band_h, counts):
     """``setup_range`` of the triangle chunks c0..c1-1 (``chunk`` triangles each), each chunk then counted
     by ``bin_count_range`` while its boxes are still in cache (arguments as there)."""
     n = ok.shape[0]
     for c in range(c0, c1):
-        setup_range(c * chunk, min(n, (c + 1) * chunk), clip_v, faces, state, clip_c, width, height, cull, sxy,
+        setup_range(c * chunk, min(n, (c + 1) * chunk), screen, faces, state, clip_c, width, height, cull, sxy,
                     inv_w, plane, bbox, ok)
         bin_count_range(c, c + 1, chunk, bbox, ok, band_h, counts)
 
