@@ -497,7 +497,7 @@ def _shade(scene: Scene, visibility: Visibility, light_sets, return_depth=False)
                  scene.uvs, scene.face_n, scene.normals, scene.normal_index, flag(p.shading == "smooth"),
                  scene.texture, flag(p.sampling == "bilinear"), flag(p.wrap == "repeat"), dir_l, dir_c, pt_pos,
                  pt_c, pt_att, float(p.specular) if p.specular > 0 else None, p.shininess, scene.camera.eye,
-                 np.array(p.background), ambient, member, images, depth, bool(return_depth),
+                 np.array(p.background), ambient, member, images, depth, flag(return_depth),
                  flag(len(light_sets) > 1))
     return list(images), (depth if return_depth else None)
 

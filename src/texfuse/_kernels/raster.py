@@ -685,13 +685,15 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     depth : (H, W) float64, output (ignored unless ``want_depth``)
         View-space distance along the camera axis of the nearest sample, inf
         where nothing is drawn.
-    want_depth : bool
+    want_depth : True or None
+        Whether to write ``depth`` (None: not; see ``many``).
     many : None or True
         None when there is one image. The options given as None are constants
         to numba, which compiles the kernel once per combination, with their
         branches and loops folded away: one set of lights (10-15 % faster),
         ``ssaa`` 1, no specular light, and the texture and normal options of
-        the common case (scene A of bench/render.py: 30 % faster).
+        the common case, no depth image (scene A of bench/render.py: 30 %
+        faster).
     """
     n_sets = 1 if many is None else image.shape[0]
     ssaa = 1 if ssaa is None else ssaa
@@ -702,6 +704,8 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
     acc = np.zeros((n_sets, 3))  # sums over the samples of a pixel, images 1.. (image 0 sums in scalars)
     ex = ey = ez = 0.0
+    # (loop invariants LLVM does not hoist: it cannot tell that writing the image leaves them unchanged)
+    back_r, back_g, back_b = background[0] / 255.0, background[1] / 255.0, background[2] / 255.0
     for i in range(r0, r1):
         for j in range(width):
             a0r = a0g = a0b = 0.0
@@ -714,13 +718,13 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                     px = j * ssaa + sj + 0.5
                     t = ids[i * ssaa + si, j * ssaa + sj]
                     if t < 0:
-                        a0r += background[0] / 255.0
-                        a0g += background[1] / 255.0
-                        a0b += background[2] / 255.0
+                        a0r += back_r
+                        a0g += back_g
+                        a0b += back_b
                         for s in range(1, n_sets):
-                            acc[s, 0] += background[0] / 255.0
-                            acc[s, 1] += background[1] / 255.0
-                            acc[s, 2] += background[2] / 255.0
+                            acc[s, 0] += back_r
+                            acc[s, 1] += back_g
+                            acc[s, 2] += back_b
                         continue
                     # screen-space barycentric weights (paper eq. 6) over w, per corner
                     q0 = plane[t, 0, 0] * px + plane[t, 0, 1] * py + plane[t, 0, 2]
@@ -779,5 +783,5 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                 image[s, i, j, 0] = np.uint8(min(np.floor(acc[s, 0] * scale + 0.5), 255.0))
                 image[s, i, j, 1] = np.uint8(min(np.floor(acc[s, 1] * scale + 0.5), 255.0))
                 image[s, i, j, 2] = np.uint8(min(np.floor(acc[s, 2] * scale + 0.5), 255.0))
-            if want_depth:
+            if want_depth is not None:
                 depth[i, j] = dmin
