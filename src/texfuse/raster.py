@@ -399,7 +399,7 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     # set up the triangles, and bin them by bands of rows, in triangle order (chunks counted and filled in
     # parallel)
     n_bands = -(-height // BAND_ROWS)
-    chunk = max(16384, -(-n_tri // (8 * _thread_count())))
+    chunk = max(4096, -(-n_tri // (8 * _thread_count())))
     n_chunks = -(-n_tri // chunk)
     counts = np.empty((n_chunks, n_bands), np.int64)
     _in_parallel(setup_count_range, n_chunks, chunk, screen, faces, state, clip_c, width, height, bool(cull), sxy,
