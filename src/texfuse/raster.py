@@ -581,7 +581,7 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     -----
     The passes run on ``numba.get_num_threads()`` threads (``NUMBA_NUM_THREADS``);
     the image does not depend on the thread count. Working memory is about
-    220 bytes per face, 120 per vertex and 4 per sample (``ssaa^2`` per
+    220 bytes per face, 160 per vertex and 4 per sample (``ssaa^2`` per
     pixel), besides the mesh and the output. A render in which the object
     covers no pixel logs a warning.
 
