@@ -537,6 +537,7 @@ def sample_texture(texture, u, v, bilinear, repeat):
         else:  # clamp to edge
             ca, cb = min(max(ca, 0), tw - 1), min(max(cb, 0), tw - 1)
             ra, rb = min(max(ra, 0), th - 1), min(max(rb, 0), th - 1)
+        ca, cb, ra, rb = np.uint64(ca), np.uint64(cb), np.uint64(ra), np.uint64(rb)  # (no wraparound code)
         w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
         w10, w11 = (1 - fx) * fy, fx * fy
         tr = (w00 * texture[ra, ca, 0] + w01 * texture[ra, cb, 0]
@@ -563,7 +564,7 @@ def surface_normal(f, u0, u1, u2, smooth, normals, normal_index, face_n):
     renormalised (the face normal where they cancel); else ``face_n[f]``.
     """
     if smooth:
-        na, nb, nc = normal_index[f, 0], normal_index[f, 1], normal_index[f, 2]
+        na, nb, nc = np.uint64(normal_index[f, 0]), np.uint64(normal_index[f, 1]), np.uint64(normal_index[f, 2])
         nx = u0 * normals[na, 0] + u1 * normals[nb, 0] + u2 * normals[nc, 0]
         ny = u0 * normals[na, 1] + u1 * normals[nb, 1] + u2 * normals[nc, 1]
         nz = u0 * normals[na, 2] + u1 * normals[nb, 2] + u2 * normals[nc, 2]
@@ -734,12 +735,13 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                     d = 1.0 / qs  # view-space depth
                     # perspective-correct weights u, v, w with respect to the mesh face (paper eq. 5)
                     q0, q1, q2 = q0 * d, q1 * d, q2 * d
+                    # (indices as unsigned integers: numba adds no negative-index wraparound)
                     if t < n_faces:
-                        f = t
+                        f = np.uint64(t)
                         u0, u1, u2 = q0, q1, q2
                     else:  # a clipped piece of face f: its corners are weighted corners of f
                         k = t - n_faces
-                        f = clip_face[k]
+                        f = np.uint64(clip_face[k])
                         u0 = q0 * clip_bary[k, 0, 0] + q1 * clip_bary[k, 1, 0] + q2 * clip_bary[k, 2, 0]
                         u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
                         u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
