@@ -399,16 +399,17 @@ def draw_triangle(t, ax, ay, wa, bx, by, wb, cx, cy, wc, inv_area, j0, j1, i0, i
         e0 = (px - bx) * (cy - by) - (py - by) * (cx - bx)
         e1 = (px - cx) * (ay - cy) - (py - cy) * (ax - cx)
         e2 = (px - ax) * (by - ay) - (py - ay) * (bx - ax)
-        zrow = i - r0
+        zrow, row = np.uint64(i - r0), np.uint64(i)  # (unsigned: no negative-index wraparound code)
         inside = False
         for j in range(j0, j1 + 1):
             if (e0 >= bias0) & (e1 >= bias1) & (e2 >= bias2):
                 inside = True
                 z = (e0 * wa + e1 * wb + e2 * wc) * inv_area  # 1 / w at the pixel
-                zb = zbuf[zrow, j]
-                if (z > zb or (z == zb and t < ids[i, j])) and z >= inv_far:
-                    zbuf[zrow, j] = z
-                    ids[i, j] = t
+                col = np.uint64(j)
+                zb = zbuf[zrow, col]
+                if (z > zb or (z == zb and t < ids[row, col])) and z >= inv_far:
+                    zbuf[zrow, col] = z
+                    ids[row, col] = t
             elif inside:  # the pixels inside a row of a triangle are consecutive: the rest are outside
                 break
             # one pixel right: each edge function grows by its edge's dy
