@@ -42,7 +42,7 @@ from .progress import ensure
 log = logging.getLogger("texfuse")
 
 #: rows per band of the parallel z-buffer pass
-BAND_ROWS = 16
+BAND_ROWS = 32
 #: faces reaching further than this outside the image are clipped (exact edge functions)
 GUARD_PIXELS = 32768
 
@@ -378,9 +378,11 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     ws = workspace
     clip_v = scratch_array(ws, "clip_v", (len(vertices), 4))
     outcode = scratch_array(ws, "outcode", len(vertices), np.int64)
+    screen = scratch_array(ws, "screen", (len(vertices), 5))
     state = scratch_array(ws, "state", len(faces), np.int8)
-    _in_parallel(project_range, len(vertices), vertices, mvp, camera.near, gx, gy, clip_v, outcode, min_chunk=65536)
-    _in_parallel(classify_range, len(faces), faces, face_ok, outcode, state, min_chunk=131072)
+    _in_parallel(project_range, len(vertices), vertices, mvp, camera.near, gx, gy, width, height, clip_v, outcode,
+                 screen, min_chunk=16384)
+    _in_parallel(classify_range, len(faces), faces, face_ok, outcode, state, min_chunk=32768)
     cross = np.flatnonzero(state == 1)
     clip_c = np.empty((7 * len(cross), 3, 4))
     clip_bary = np.empty((7 * len(cross), 3, 3))
@@ -397,10 +399,10 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     # set up the triangles, and bin them by bands of rows, in triangle order (chunks counted and filled in
     # parallel)
     n_bands = -(-height // BAND_ROWS)
-    chunk = max(16384, -(-n_tri // (8 * _thread_count())))
+    chunk = max(4096, -(-n_tri // (8 * _thread_count())))
     n_chunks = -(-n_tri // chunk)
     counts = np.empty((n_chunks, n_bands), np.int64)
-    _in_parallel(setup_count_range, n_chunks, chunk, clip_v, faces, state, clip_c, width, height, bool(cull), sxy,
+    _in_parallel(setup_count_range, n_chunks, chunk, screen, faces, state, clip_c, width, height, bool(cull), sxy,
                  inv_w, plane, bbox, ok, BAND_ROWS, counts)
     per_band = counts.sum(axis=0)
     starts = np.zeros(n_bands + 1, np.int64)
@@ -488,12 +490,15 @@ def _shade(scene: Scene, visibility: Visibility, light_sets, return_depth=False)
     ambient = np.array([np.broadcast_to(np.asarray(a, np.float64), (3,)) for _, a in light_sets]).reshape(-1, 3)
     images = np.empty((len(light_sets), height, width, 3), np.uint8)
     depth = np.empty((height, width) if return_depth else (1, 1))
-    _in_parallel(shade_rows, height, visibility.ids, ssaa, visibility.plane, visibility.n_faces,
-                 visibility.clip_face, visibility.clip_bary, scene.vertices, scene.faces, scene.uvs, scene.face_n,
-                 scene.normals, scene.normal_index, p.shading == "smooth", scene.texture, p.sampling == "bilinear",
-                 p.wrap == "repeat", dir_l, dir_c, pt_pos, pt_c, pt_att, p.specular, p.shininess, scene.camera.eye,
-                 np.array(p.background), ambient, member, images, depth, bool(return_depth),
-                 None if len(light_sets) == 1 else True)
+    # options as True (or a value) or None: constants to numba, see shade_rows
+    flag = lambda on: True if on else None
+    _in_parallel(shade_rows, height, visibility.ids, ssaa if ssaa > 1 else None, visibility.plane,
+                 visibility.n_faces, visibility.clip_face, visibility.clip_bary, scene.vertices, scene.faces,
+                 scene.uvs, scene.face_n, scene.normals, scene.normal_index, flag(p.shading == "smooth"),
+                 scene.texture, flag(p.sampling == "bilinear"), flag(p.wrap == "repeat"), dir_l, dir_c, pt_pos,
+                 pt_c, pt_att, float(p.specular) if p.specular > 0 else None, p.shininess, scene.camera.eye,
+                 np.array(p.background), ambient, member, images, depth, flag(return_depth),
+                 flag(len(light_sets) > 1))
     return list(images), (depth if return_depth else None)
 
 
@@ -576,7 +581,7 @@ def render(textured_mesh, camera=None, lights=(), size=(512, 512), shading="smoo
     -----
     The passes run on ``numba.get_num_threads()`` threads (``NUMBA_NUM_THREADS``);
     the image does not depend on the thread count. Working memory is about
-    220 bytes per face, 120 per vertex and 4 per sample (``ssaa^2`` per
+    220 bytes per face, 160 per vertex and 4 per sample (``ssaa^2`` per
     pixel), besides the mesh and the output. A render in which the object
     covers no pixel logs a warning.
 

@@ -18,7 +18,7 @@ float64 and the top-left fill rule draws a shared edge once.
 
 import numpy as np
 
-from . import inlined, llvm_inlined, ngjit
+from . import inlined, leafjit, llvm_inlined, ngjit
 
 # The helpers of ``shade_rows`` cost nothing: the kernel's machine code is that of the loop with their
 # code written out (the light sum: up to register allocation). Plain njit helpers are not: LLVM's cost
@@ -30,6 +30,10 @@ from . import inlined, llvm_inlined, ngjit
 SUBPIXEL = 256.0
 #: the smallest positive edge-function value: (p - a) is on the 1/256 grid, so is (b - a): 2^-16
 EDGE_STEP = 2.0 ** -16
+#: side in pixels of the tiles whose nearest depth lets ``raster_bands`` skip hidden back faces
+ZTILE = 8
+#: relative bound of the rounding of an interpolated 1 / w above its corners' largest (a few ulps, generously)
+Z_SLACK = 1e-12
 #: 1 / 255: texel bytes to 0..1
 INV255 = 1.0 / 255.0
 
@@ -52,8 +56,17 @@ def _plane_distance(x, y, w, plane, near, gx, gy):
 
 
 @ngjit
-def project_range(lo, hi, vertices, mvp, near, gx, gy, clip_v, outcode):
-    """Clip-space positions of vertices lo..hi-1 and their clip-plane outcodes.
+def screen_point(x, y, w, width, height):
+    """Pixel position (x column, y row down) of the clip-space point (x, y, ., w), w > 0, and its position
+    snapped to the sub-pixel grid: ``fx, fy, sx, sy``."""
+    fx = (x / w + 1.0) * 0.5 * width
+    fy = (1.0 - y / w) * 0.5 * height
+    return fx, fy, np.rint(fx * SUBPIXEL) / SUBPIXEL, np.rint(fy * SUBPIXEL) / SUBPIXEL
+
+
+@ngjit
+def project_range(lo, hi, vertices, mvp, near, gx, gy, width, height, clip_v, outcode, screen):
+    """Clip-space positions of vertices lo..hi-1, their clip-plane outcodes and their screen positions.
 
     Parameters
     ----------
@@ -63,10 +76,15 @@ def project_range(lo, hi, vertices, mvp, near, gx, gy, clip_v, outcode):
         World -> clip (projection x view).
     near, gx, gy : float
         The near plane and the guard band (see ``_plane_distance``).
+    width, height : int
+        Image size in pixels.
     clip_v : (V, 4) float64, output
         Clip w is the distance along the view axis.
     outcode : (V,) int64, output
         Bit p set when the vertex is outside plane p.
+    screen : (V, 5) float64, output
+        ``screen_point`` and 1 / w of the vertices in front of the camera
+        (w > 0), NaN for the others.
     """
     for i in range(lo, hi):
         for r in range(4):
@@ -77,6 +95,13 @@ def project_range(lo, hi, vertices, mvp, near, gx, gy, clip_v, outcode):
             if not _plane_distance(clip_v[i, 0], clip_v[i, 1], clip_v[i, 3], plane, near, gx, gy) >= 0.0:
                 code |= 1 << plane
         outcode[i] = code
+        w = clip_v[i, 3]
+        if w > 0.0:
+            fx, fy, sx, sy = screen_point(clip_v[i, 0], clip_v[i, 1], w, width, height)
+            screen[i, 0], screen[i, 1], screen[i, 2], screen[i, 3], screen[i, 4] = fx, fy, sx, sy, 1.0 / w
+        else:
+            for c in range(5):
+                screen[i, c] = np.nan
 
 
 @ngjit
@@ -194,7 +219,7 @@ def clip_kernel(clip_v, faces, cross, outcode, near, gx, gy, out_clip, out_bary,
 
 
 @ngjit
-def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox, ok):
+def setup_range(lo, hi, screen, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox, ok):
     """Screen positions, 1 / w, interpolation planes and pixel bounding box of triangles lo..hi-1.
 
     Triangles 0..F-1 are the mesh faces (drawn when ``state`` is 0), F..T-1
@@ -204,7 +229,8 @@ def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, 
     ----------
     lo, hi : int
         The triangles to set up.
-    clip_v : (V, 4) float64
+    screen : (V, 5) float64
+        The vertices' screen positions and 1 / w, from ``project_range``.
     faces : (F, 3) int64
     state : (F,) int8
         From ``classify_range``.
@@ -234,25 +260,24 @@ def setup_range(lo, hi, clip_v, faces, state, clip_c, width, height, cull, sxy, 
             continue
         good = True
         for k in range(3):
-            if t < n_faces:
+            if t < n_faces:  # a vertex: its screen position is made once
                 v = faces[t, k]
-                x, y, w = clip_v[v, 0], clip_v[v, 1], clip_v[v, 3]
+                fx, fy, sx, sy, iw = screen[v, 0], screen[v, 1], screen[v, 2], screen[v, 3], screen[v, 4]
             else:
-                x, y, w = clip_c[t - n_faces, k, 0], clip_c[t - n_faces, k, 1], clip_c[t - n_faces, k, 3]
-            if not w > 0.0:
-                good = False
-                break
-            # NDC -> pixels, then snapped to the sub-pixel grid
-            fx = (x / w + 1.0) * 0.5 * width
-            fy = (1.0 - y / w) * 0.5 * height
-            if not (abs(fx) < 1e9 and abs(fy) < 1e9):
+                w = clip_c[t - n_faces, k, 3]
+                fx = fy = sx = sy = iw = np.nan
+                if w > 0.0:
+                    fx, fy, sx, sy = screen_point(clip_c[t - n_faces, k, 0], clip_c[t - n_faces, k, 1], w, width,
+                                                  height)
+                    iw = 1.0 / w
+            if not (iw > 0.0 and abs(fx) < 1e9 and abs(fy) < 1e9):  # behind the camera, or far outside
                 good = False
                 break
             plane[t, k, 0] = fx  # exact position, kept here until the plane is made
             plane[t, k, 1] = fy
-            sxy[t, k, 0] = np.rint(fx * SUBPIXEL) / SUBPIXEL
-            sxy[t, k, 1] = np.rint(fy * SUBPIXEL) / SUBPIXEL
-            inv_w[t, k] = 1.0 / w
+            sxy[t, k, 0] = sx
+            sxy[t, k, 1] = sy
+            inv_w[t, k] = iw
         if not good:
             continue
         ax, ay = sxy[t, 0, 0], sxy[t, 0, 1]
@@ -317,13 +342,13 @@ def bin_count_range(c0, c1, chunk, bbox, ok, band_h, counts):
 
 
 @ngjit
-def setup_count_range(c0, c1, chunk, clip_v, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox,
+def setup_count_range(c0, c1, chunk, screen, faces, state, clip_c, width, height, cull, sxy, inv_w, plane, bbox,
                       ok, band_h, counts):
     """``setup_range`` of the triangle chunks c0..c1-1 (``chunk`` triangles each), each chunk then counted
     by ``bin_count_range`` while its boxes are still in cache (arguments as there)."""
     n = ok.shape[0]
     for c in range(c0, c1):
-        setup_range(c * chunk, min(n, (c + 1) * chunk), clip_v, faces, state, clip_c, width, height, cull, sxy,
+        setup_range(c * chunk, min(n, (c + 1) * chunk), screen, faces, state, clip_c, width, height, cull, sxy,
                     inv_w, plane, bbox, ok)
         bin_count_range(c, c + 1, chunk, bbox, ok, band_h, counts)
 
@@ -348,9 +373,73 @@ def bin_fill_range(c0, c1, chunk, bbox, ok, band_h, offsets, items):
                     fill[b] += 1
 
 
+@inlined
+def draw_triangle(t, ax, ay, wa, bx, by, wb, cx, cy, wc, inv_area, j0, j1, i0, i1, r0, inv_far, zbuf, ids):
+    """Z-buffer triangle t, counter-clockwise on screen, over rows i0..i1 and columns j0..j1 of its band.
+
+    Corners (x, y, 1 / w); ``inv_area`` is 1 / twice its (positive) area;
+    ``zbuf`` (rows of the band from row r0) holds the interpolated 1 / w of
+    what ``ids`` shows. A pixel takes t where t is nearer than what is there,
+    or as near and earlier in triangle order (so the result does not depend
+    on the order the triangles are drawn in), and not beyond the far plane.
+    """
+    # edge functions E(p) = (p.x - s.x) (e.y - s.y) - (p.y - s.y) (e.x - s.x)
+    # of the edges b->c, c->a, a->b (each opposite corner a, b, c)
+    # top-left rule: a pixel centre exactly on an edge belongs to the triangle
+    # when the edge is a left edge (dy > 0) or a top edge (dy == 0, dx < 0);
+    # y points down and the inside is where the edge functions are positive.
+    # Edge functions are exact multiples of 2^-16 (centres on a 1/2 grid,
+    # corners on a 1/256 grid), so "e > 0" is "e >= 2^-16".
+    bias0 = 0.0 if (cy - by) > 0.0 or ((cy - by) == 0.0 and (cx - bx) < 0.0) else EDGE_STEP
+    bias1 = 0.0 if (ay - cy) > 0.0 or ((ay - cy) == 0.0 and (ax - cx) < 0.0) else EDGE_STEP
+    bias2 = 0.0 if (by - ay) > 0.0 or ((by - ay) == 0.0 and (bx - ax) < 0.0) else EDGE_STEP
+    px = j0 + 0.5
+    for i in range(i0, i1 + 1):
+        py = i + 0.5
+        e0 = (px - bx) * (cy - by) - (py - by) * (cx - bx)
+        e1 = (px - cx) * (ay - cy) - (py - cy) * (ax - cx)
+        e2 = (px - ax) * (by - ay) - (py - ay) * (bx - ax)
+        zrow, row = np.uint64(i - r0), np.uint64(i)  # (unsigned: no negative-index wraparound code)
+        inside = False
+        for j in range(j0, j1 + 1):
+            if (e0 >= bias0) & (e1 >= bias1) & (e2 >= bias2):
+                inside = True
+                z = (e0 * wa + e1 * wb + e2 * wc) * inv_area  # 1 / w at the pixel
+                col = np.uint64(j)
+                zb = zbuf[zrow, col]
+                if (z > zb or (z == zb and t < ids[row, col])) and z >= inv_far:
+                    zbuf[zrow, col] = z
+                    ids[row, col] = t
+            elif inside:  # the pixels inside a row of a triangle are consecutive: the rest are outside
+                break
+            # one pixel right: each edge function grows by its edge's dy
+            e0 += cy - by
+            e1 += ay - cy
+            e2 += by - ay
+
+
+@leafjit
+def tile_minima(zbuf, n_rows, zmin):
+    """``zmin[ti, tj]``: the smallest of ``zbuf`` (its first n_rows rows) over each ZTILE x ZTILE tile."""
+    width = zbuf.shape[1]
+    for ti in range(zmin.shape[0]):
+        for tj in range(zmin.shape[1]):
+            m = np.inf
+            for i in range(ti * ZTILE, min((ti + 1) * ZTILE, n_rows)):
+                for j in range(tj * ZTILE, min((tj + 1) * ZTILE, width)):
+                    m = min(m, zbuf[i, j])
+            zmin[ti, tj] = m
+
+
 @ngjit
 def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     """Z-buffer rasterisation: the nearest triangle at every pixel centre.
+
+    Each band draws its front faces (counter-clockwise on screen) first, then
+    its back faces, skipping those that lie behind what is drawn in every
+    ZTILE x ZTILE tile of their box (most of a closed mesh's: the 1 / w of a
+    triangle is at most its corners' largest). As ``draw_triangle`` breaks ties
+    by triangle order, the image is that of drawing the triangles in order.
 
     Parameters
     ----------
@@ -361,7 +450,7 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     bbox : (T, 4) int32
     starts : (B + 1,) int64
     items : (N,) int64
-        Triangles per band, from ``bin_fill_kernel``.
+        Triangles per band, from ``bin_fill_range``.
     band_h : int
         Rows per band.
     inv_far : float
@@ -371,51 +460,54 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     """
     height, width = ids.shape
     zbuf = np.empty((band_h, width))  # interpolated 1 / w of the band: larger is nearer
+    zmin = np.empty((-(-band_h // ZTILE), -(-width // ZTILE)))
+    most = 0
+    for b in range(b0, b1):
+        most = max(most, starts[b + 1] - starts[b])
+    back = np.empty(most, np.int64)  # the band's back faces
     for b in range(b0, b1):
         r0 = b * band_h
+        r1 = min(r0 + band_h, height)
         zbuf[:] = -1.0
-        for i in range(r0, min(r0 + band_h, height)):  # background until a triangle is drawn
+        for i in range(r0, r1):  # background until a triangle is drawn
             for j in range(width):
                 ids[i, j] = -1
+        n_back = 0
         for q in range(starts[b], starts[b + 1]):
             t = items[q]
             ax, ay, wa = sxy[t, 0, 0], sxy[t, 0, 1], inv_w[t, 0]
             bx, by, wb = sxy[t, 1, 0], sxy[t, 1, 1], inv_w[t, 1]
             cx, cy, wc = sxy[t, 2, 0], sxy[t, 2, 1], inv_w[t, 2]
             area2 = (cx - ax) * (by - ay) - (cy - ay) * (bx - ax)
-            if area2 < 0.0:  # wind it positively: swap corners b and c
-                bx, by, wb, cx, cy, wc = cx, cy, wc, bx, by, wb
-                area2 = -area2
-            inv_area = 1.0 / area2
-            # edge functions E(p) = (p.x - s.x) (e.y - s.y) - (p.y - s.y) (e.x - s.x)
-            # of the edges b->c, c->a, a->b (each opposite corner a, b, c)
-            # top-left rule: a pixel centre exactly on an edge belongs to the triangle
-            # when the edge is a left edge (dy > 0) or a top edge (dy == 0, dx < 0);
-            # y points down and the inside is where the edge functions are positive.
-            # Edge functions are exact multiples of 2^-16 (centres on a 1/2 grid,
-            # corners on a 1/256 grid), so "e > 0" is "e >= 2^-16".
-            bias0 = 0.0 if (cy - by) > 0.0 or ((cy - by) == 0.0 and (cx - bx) < 0.0) else EDGE_STEP
-            bias1 = 0.0 if (ay - cy) > 0.0 or ((ay - cy) == 0.0 and (ax - cx) < 0.0) else EDGE_STEP
-            bias2 = 0.0 if (by - ay) > 0.0 or ((by - ay) == 0.0 and (bx - ax) < 0.0) else EDGE_STEP
+            if area2 < 0.0:  # a back face: later
+                back[n_back] = t
+                n_back += 1
+                continue
+            draw_triangle(t, ax, ay, wa, bx, by, wb, cx, cy, wc, 1.0 / area2, bbox[t, 0], bbox[t, 1],
+                          max(bbox[t, 2], r0), min(bbox[t, 3], r1 - 1), r0, inv_far, zbuf, ids)
+        if n_back == 0:
+            continue
+        tile_minima(zbuf, r1 - r0, zmin)  # a lower bound of zbuf from now on
+        for q in range(n_back):
+            t = back[q]
+            wa, wb, wc = inv_w[t, 0], inv_w[t, 1], inv_w[t, 2]
             j0, j1 = bbox[t, 0], bbox[t, 1]
-            i0, i1 = max(bbox[t, 2], r0), min(bbox[t, 3], r0 + band_h - 1)
-            px = j0 + 0.5
-            for i in range(i0, i1 + 1):
-                py = i + 0.5
-                e0 = (px - bx) * (cy - by) - (py - by) * (cx - bx)
-                e1 = (px - cx) * (ay - cy) - (py - cy) * (ax - cx)
-                e2 = (px - ax) * (by - ay) - (py - ay) * (bx - ax)
-                zrow = i - r0
-                for j in range(j0, j1 + 1):
-                    if (e0 >= bias0) & (e1 >= bias1) & (e2 >= bias2):
-                        z = (e0 * wa + e1 * wb + e2 * wc) * inv_area  # 1 / w at the pixel
-                        if z > zbuf[zrow, j] and z >= inv_far:
-                            zbuf[zrow, j] = z
-                            ids[i, j] = t
-                    # one pixel right: each edge function grows by its edge's dy
-                    e0 += cy - by
-                    e1 += ay - cy
-                    e2 += by - ay
+            i0, i1 = max(bbox[t, 2], r0), min(bbox[t, 3], r1 - 1)
+            nearest = max(wa, wb, wc) * (1.0 + Z_SLACK)  # no pixel of t has a larger interpolated 1 / w
+            hidden = True
+            for ti in range((i0 - r0) // ZTILE, (i1 - r0) // ZTILE + 1):
+                for tj in range(j0 // ZTILE, j1 // ZTILE + 1):
+                    if not zmin[ti, tj] > nearest:
+                        hidden = False
+            if hidden:
+                continue
+            ax, ay = sxy[t, 0, 0], sxy[t, 0, 1]
+            bx, by = sxy[t, 1, 0], sxy[t, 1, 1]
+            cx, cy = sxy[t, 2, 0], sxy[t, 2, 1]
+            area2 = (cx - ax) * (by - ay) - (cy - ay) * (bx - ax)
+            # wound positively: corners b and c swapped
+            draw_triangle(t, ax, ay, wa, cx, cy, wc, bx, by, wb, 1.0 / -area2, j0, j1, i0, i1, r0, inv_far, zbuf,
+                          ids)
 
 
 @inlined
@@ -446,6 +538,7 @@ def sample_texture(texture, u, v, bilinear, repeat):
         else:  # clamp to edge
             ca, cb = min(max(ca, 0), tw - 1), min(max(cb, 0), tw - 1)
             ra, rb = min(max(ra, 0), th - 1), min(max(rb, 0), th - 1)
+        ca, cb, ra, rb = np.uint64(ca), np.uint64(cb), np.uint64(ra), np.uint64(rb)  # (no wraparound code)
         w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
         w10, w11 = (1 - fx) * fy, fx * fy
         tr = (w00 * texture[ra, ca, 0] + w01 * texture[ra, cb, 0]
@@ -472,7 +565,7 @@ def surface_normal(f, u0, u1, u2, smooth, normals, normal_index, face_n):
     renormalised (the face normal where they cancel); else ``face_n[f]``.
     """
     if smooth:
-        na, nb, nc = normal_index[f, 0], normal_index[f, 1], normal_index[f, 2]
+        na, nb, nc = np.uint64(normal_index[f, 0]), np.uint64(normal_index[f, 1]), np.uint64(normal_index[f, 2])
         nx = u0 * normals[na, 0] + u1 * normals[nb, 0] + u2 * normals[nc, 0]
         ny = u0 * normals[na, 1] + u1 * normals[nb, 1] + u2 * normals[nc, 1]
         nz = u0 * normals[na, 2] + u1 * normals[nb, 2] + u2 * normals[nc, 2]
@@ -556,7 +649,8 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
         The output rows to shade (rows are independent: run them in parallel).
     ids : (ssaa H, ssaa W) int32
         Triangle at each sample, -1 for background.
-    ssaa : int
+    ssaa : int or None
+        None for 1 (see ``many``).
     plane : (T, 3, 3) float64
         Interpolation planes of the triangles, from ``setup_range``.
     n_faces : int
@@ -570,15 +664,18 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     normals : (N, 3) float64
     normal_index : (F, 3) int64
         Smooth shading interpolates ``normals[normal_index[f, k]]`` (renormalised per pixel).
-    smooth : bool
-        Interpolated corner normals instead of ``face_n``.
+    smooth : True or None
+        Interpolated corner normals instead of ``face_n`` (None: not; see ``many``).
     texture : (h, w, 3) uint8
-    bilinear, repeat : bool
+    bilinear, repeat : True or None
+        Bilinear sampling, repeating texture (None: not; see ``many``).
     dir_l, dir_c : (D, 3) float64
         Unit vectors toward directional lights; their colour x intensity.
     pt_pos, pt_c, pt_att : (P, 3) float64
         Point light positions, colour x intensity, attenuation coefficients.
-    specular, shininess : float
+    specular : float or None
+        None for 0 (see ``many``).
+    shininess : float
     eye : (3,) float64
     background : (3,) float64, 0..255
     ambient : (S, 3) float64
@@ -590,17 +687,27 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     depth : (H, W) float64, output (ignored unless ``want_depth``)
         View-space distance along the camera axis of the nearest sample, inf
         where nothing is drawn.
-    want_depth : bool
+    want_depth : True or None
+        Whether to write ``depth`` (None: not; see ``many``).
     many : None or True
-        None when there is one image: numba then compiles the loops over the
-        images away (inlined, one set: the shading is 10-15 % faster).
+        None when there is one image. The options given as None are constants
+        to numba, which compiles the kernel once per combination, with their
+        branches and loops folded away: one set of lights (10-15 % faster),
+        ``ssaa`` 1, no specular light, and the texture and normal options of
+        the common case, no depth image (scene A of bench/render.py: 30 %
+        faster).
     """
     n_sets = 1 if many is None else image.shape[0]
+    ssaa = 1 if ssaa is None else ssaa
+    specular = 0.0 if specular is None else specular
+    smooth, bilinear, repeat = smooth is not None, bilinear is not None, repeat is not None
     width = image.shape[2]
     scale = 255.0 / (ssaa * ssaa)
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
     acc = np.zeros((n_sets, 3))  # sums over the samples of a pixel, images 1.. (image 0 sums in scalars)
     ex = ey = ez = 0.0
+    # (loop invariants LLVM does not hoist: it cannot tell that writing the image leaves them unchanged)
+    back_r, back_g, back_b = background[0] / 255.0, background[1] / 255.0, background[2] / 255.0
     for i in range(r0, r1):
         for j in range(width):
             a0r = a0g = a0b = 0.0
@@ -613,13 +720,13 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                     px = j * ssaa + sj + 0.5
                     t = ids[i * ssaa + si, j * ssaa + sj]
                     if t < 0:
-                        a0r += background[0] / 255.0
-                        a0g += background[1] / 255.0
-                        a0b += background[2] / 255.0
+                        a0r += back_r
+                        a0g += back_g
+                        a0b += back_b
                         for s in range(1, n_sets):
-                            acc[s, 0] += background[0] / 255.0
-                            acc[s, 1] += background[1] / 255.0
-                            acc[s, 2] += background[2] / 255.0
+                            acc[s, 0] += back_r
+                            acc[s, 1] += back_g
+                            acc[s, 2] += back_b
                         continue
                     # screen-space barycentric weights (paper eq. 6) over w, per corner
                     q0 = plane[t, 0, 0] * px + plane[t, 0, 1] * py + plane[t, 0, 2]
@@ -629,12 +736,13 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                     d = 1.0 / qs  # view-space depth
                     # perspective-correct weights u, v, w with respect to the mesh face (paper eq. 5)
                     q0, q1, q2 = q0 * d, q1 * d, q2 * d
+                    # (indices as unsigned integers: numba adds no negative-index wraparound)
                     if t < n_faces:
-                        f = t
+                        f = np.uint64(t)
                         u0, u1, u2 = q0, q1, q2
                     else:  # a clipped piece of face f: its corners are weighted corners of f
                         k = t - n_faces
-                        f = clip_face[k]
+                        f = np.uint64(clip_face[k])
                         u0 = q0 * clip_bary[k, 0, 0] + q1 * clip_bary[k, 1, 0] + q2 * clip_bary[k, 2, 0]
                         u1 = q0 * clip_bary[k, 0, 1] + q1 * clip_bary[k, 1, 1] + q2 * clip_bary[k, 2, 1]
                         u2 = q0 * clip_bary[k, 0, 2] + q1 * clip_bary[k, 1, 2] + q2 * clip_bary[k, 2, 2]
@@ -678,5 +786,5 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                 image[s, i, j, 0] = np.uint8(min(np.floor(acc[s, 0] * scale + 0.5), 255.0))
                 image[s, i, j, 1] = np.uint8(min(np.floor(acc[s, 1] * scale + 0.5), 255.0))
                 image[s, i, j, 2] = np.uint8(min(np.floor(acc[s, 2] * scale + 0.5), 255.0))
-            if want_depth:
+            if want_depth is not None:
                 depth[i, j] = dmin
