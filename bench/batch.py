@@ -135,7 +135,8 @@ def main():
     print()
     print(f"texfuse batch: {args.jobs} jobs of three {args.size}x{args.size} inputs on a torus (768x768 renders, "
           f"2 lights), {cores()} cores, worker start-up included; medians of {args.repeat} runs.")
-    print("The machine was shared with other engineers and busy: the numbers are noisy.")
+    if min(share_before[1], share_after[1]) < 0.95 * min(2, cores()):  # the spinning processes did not get the cores
+        print("The machine was busy (other processes took some of the cores): the numbers are noisy.")
     print(f"Cores the machine gave to 1 and to 2 spinning processes: {share_before[0]:.2f} and {share_before[1]:.2f} "
           f"before the runs, {share_after[0]:.2f} and {share_after[1]:.2f} after (2.00 for 2 on an idle machine: "
           "the most 2 workers can gain here).")
