@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import TexfuseError
-from .geometry import MAX_COORDINATE, MAX_MODEL_COORDINATE, check_vector
+from .geometry import MAX_COORDINATE, check_vector
 from .params import show
 
 
