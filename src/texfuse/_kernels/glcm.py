@@ -98,6 +98,20 @@ def _place_run(i, lo, hi, lab, fill, run_row, run_lo, run_hi):
 
 
 @llvm_inlined
+def _count_pair(a, b, levels, dense, shift, marked, hist, touched, n_touched):
+    """Count the pair of levels (a, b) in ``hist``: a dense region marks the cell's block, a small one lists
+    the cell when it is first touched. Returns the new ``n_touched`` and (a - b)^2."""
+    cell = np.uint32(a * levels + b)
+    if dense:
+        marked[cell >> shift] = 1
+    elif hist[cell] == 0:
+        touched[n_touched] = cell
+        n_touched += 1
+    hist[cell] += 1
+    return n_touched, (a - b) * (a - b)
+
+
+@llvm_inlined
 def _term(count, n_pairs, term):
     """p ln p of a cell holding ``count`` of ``n_pairs`` pairs (small counts from the region's table)."""
     if count < TERM_CACHE:
@@ -175,14 +189,8 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
                     for _ in range(j0 + 1, j1):
                         at += step
                         b = np.int32(flat[at])
-                        cell = np.uint32(a * levels + b)
-                        if dense:
-                            marked[cell >> shift] = 1
-                        elif hist[cell] == 0:
-                            touched[n_touched] = cell
-                            n_touched += 1
-                        hist[cell] += 1
-                        csum += (a - b) * (a - b)
+                        n_touched, square = _count_pair(a, b, levels, dense, shift, marked, hist, touched, n_touched)
+                        csum += square
                         a = b
                 else:
                     a_row = g[i]
@@ -194,14 +202,8 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
                             continue
                         a = np.int32(a_row[j, k])
                         b = np.int32(b_row[jj, k])
-                        cell = np.uint32(a * levels + b)
-                        if dense:
-                            marked[cell >> shift] = 1
-                        elif hist[cell] == 0:
-                            touched[n_touched] = cell
-                            n_touched += 1
-                        hist[cell] += 1
-                        csum += (a - b) * (a - b)
+                        n_touched, square = _count_pair(a, b, levels, dense, shift, marked, hist, touched, n_touched)
+                        csum += square
                         n_pairs += 1
             if k == 0:  # the same pairs, so the same n_pairs, in every image
                 for c in range(1, min(TERM_CACHE, n_pairs + 1)):
