@@ -174,7 +174,7 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
         for k in range(K):
             n_pairs = 0
             n_touched = 0
-            csum = 0
+            csum = np.int64(0)  # int64 in Python too (NUMBA_DISABLE_JIT): NumPy 2 keeps 0 + int32 an int32
             for u in range(starts[r], starts[r + 1]):
                 i = run_row[u]
                 ii = i + dr
