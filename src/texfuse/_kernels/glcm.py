@@ -257,13 +257,14 @@ def level_rows(lo, hi, values, colours, tables, levels, out):
                     flat[at] = (np.int32(v) * levels) >> 8
                     at += step
             else:
-                t0 = tables[k, 0]
-                t1 = tables[k, 1]
-                t2 = tables[k, 2]
+                # the tables' products made again, as pixel_fusion.gray_row makes them (the same values)
+                w0 = tables[k, 0, 1]
+                w1 = tables[k, 1, 1]
+                w2 = tables[k, 2, 1]
                 rgb = colours[k].reshape(colours[k].size)
                 c = np.uint64(i * W * 3)  # rgb[c] = colours[k][i, 0, 0], then j by j
                 for _ in range(W):
-                    v = (t0[rgb[c]] + t1[rgb[c + one]]) + t2[rgb[c + two]]
+                    v = (w0 * np.float64(rgb[c]) + w1 * np.float64(rgb[c + one])) + w2 * np.float64(rgb[c + two])
                     v = min(max(np.rint(v), 0.0), 255.0)
                     flat[at] = (np.int32(v) * levels) >> 8
                     at += step
