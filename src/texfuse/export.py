@@ -22,7 +22,7 @@ import numpy as np
 
 from ._io import atomic_path, check_output_path, save_text
 from .errors import TexfuseError
-from .geometry import corner_normals, group_rows
+from .geometry import MAX_MODEL_COORDINATE, corner_normals, group_rows
 from .mesh import TexturedMesh, checked_arrays
 from .params import RenderParams
 
@@ -184,7 +184,7 @@ def export_glb(textured_mesh, path, shading="smooth", crease_angle=30.0, texture
     vid, uv, nrm, indices = _corner_table(textured)
     for what, a in (("coordinates", textured.vertices), ("UVs", uv)):
         largest = float(np.abs(a).max())
-        if largest > float(np.finfo(np.float32).max):
+        if largest > MAX_MODEL_COORDINATE:
             raise TexfuseError(f"`textured_mesh`'s {what} are too large for glTF's float32: the largest is "
                                f"{largest:.3g}")
     position = textured.vertices[vid].astype(np.float32)

@@ -158,7 +158,7 @@ def scratch_array(workspace, name, shape, dtype=np.float64) -> np.ndarray:
 
 #: largest |coordinate| texfuse renders: squares of differences must stay finite in float64
 MAX_COORDINATE = 1e150
-#: largest |coordinate| of a mesh ``run`` and ``map`` take: glTF stores positions in float32
+#: largest |coordinate| (and UV) of a model: glTF stores them in float32 (``run``, ``map``, ``export_glb``)
 MAX_MODEL_COORDINATE = float(np.finfo(np.float32).max)
 
 
