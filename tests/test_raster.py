@@ -233,6 +233,19 @@ def test_near_plane_clipping_keeps_crossing_faces():
     assert np.nanmin(np.where(np.isfinite(depth), depth, np.nan)) >= 0.5
 
 
+def test_clip_kernel_is_called_only_when_some_face_needs_clipping(monkeypatch):
+    import texfuse._kernels.raster as K
+
+    calls = []
+    kernel = K.clip_kernel
+    monkeypatch.setattr(K, "clip_kernel", lambda *a: calls.append(len(a[2])) or kernel(*a))
+    face_ids(quad(TEX), FULL, (8, 8))  # wholly inside the view: nothing to clip, nothing to compile
+    assert calls == []
+    g = nr.plane(TEX, n=1, size=20.0, y=-1.0)
+    face_ids(g, Camera((0, 0, 0), (0, -0.4, -1), near=0.5, far=50), (8, 8))  # both faces cross the near plane
+    assert calls == [2]
+
+
 def test_threads_do_not_change_the_image():
     import numba
 

@@ -1,9 +1,27 @@
 """The helpers of the shading kernel on hand-worked cases: texture sampling, surface normal, light sum."""
 
+import numba
 import numpy as np
 import pytest
 
-from texfuse._kernels.raster import light_sum, sample_texture, surface_normal
+from texfuse._kernels import raster as K
+
+
+# The helpers have no Python wrapper (kernels call them, Python never does): the tests call them from
+# kernels of their own.
+@numba.njit
+def sample_texture(tex, u, v, bilinear, repeat):
+    return K.sample_texture(tex, u, v, bilinear, repeat)
+
+
+@numba.njit
+def surface_normal(face, b0, b1, b2, smooth, normals, normal_index, face_normals):
+    return K.surface_normal(face, b0, b1, b2, smooth, normals, normal_index, face_normals)
+
+
+@numba.njit
+def light_sum(image, n, p, to_eye, ambient, member, dir_l, dir_c, pt_pos, pt_c, pt_att, specular, shininess):
+    return K.light_sum(image, n, p, to_eye, ambient, member, dir_l, dir_c, pt_pos, pt_c, pt_att, specular, shininess)
 
 # 2 x 2 texels, row 0 on top: texel (row, col) centres at u = (col + 0.5) / 2, v = 1 - (row + 0.5) / 2
 TEX = np.array([[[255, 0, 0], [0, 255, 0]], [[0, 0, 255], [255, 255, 255]]], np.uint8)

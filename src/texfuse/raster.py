@@ -387,7 +387,9 @@ def _rasterise(vertices, faces, face_ok, camera, width, height, cull, workspace)
     clip_c = np.empty((7 * len(cross), 3, 4))
     clip_bary = np.empty((7 * len(cross), 3, 3))
     clip_face = np.empty(7 * len(cross), np.int64)
-    n_clip = clip_kernel(clip_v, faces, cross, outcode, camera.near, gx, gy, clip_c, clip_bary, clip_face)
+    # most views clip nothing: then the clipping kernel is not called (nor compiled, on a first run)
+    n_clip = clip_kernel(clip_v, faces, cross, outcode, camera.near, gx, gy, clip_c, clip_bary, clip_face) \
+        if len(cross) else 0
     clip_c, clip_bary, clip_face = clip_c[:n_clip], clip_bary[:n_clip], clip_face[:n_clip]
 
     n_tri = len(faces) + n_clip

@@ -9,7 +9,7 @@ A point is inside a (H, W) image when 0 <= x <= W - 1 and 0 <= y <= H - 1.
 
 import numpy as np
 
-from . import ngjit
+from . import leafjit, ngjit
 
 
 @ngjit
@@ -27,7 +27,7 @@ def downsample_rows(lo, hi, src, dst):
             dst[i, j] = 0.25 * ((src[r0, c0] + src[r0, c0 + 1]) + (src[r0 + 1, c0] + src[r0 + 1, c0 + 1]))
 
 
-@ngjit
+@leafjit
 def smooth_at(img, y, x):
     """The 3 x 3 binomial [1 2 1]^T [1 2 1] / 16 of ``img`` at pixel (x, y), borders replicated.
 
@@ -72,7 +72,7 @@ def smooth_bilinear(img, px, py):
     return v
 
 
-@ngjit
+@leafjit
 def map_point(m, x, y, projective):
     """(m @ (x, y, 1)), divided by its third coordinate when ``projective``.
 

@@ -3,7 +3,7 @@ counting sorts), region growing over edge-adjacent faces, feature sums and frame
 
 import numpy as np
 
-from . import ngjit
+from . import leafjit, ngjit
 
 
 @ngjit
@@ -170,13 +170,13 @@ def footprint_bounds(corners, chart, origin, e1, e2, lo, hi):
             hi[c, 1] = max(hi[c, 1], b)
 
 
-@ngjit
+@leafjit
 def _norm(x, c):
     """The length of ``x[c]`` (3,), summed as numpy's ``linalg.norm(axis=1)`` does: sqrt((x0^2 + x1^2) + x2^2)."""
     return np.sqrt((x[c, 0] * x[c, 0] + x[c, 1] * x[c, 1]) + x[c, 2] * x[c, 2])
 
 
-@ngjit
+@leafjit
 def _cross(a, b, c, out):
     """``out[c] = a[c] x b[c]``, each component a product minus a product (as ``np.cross``)."""
     out[c, 0] = a[c, 1] * b[c, 2] - a[c, 2] * b[c, 1]
@@ -235,7 +235,7 @@ def chart_axes(normal, t1, t2, cos_phi, sin_phi, c1, c2, centre, e1, e2, origin)
         _cross(normal, e1, c, e2)
 
 
-@ngjit
+@leafjit
 def _counting_sort(key, items, out, count):
     """``out``: ``items`` stably sorted by ``key[item]`` (ids 0..len(count)-2); ``count`` is work space."""
     count[:] = 0

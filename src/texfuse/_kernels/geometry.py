@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from . import ngjit
+from . import leafjit, ngjit
 
 
 @ngjit
@@ -182,7 +182,7 @@ def corner_lists_kernel(faces, group, face_ok, flag, start, items, corner):
                 fill[g] += 1
 
 
-@ngjit
+@leafjit
 def _unit(x, y, z):
     """(x, y, z) / |(x, y, z)|, or 0 when it is 0."""
     length = np.sqrt(x * x + y * y + z * z)

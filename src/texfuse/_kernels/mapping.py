@@ -3,10 +3,10 @@ islands and cells, tile packing, atlas filling and UVs, and seam blending."""
 
 import numpy as np
 
-from . import ngjit
+from . import leafjit, ngjit
 
 
-@ngjit
+@leafjit
 def _find_root(link, i):
     """Follow ``link`` from ``i`` to a fixed point, compressing the path on the way back."""
     root = i
@@ -250,7 +250,7 @@ def fill_atlas(lo, hi, fused, labels, window, dest, segment, outside, use_outsid
                         atlas[ar, ac, k] = fused[sr, sc, k]
 
 
-@ngjit
+@leafjit
 def _bilinear(image, x, y, out):
     """``out (3,)``: ``image (H, W, 3)`` sampled bilinearly at image point (x right, y down; texel
     centres at +0.5), clamped at the border."""
@@ -269,7 +269,7 @@ def _bilinear(image, x, y, out):
         out[k] = top * (1.0 - fv) + bottom * fv
 
 
-@ngjit
+@leafjit
 def _row_span(x0, y0, x1, y1, band, y):
     """The x interval where the horizontal line at ``y`` meets the capsule of radius ``band`` about the
     segment (x0, y0)-(x1, y1) (empty when lo > hi). The capsule is convex, so the span is one interval:
@@ -416,7 +416,7 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
                 atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
 
 
-@ngjit
+@leafjit
 def _edge_area(edges, e0, e1, window, pad, band):
     """Rows ``u_lo..u_hi-1`` and columns ``v_lo..v_hi-1`` of a padded tile (``window``: row, column,
     height, width) within ``band`` of the bounding box of some edge ``e0..e1-1``."""
@@ -432,7 +432,7 @@ def _edge_area(edges, e0, e1, window, pad, band):
     return u_lo, u_hi, v_lo, v_hi
 
 
-@ngjit
+@leafjit
 def _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi):
     """Columns ``j_lo..j_hi-1`` of the texels on row ``y`` within ``band`` of the edge (x0, y0)-(x1, y1)
     and at most 1.5 texels outside its face (on the ``side`` of it), clipped to ``v_lo..v_hi-1``;
@@ -636,7 +636,7 @@ def cover_islands(face_chart, face, other, matched, normal, link, island):
             island[c] = island[r]
 
 
-@ngjit
+@leafjit
 def _box_axis(normal, c):
     """2 main + (normal[c, main] >= 0), main the first of the largest ``|normal[c, k]|``."""
     main = 0

@@ -19,10 +19,10 @@ runs them over row ranges or bands on the shared pool (``texfuse._threads``).
 """
 
 import numpy as np
-from . import inlined, ngjit
+from . import inlined, leafjit, ngjit
 
 
-@ngjit
+@leafjit
 def gray_row(values, colours, tables, negate, valid, i, out):
     """out[k, j] = the gray value of input k at (i, j), negated when ``negate`` (out: (K, W)).
 
@@ -61,7 +61,7 @@ def gray_row(values, colours, tables, negate, valid, i, out):
                 dst[j] = dst[j] if ok[j] else -np.inf
 
 
-@ngjit
+@leafjit
 def seed_row(g, out_f, out_s, ks):
     """The seed of a row: out_f[j] = max over k of g[k, j], out_s[j] its lowest k (ks: see ``scan_band``)."""
     K = len(ks)
@@ -92,7 +92,7 @@ def _add_three(s, n, row, j):
     return s, n
 
 
-@ngjit
+@leafjit
 def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
     """base[j]: the sum of pixel j's neighbours but the left one; count[j]: the neighbours' number.
 
@@ -139,7 +139,7 @@ def _nearest(g, n, j, s, K):
     return bk
 
 
-@ngjit
+@leafjit
 def choices_after(base, count, g, bits, word, ks):
     """The input chosen at pixel j for each input the left neighbour can take, packed into ``word``.
 
@@ -172,7 +172,7 @@ def choices_after(base, count, g, bits, word, ks):
                 w[j] |= np.uint64(_nearest(g, count[j], j, base[j] + g[left, j - 1], K)) << shift
 
 
-@ngjit
+@leafjit
 def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, word, out_s, out_f, ks):
     """One row of the scan: out_s (W,) the inputs chosen, out_f (W,) their gray values.
 
@@ -308,7 +308,7 @@ def pick_rows(lo, hi, values, colours, tables, valid, use_max, source, intermedi
         gather_row(colours, i, source[i], rows, intermediate[i])
 
 
-@ngjit
+@leafjit
 def gather_row(colours, i, which, rows, out):
     """out[j] = colours[which[j]][i, j] (W, 3); rows: a (K, 3 W) uint8 scratch.
 

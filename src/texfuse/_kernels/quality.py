@@ -7,7 +7,7 @@ kernels release the GIL).
 
 import numpy as np
 
-from . import ngjit
+from . import leafjit, ngjit
 
 
 @ngjit
@@ -72,7 +72,7 @@ def valid_mean(lo, hi, gray, valid, has_valid, out):
             out[i, j] = s / max(n, 1)
 
 
-@ngjit
+@leafjit
 def _deviation_row(gray, predicted, valid, has_valid, i, out):
     """out[k, j] = (gray[k, i, j] - predicted[i, j])^2, 0 where input k is not valid."""
     K, H, W = gray.shape

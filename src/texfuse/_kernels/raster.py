@@ -38,7 +38,7 @@ Z_SLACK = 1e-12
 INV255 = 1.0 / 255.0
 
 
-@ngjit
+@leafjit
 def _plane_distance(x, y, w, plane, near, gx, gy):
     """Signed distance of the clip-space point (x, y, ., w) to clip plane ``plane``; >= 0 inside.
 
@@ -55,7 +55,7 @@ def _plane_distance(x, y, w, plane, near, gx, gy):
     return gy * w + y
 
 
-@ngjit
+@leafjit
 def screen_point(x, y, w, width, height):
     """Pixel position (x column, y row down) of the clip-space point (x, y, ., w), w > 0, and its position
     snapped to the sub-pixel grid: ``fx, fy, sx, sy``."""
@@ -317,7 +317,7 @@ def setup_range(lo, hi, screen, faces, state, clip_c, width, height, cull, sxy, 
         ok[t] = True
 
 
-@ngjit
+@leafjit
 def bin_count_range(c0, c1, chunk, bbox, ok, band_h, counts):
     """Count, for triangle chunks c0..c1-1 (``chunk`` triangles each), the triangles touching each band.
 

@@ -8,13 +8,13 @@ vector code without clamped indices.
 
 import numpy as np
 
-from . import ngjit
+from . import leafjit, ngjit
 from .pixel_fusion import picked_gray_row
 
 
 # --------------------------------------------------------------------------- smoothing (eq. 1-2)
 
-@ngjit
+@leafjit
 def mean_row(a0, a1, a2, out):
     """out[j] = (the 3 x 3 neighbourhood of column j in rows a0, a1, a2, summed row by row) / 9.
 
@@ -31,7 +31,7 @@ def mean_row(a0, a1, a2, out):
         out[j] = (a0[j0] + a0[j] + a0[j2] + a1[j0] + a1[j] + a1[j2] + a2[j0] + a2[j] + a2[j2]) / 9.0
 
 
-@ngjit
+@leafjit
 def level(v, levels):
     """floor(levels * v / 255 + 1e-9), clipped to 0..255 (paper eq. 2)."""
     return min(max(np.floor(levels * v / 255.0 + 1e-9), 0.0), 255.0)
@@ -98,7 +98,7 @@ def reduce_rows(lo, hi, smoothed, levels, q):
 
 # --------------------------------------------------------------------------- dams (arrows) and closing
 
-@ngjit
+@leafjit
 def raw_dam_row(q, i, threshold, out):
     """out[j] = 1 where pixel (i, j) has more than ``threshold`` lower 8-neighbours (Q replicated outside).
 
@@ -132,7 +132,7 @@ def raw_dam_row(q, i, threshold, out):
         out[j] = n > threshold
 
 
-@ngjit
+@leafjit
 def widen_row(row, width, tmp):
     """Dilate a 0/1 row by ``width`` columns each side (``width`` 3-wide ORs, inside the row)."""
     W = row.shape[0]
