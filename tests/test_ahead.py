@@ -45,7 +45,8 @@ _mesh_side(primitive("torus"), MappingParams(), RenderParams(size=RUN_SIZE), [pa
 @pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads process states from /proc (Linux)")
 def test_the_helper_process_ends_with_the_run_and_when_the_run_is_killed(tmp_path):
     script = """
-import sys, time
+import logging, sys, time
+logging.basicConfig(level=logging.INFO)
 from texfuse._ahead import compile_ahead
 from texfuse.mesh import primitive
 from texfuse.params import MappingParams, RenderParams
@@ -57,7 +58,7 @@ print("ended", flush=True)
 """
     for how in ("end", "kill"):
         proc = subprocess.Popen([sys.executable, "-c", script, how], env=_env(tmp_path / how), stdout=subprocess.PIPE,
-                                text=True)
+                                stderr=subprocess.PIPE, text=True)
         try:
             pid = int(proc.stdout.readline())
             assert pid > 0, "no helper process on an empty cache"
@@ -68,6 +69,7 @@ print("ended", flush=True)
             while _alive(pid) and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert not _alive(pid), f"the helper process outlived its run ({how})"
+            assert "first run: compiling the kernels, once" in proc.stderr.read()  # the user is told why it is slow
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -79,3 +81,28 @@ def _alive(pid: int) -> bool:
     except (OSError, IndexError):
         return False
     return state != "Z"  # a zombie has ended; its (dead) parent has not reaped it
+
+
+def test_a_first_run_says_why_it_is_slow_once_its_checks_have_passed(tmp_path, monkeypatch, caplog):
+    import logging
+
+    import numpy as np
+
+    import texfuse._ahead as ahead
+    from texfuse import TexfuseError
+    from texfuse.mesh import primitive
+    from texfuse.pipeline import run
+
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (48, 40, 3), dtype=np.uint8) for _ in range(2)]
+    monkeypatch.setattr(ahead, "_cold", lambda: True)  # as on an empty numba cache
+    caplog.set_level(logging.INFO, logger="texfuse")
+    with pytest.raises(TexfuseError, match="only one image given"):
+        run(images[:1], primitive("cube"), tmp_path / "bad", compile_ahead=True)  # refused: nothing said
+    assert ahead.FIRST_RUN not in caplog.text
+    run(images, primitive("cube"), tmp_path / "cold", compile_ahead=True, render={"size": (32, 32)})
+    assert caplog.text.count(ahead.FIRST_RUN) == 1
+    caplog.clear()
+    monkeypatch.setattr(ahead, "_cold", lambda: False)
+    run(images, primitive("cube"), tmp_path / "warm", compile_ahead=True, render={"size": (32, 32)})
+    assert ahead.FIRST_RUN not in caplog.text

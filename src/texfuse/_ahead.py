@@ -20,6 +20,9 @@ from __future__ import annotations
 import contextlib
 import os
 
+#: what a run that started the process tells the user (``logging``, at INFO: the command line shows it)
+FIRST_RUN = "first run: compiling the kernels, once (about 20 s; later runs load them from the cache)"
+
 #: a mesh with more faces than this is stood in for by an icosphere of 5,120 faces
 MAX_STAND_IN_FACES = 20_000
 

@@ -86,9 +86,9 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
         Any bad parameter, mesh or output folder, before the slow work starts.
     """
     from . import fuse, map_texture
-    from ._ahead import compile_ahead as ahead
+    from ._ahead import FIRST_RUN, compile_ahead as ahead
     from .fusion import check_fuse_params, read_inputs
-    from .images import as_image, to_rgb8
+    from .images import as_image, check_count, to_rgb8
     from .lights import parse_light
     from .mesh import Mesh
 
@@ -100,13 +100,16 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
     check_fuse_params(fusion)
     lights = [parse_light(x) if isinstance(x, str) else x for x in lights]
     # a first run compiles the steps after the fusion in a second process from here on (``texfuse._ahead``)
-    with ahead(mesh, mapping, render, lights, renders, enabled=compile_ahead and isinstance(mesh, Mesh)):
+    with ahead(mesh, mapping, render, lights, renders, enabled=compile_ahead and isinstance(mesh, Mesh)) as helper:
         check_mesh(mesh, mapping, mesh_name)
         paths = [p for p in images if isinstance(p, (str, os.PathLike))]
         output = check_output_folder(output, overwrite, protect=[*protect, *paths])
         if paths and len(paths) == len(images):
             input_names = input_names or [str(p) for p in images]
         images = read_inputs(images, fusion)
+        check_count(len(images), fusion.allow_single)
+        if helper is not None:  # said once the inputs have passed their checks
+            log.info(FIRST_RUN)
         input_names = input_names or [f"input {k}" for k in range(len(images))]
         progress = ensure(progress)
         timings = {}

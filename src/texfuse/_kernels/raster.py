@@ -373,7 +373,7 @@ def bin_fill_range(c0, c1, chunk, bbox, ok, band_h, offsets, items):
                     fill[b] += 1
 
 
-@inlined
+@llvm_inlined
 def draw_triangle(t, ax, ay, wa, bx, by, wb, cx, cy, wc, inv_area, j0, j1, i0, i1, r0, inv_far, zbuf, ids):
     """Z-buffer triangle t, counter-clockwise on screen, over rows i0..i1 and columns j0..j1 of its band.
 
