@@ -9,20 +9,22 @@ thread pool (faster to compile, and robust to a busy machine).
 
 import numba
 
-# Flags that shorten the compile (a cold run compiles every kernel) without changing a result:
-# - ``error_model="numpy"``: a division by zero gives inf/nan (or 0 for integers) as in NumPy, with no
-#   exception path after every division. The kernels never divide by zero (the wrappers check their
-#   inputs), so the results are the same bits; the compile is about 10 % shorter.
+# Flags that shorten the compile (a first run compiles every kernel) and change no result:
+# - ``error_model="numpy"``: a division by zero gives inf or nan (0 for integers), as in NumPy, and
+#   numba emits no exception path after each division. A kernel that divided by zero used to raise
+#   ZeroDivisionError (a traceback): none does on any tested input, so the results are the same bits
+#   (the fusion, mapping and render goldens, and the exactness tests).
 # - ``no_cfunc_wrapper``: numba would also build a C-callable wrapper of every kernel, which only
 #   ``numba.cfunc`` and first-class function values use.
-# - ``no_cpython_wrapper`` (helpers only): a helper is called from kernels, never from Python, so it
-#   needs no wrapper that unboxes Python objects. Together about 20 % less compile time.
+# - ``no_cpython_wrapper``, on the helpers and on the kernels only other kernels call: nothing unboxes
+#   Python objects for them (tests call them from kernels of their own).
+# In all, about 8 % less compile time for the demo (single process, paired runs).
 _FAST_COMPILE = dict(nogil=True, cache=True, error_model="numpy", no_cfunc_wrapper=True)
 
 #: serial kernels
 ngjit = numba.njit(**_FAST_COMPILE)
-#: small helpers called from other kernels with arrays: no reference counting (it costs an atomic
-#: operation per call); they must not allocate
+#: helpers, and row kernels, that only other kernels call: no Python wrapper, and no reference counting
+#: of their arrays (it costs an atomic operation per call); they must not allocate
 leafjit = numba.njit(**_FAST_COMPILE, _nrt=False, no_cpython_wrapper=True)
 #: helpers whose code numba writes into the calling kernel before typing (``inline="always"``);
 #: they must call no other helper (that call would stay a call)
