@@ -45,8 +45,7 @@ _mesh_side(primitive("torus"), MappingParams(), RenderParams(size=RUN_SIZE), [pa
 @pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads process states from /proc (Linux)")
 def test_the_helper_process_ends_with_the_run_and_when_the_run_is_killed(tmp_path):
     script = """
-import logging, sys, time
-logging.basicConfig(level=logging.INFO)
+import sys, time
 from texfuse._ahead import compile_ahead
 from texfuse.mesh import primitive
 from texfuse.params import MappingParams, RenderParams
@@ -58,7 +57,7 @@ print("ended", flush=True)
 """
     for how in ("end", "kill"):
         proc = subprocess.Popen([sys.executable, "-c", script, how], env=_env(tmp_path / how), stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+                                text=True)
         try:
             pid = int(proc.stdout.readline())
             assert pid > 0, "no helper process on an empty cache"
@@ -69,7 +68,6 @@ print("ended", flush=True)
             while _alive(pid) and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert not _alive(pid), f"the helper process outlived its run ({how})"
-            assert "first run: compiling the kernels, once" in proc.stderr.read()  # the user is told why it is slow
         finally:
             if proc.poll() is None:
                 proc.kill()

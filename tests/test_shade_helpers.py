@@ -91,3 +91,13 @@ def test_light_sum_point_light_and_specular():
     diffuse, spec = light_sum(0, n, (0.0, 0.0, 2.0), to_eye, ambient, member, dir_l, dir_c, pt_pos, pt_c, pt_att,
                               0.5, 8.0)  # at the light: it does not reach the point
     assert diffuse == (0.0, 0.0, 0.0) and spec == (0.0, 0.0, 0.0)
+
+
+def test_light_sum_next_to_a_light_whose_fall_off_underflows():
+    # attenuation (0, 0, 1) at 1e-160 from the light: 1 / d^2 overflows; the light is saturated, not inf or nan
+    dir_l, dir_c, pt_pos, pt_c, pt_att = lights(pt_pos=[[0, 0, 1e-160]], pt_c=[[1, 0, 0.5]], pt_att=[[0, 0, 1]])
+    ambient, member = np.zeros((1, 3)), np.ones((1, 1), np.bool_)
+    n, p, to_eye = (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)
+    diffuse, spec = light_sum(0, n, p, to_eye, ambient, member, dir_l, dir_c, pt_pos, pt_c, pt_att, 0.5, 8.0)
+    assert np.all(np.isfinite(diffuse)) and np.all(np.isfinite(spec))
+    assert diffuse[0] >= 1e299 and diffuse[1] == 0.0 and spec[1] == 0.0

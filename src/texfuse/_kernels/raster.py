@@ -611,7 +611,9 @@ def light_sum(s, normal, position, to_eye, ambient, member, dir_l, dir_c, pt_pos
             if dist == 0.0:
                 continue  # this light does not reach P
             lx, ly, lz = lx / dist, ly / dist, lz / dist
-            att = 1.0 / (pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist)
+            # the fall-off's denominator is > 0 (lights.py), but a + b d + c d^2 can underflow to 0 next to
+            # the light: 1e300 then (saturated, not inf, whose products with 0 would be nan)
+            att = 1.0 / max(pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist, 1e-300)
             cr, cg, cb = pt_c[p, 0] * att, pt_c[p, 1] * att, pt_c[p, 2] * att
         ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L
         if ndl <= 0.0:
