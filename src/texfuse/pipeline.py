@@ -71,6 +71,8 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
         steps after the fusion in a second process while this one checks the
         mesh (its kernels compile here), reads the inputs and fuses
         (``texfuse._ahead``): the command line's ``run``, ``map`` and ``demo`` do.
+        Such a run logs one INFO line (``texfuse._ahead.FIRST_RUN``) once its
+        inputs have passed their checks, so that the user knows why it is slow.
 
     Returns
     -------
