@@ -104,3 +104,50 @@ def test_a_first_run_says_why_it_is_slow_once_its_checks_have_passed(tmp_path, m
     monkeypatch.setattr(ahead, "_cold", lambda: False)
     run(images, primitive("cube"), tmp_path / "warm", compile_ahead=True, render={"size": (32, 32)})
     assert ahead.FIRST_RUN not in caplog.text
+
+
+def test_the_two_processes_take_the_steps_from_either_end_and_never_the_same_one():
+    import multiprocessing
+
+    from texfuse._ahead import STEPS, _claim
+
+    claims = multiprocessing.Array("i", [0, len(STEPS)])
+    order = [(_claim(claims, front=True), _claim(claims, front=False)) for _ in range(len(STEPS))]
+    assert order == [(0, 5), (1, 4), (2, 3), (None, None), (None, None), (None, None)]
+    assert STEPS[0] == "render" and STEPS[-1] == "metrics"  # the long steps first, the small ones for the run
+
+
+def test_finish_runs_the_steps_nobody_began_from_the_back_quietly_then_waits(monkeypatch, caplog):
+    import logging
+    import multiprocessing
+
+    import texfuse._ahead as ahead
+
+    ran = []
+
+    def step(name):
+        def run():
+            ran.append(name)
+            logging.getLogger("texfuse").warning("said by a stand-in step")  # the one logger texfuse logs to
+            if name == "export_glb":
+                raise ValueError("a stand-in step that fails is passed over")
+        return run
+
+    monkeypatch.setattr(ahead, "_stand_in", lambda *job: {name: step(name) for name in ahead.STEPS})
+
+    class Process:
+        joined = None
+
+        def join(self, timeout=None):
+            self.joined = timeout
+
+    claims = multiprocessing.Array("i", [2, len(ahead.STEPS)])  # the other process has begun steps 0 and 1
+    helper = ahead.Helper(Process(), claims, job=(None, None, None, [], True))
+    caplog.set_level(logging.INFO, logger="texfuse")
+    helper.finish(timeout=7.0)
+    assert ran == ["metrics", "write_fusion", "export_glb", "export_obj"]
+    assert list(claims) == [2, 2], "every step is taken"
+    assert helper.process.joined == 7.0, "then it waits for the other process to end its step"
+    assert "stand-in" not in caplog.text and not logging.getLogger("texfuse").disabled
+    helper.finish()  # nothing left to take: it only waits
+    assert len(ran) == 4
