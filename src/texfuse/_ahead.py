@@ -10,13 +10,6 @@ it gets to them. Nothing of the stand-in is kept: it works in a temporary
 folder, and the cache is numba's own (safe for concurrent writers: each file
 is written under a temporary name, then renamed).
 
-The stand-in's steps (``STEPS``) are shared out between the two processes:
-the second process takes them from the front (the renders and the mapping,
-the long ones), and the run, once it has fused, takes the ones nobody has
-begun from the back (``Helper.finish``), then waits for the other process to
-end the step it is in. So neither compiles a step the other has begun, and
-the two end close together.
-
 It starts only when it can pay: the mesh side's cache is empty and writable,
 and the machine has a second core. It is stopped when the run ends, and it
 stops itself if this process dies.
@@ -48,86 +41,26 @@ def _cold() -> bool:
     return not os.path.exists(index) and os.access(folder, os.W_OK)
 
 
-#: the stand-in's steps: the second process takes them from the front, the run from the back. The
-#: renders come first: the mapping begins with the mesh checks, whose kernels the run compiles first
-#: itself; the small steps come last, for the run to take
-STEPS = ("render", "map", "export_obj", "export_glb", "write_fusion", "metrics")
-
-
-class Helper:
-    """The compile-ahead process of a run, and the stand-in steps the two share (``STEPS``)."""
-
-    def __init__(self, process, claims, job):
-        self.process, self.claims, self.job = process, claims, job
-
-    @property
-    def pid(self) -> int:
-        return self.process.pid
-
-    def finish(self, timeout: float = 60.0) -> None:
-        """Run the steps the other process has not begun, from the back, then wait for it to end its own.
-
-        The steps run on the stand-in, quietly (no log, no warnings), and a
-        step that fails is passed over: they only compile what the run's own
-        steps call next. After ``timeout`` seconds the run goes on without the
-        other process (it then compiles what is left itself).
-        """
-        import logging
-        import tempfile
-        import warnings
-        from pathlib import Path
-
-        quiet = logging.getLogger("texfuse")
-        with tempfile.TemporaryDirectory(prefix="texfuse-ahead-") as tmp, warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            steps = None
-            while (i := _claim(self.claims, front=False)) is not None:
-                steps = steps or _stand_in(*self.job, Path(tmp))
-                disabled, quiet.disabled = quiet.disabled, True
-                try:
-                    steps[STEPS[i]]()
-                except Exception:  # noqa: BLE001 - a warm-up only: the run's own step will say what is wrong
-                    pass
-                finally:
-                    quiet.disabled = disabled
-        self.process.join(timeout)
-
-
-def _claim(claims, front: bool):
-    """The index of the next step nobody has taken, from the front or the back of ``STEPS``, or None."""
-    with claims.get_lock():
-        if claims[0] >= claims[1]:
-            return None
-        if front:
-            claims[0] += 1
-            return claims[0] - 1
-        claims[1] -= 1
-        return claims[1]
-
-
 @contextlib.contextmanager
 def compile_ahead(mesh, mapping, render, lights, renders: bool = True, enabled: bool = True):
     """While the block runs, compile the steps after the fusion in a spawned process (see the module docstring).
 
-    Yields a :class:`Helper`, or None when no process was started. Once it
-    has fused, the run calls ``Helper.finish``.
+    Yields the process, or None when none was started.
     """
-    helper = None
+    process = None
     if enabled and (os.cpu_count() or 1) > 1 and _cold():
         import multiprocessing
 
-        context = multiprocessing.get_context("spawn")
-        job = (mesh if len(mesh.faces) <= MAX_STAND_IN_FACES else None, mapping, render, lights, renders)
-        claims = context.Array("i", [0, len(STEPS)])  # [the next step from the front, the end of the steps left]
-        process = context.Process(target=_mesh_side, args=(*job, claims), daemon=True, name="texfuse-compile-ahead")
+        stand_in = mesh if len(mesh.faces) <= MAX_STAND_IN_FACES else None
+        process = multiprocessing.get_context("spawn").Process(
+            target=_mesh_side, args=(stand_in, mapping, render, lights, renders), daemon=True, name="texfuse-compile-ahead")
         process.start()
-        helper = Helper(process, claims, job)
     try:
-        yield helper
+        yield process
     finally:
-        if helper is not None:
-            helper.process.terminate()
-            helper.process.join(5.0)
+        if process is not None:
+            process.terminate()
+            process.join(5.0)
 
 
 def _watch_parent() -> None:
@@ -147,11 +80,26 @@ def _watch_parent() -> None:
     threading.Thread(target=wait, daemon=True).start()
 
 
-def _stand_in(mesh, mapping, render, lights, renders, folder) -> dict:
-    """The steps of ``STEPS`` on a stand-in of the job (see the module docstring), writing into ``folder``."""
-    import dataclasses
+def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
+    """The child: the metrics, renders, exports, mapping and fusion pictures of a stand-in, in that order.
 
+    The parent needs them in the opposite order, once it has fused: so the
+    two meet in the middle when this process has not finished by then, and
+    neither compiles what the other has.
+    """
+    import dataclasses
+    import signal
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops this process
+    _watch_parent()
+    sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - nothing of this process is shown
+    import numba
     import numpy as np
+
+    numba.set_num_threads(1)  # one core: the other is the parent's
 
     from .export import export_glb, export_obj
     from .fusion import FusionResult
@@ -171,35 +119,12 @@ def _stand_in(mesh, mapping, render, lights, renders, folder) -> dict:
     textured = TexturedMesh(mesh.vertices, mesh.faces, np.full((len(mesh.faces), 3, 2), 0.5), fused,
                             getattr(mesh, "normals", None))
     normals = dict(shading=render.shading, crease_angle=render.crease_angle)
-    return {
-        "map": lambda: map_texture(mesh, result, **mapping.kwargs()),
-        "render": lambda: render_all(textured, lights, dataclasses.replace(render, size=(64, 64))) if renders else None,
-        "export_obj": lambda: export_obj(textured, folder / "model.obj", **normals),
-        "export_glb": lambda: export_glb(textured, folder / "model.glb", **normals),
-        "write_fusion": lambda: write_fusion(folder, result),
-        "metrics": lambda: _metrics([fused, fused], fused),
-    }
-
-
-def _mesh_side(mesh, mapping, render, lights, renders=True, claims=None) -> None:
-    """The child: the steps of ``STEPS`` on the stand-in, from the front, until none is left (``claims``).
-
-    Without ``claims`` (a test), all of them.
-    """
-    import multiprocessing
-    import signal
-    import sys
-    import tempfile
-    from pathlib import Path
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops this process
-    _watch_parent()
-    sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - nothing of this process is shown
-    import numba
-
-    numba.set_num_threads(1)  # one core: the other is the parent's
-    claims = multiprocessing.Array("i", [0, len(STEPS)]) if claims is None else claims
     with tempfile.TemporaryDirectory(prefix="texfuse-ahead-") as tmp:
-        steps = _stand_in(mesh, mapping, render, lights, renders, Path(tmp))
-        while (i := _claim(claims, front=True)) is not None:
-            steps[STEPS[i]]()
+        folder = Path(tmp)
+        _metrics([fused, fused], fused)
+        if renders:
+            render_all(textured, lights, dataclasses.replace(render, size=(64, 64)))
+        export_obj(textured, folder / "model.obj", **normals)
+        export_glb(textured, folder / "model.glb", **normals)
+        map_texture(mesh, result, **mapping.kwargs())
+        write_fusion(folder, result)

@@ -72,10 +72,7 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
         mesh (its kernels compile here), reads the inputs and fuses
         (``texfuse._ahead``): the command line's ``run``, ``map`` and ``demo`` do.
         Such a run logs one INFO line (``texfuse._ahead.FIRST_RUN``) once its
-        inputs have passed their checks, so that the user knows why it is slow;
-        once it has fused, it compiles the steps the other process has not
-        begun, and waits for that process to end its own (the report's timing
-        "compile (first run)").
+        inputs have passed their checks, so that the user knows why it is slow.
 
     Returns
     -------
@@ -123,9 +120,6 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
         with staged_folder(output, overwrite) as tmp:
             result = fuse(images, names=input_names, progress=progress, **fusion.kwargs())
             timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
-            if helper is not None:  # a first run: share the rest of the compiling with the other process
-                with timed(progress, timings, "compile (first run)"):
-                    helper.finish()
             files = write_fusion(tmp, result, progress, timings)
             textured, mreport = map_texture(mesh, result, progress=progress, **mapping.kwargs())
             timings.update({f"mapping: {k}": v for k, v in mreport.timings.items()})
