@@ -72,17 +72,17 @@ def main():
             rows = [line.split("\t") for line in path.read_text().splitlines()]
             # top-level compiles only (nothing else was compiling in that process when it ended)
             processes[path.stem] = [(float(end) - t0, float(cpu), name) for end, cpu, depth, name in rows if depth == "0"]
-    first = str(cli.pid)
+    cli_pid = str(cli.pid)
     print(f"cold texfuse demo, empty numba cache: {wall:.1f} s wall, {len(processes)} processes that compiled")
     for pid, compiles in processes.items():
-        role = "the CLI" if pid == first else "compile-ahead"
+        role = "the CLI" if pid == cli_pid else "compile-ahead"
         print(f"  {role:14s} {len(compiles):3d} kernels, {sum(c for _, c, _ in compiles):5.1f} s CPU compiling, "
               f"last compile ended at {max(e for e, _, _ in compiles):5.1f} s")
-    everything = sorted((c, name, pid) for pid, compiles in processes.items() for _, c, name in compiles)[::-1]
+    longest = sorted(((c, name, pid) for pid, compiles in processes.items() for _, c, name in compiles), reverse=True)
     print(f"the {args.top} longest compiles (CPU s):")
-    for c, name, pid in everything[:args.top]:
-        print(f"  {c:5.2f}  {name.removeprefix('texfuse._kernels.')}" + ("" if pid == first else "  (compile-ahead)"))
-    seen = collections.defaultdict(lambda: collections.Counter())  # kernel -> {process: CPU s}
+    for c, name, pid in longest[:args.top]:
+        print(f"  {c:5.2f}  {name.removeprefix('texfuse._kernels.')}" + ("" if pid == cli_pid else "  (compile-ahead)"))
+    seen = collections.defaultdict(collections.Counter)  # kernel -> {process: CPU s}
     for pid, compiles in processes.items():
         for _, c, name in compiles:
             seen[name][pid] += c
