@@ -7,7 +7,11 @@ bands and release the GIL, and ``texfuse._threads`` runs them on one shared
 thread pool (faster to compile, and robust to a busy machine).
 """
 
+import operator
+
 import numba
+import numba.core.typing
+import numba.extending
 
 # Flags that shorten the compile (a first run compiles every kernel) and change no result:
 # - ``error_model="numpy"``: a division by zero gives inf or nan (0 for integers), as in NumPy, and
@@ -32,3 +36,54 @@ inlined = numba.njit(inline="always", error_model="numpy", no_cfunc_wrapper=True
 #: helpers LLVM always inlines into the calling kernel (``forceinline``), their arrays not reference
 #: counted (``_nrt=False``): they must not allocate
 llvm_inlined = numba.njit(**_FAST_COMPILE, _nrt=False, forceinline=True, no_cpython_wrapper=True)
+
+
+def _larger_or_smaller(context, builder, sig, args, op):
+    """The code of ``most``/``least``: numba's own max/min of two numbers (``do_minmax``), written in place."""
+    a, b = sig.args
+    ty = sig.return_type
+    x = context.cast(builder, args[0], a, ty)
+    y = context.cast(builder, args[1], b, ty)
+    pred = context.get_function(op, numba.core.typing.signature(numba.types.boolean, ty, ty))(builder, (y, x))
+    return builder.select(pred, y, x)
+
+
+def _two_numbers(typingctx, a, b):
+    """The type of ``most(a, b)``/``least(a, b)``: the two unified, as max/min type it; None if not numbers."""
+    numbers = (numba.types.Number, numba.types.Boolean)
+    if isinstance(a, numbers) and isinstance(b, numbers):
+        return typingctx.unify_types(a, b)
+    return None
+
+
+@numba.extending.intrinsic
+def most(typingctx, a, b):
+    """``max(a, b)`` of two numbers, the same bits: ``b`` if ``b > a`` else ``a``, in their unified type.
+
+    numba compiles its max/min builtins as functions of their own, once per
+    argument types and flags (about 25 ms each, some 40 of them in a first
+    run); this is written into the calling kernel instead. Nest it for more
+    numbers: ``max(a, b, c)`` is ``most(most(a, b), c)``.
+    """
+    ty = _two_numbers(typingctx, a, b)
+    if ty is not None:
+        return ty(a, b), lambda context, builder, sig, args: _larger_or_smaller(context, builder, sig, args,
+                                                                               operator.gt)
+
+
+@numba.extending.intrinsic
+def least(typingctx, a, b):
+    """``min(a, b)`` of two numbers, the same bits: ``b`` if ``b < a`` else ``a`` (see ``most``)."""
+    ty = _two_numbers(typingctx, a, b)
+    if ty is not None:
+        return ty(a, b), lambda context, builder, sig, args: _larger_or_smaller(context, builder, sig, args,
+                                                                               operator.lt)
+
+
+if numba.config.DISABLE_JIT:  # the kernels run as plain Python (the coverage pass of .ci/run)
+
+    def most(a, b):  # noqa: F811 - Python's max of two
+        return b if b > a else a
+
+    def least(a, b):  # noqa: F811 - Python's min of two
+        return b if b < a else a

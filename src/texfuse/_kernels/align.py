@@ -9,7 +9,7 @@ A point is inside a (H, W) image when 0 <= x <= W - 1 and 0 <= y <= H - 1.
 
 import numpy as np
 
-from . import leafjit, ngjit
+from . import leafjit, least, most, ngjit
 
 
 @ngjit
@@ -34,10 +34,10 @@ def smooth_at(img, y, x):
     (The binomial is nearly a Gaussian of sigma 1/sqrt(2) px.)
     """
     H, W = img.shape
-    ya = max(y - 1, 0)
-    yc = min(y + 1, H - 1)
-    xa = max(x - 1, 0)
-    xc = min(x + 1, W - 1)
+    ya = most(y - 1, 0)
+    yc = least(y + 1, H - 1)
+    xa = most(x - 1, 0)
+    xc = least(x + 1, W - 1)
     top = img[ya, xa] + 2.0 * img[ya, x] + img[ya, xc]
     mid = img[y, xa] + 2.0 * img[y, x] + img[y, xc]
     bot = img[yc, xa] + 2.0 * img[yc, x] + img[yc, xc]
@@ -57,17 +57,17 @@ def smooth_bilinear(img, px, py):
     x0, _, fx = cell(px, W)
     y0, _, fy = cell(py, H)
     wx0, wx1, wx2, wx3 = (1.0 - fx) * 0.25, (2.0 - fx) * 0.25, (1.0 + fx) * 0.25, fx * 0.25
-    xa, xb, xc, xd = max(x0 - 1, 0), x0, min(x0 + 1, W - 1), min(x0 + 2, W - 1)
+    xa, xb, xc, xd = most(x0 - 1, 0), x0, least(x0 + 1, W - 1), least(x0 + 2, W - 1)
     v = 0.0
     for j in range(4):
         if j == 0:
-            yy, wy = max(y0 - 1, 0), (1.0 - fy) * 0.25
+            yy, wy = most(y0 - 1, 0), (1.0 - fy) * 0.25
         elif j == 1:
             yy, wy = y0, (2.0 - fy) * 0.25
         elif j == 2:
-            yy, wy = min(y0 + 1, H - 1), (1.0 + fy) * 0.25
+            yy, wy = least(y0 + 1, H - 1), (1.0 + fy) * 0.25
         else:
-            yy, wy = min(y0 + 2, H - 1), fy * 0.25
+            yy, wy = least(y0 + 2, H - 1), fy * 0.25
         v += wy * (((wx0 * img[yy, xa] + wx1 * img[yy, xb]) + (wx2 * img[yy, xc] + wx3 * img[yy, xd])))
     return v
 
@@ -99,10 +99,10 @@ def inside(px, py, W, H):
 @ngjit
 def cell(p, n):
     """Bilinear cell of coordinate p in 0..n-1: (i0, i1, fraction), i1 = i0 + 1 except at n = 1."""
-    i0 = min(int(p), n - 2)  # p >= 0, so int() is floor; p = n - 1 takes the last cell with fraction 1
+    i0 = least(np.int64(p), n - 2)  # p >= 0, so truncating is floor; p = n - 1 takes the last cell with fraction 1
     if i0 < 0:
         i0 = 0
-    return i0, min(i0 + 1, n - 1), p - i0
+    return i0, least(i0 + 1, n - 1), p - i0
 
 
 @ngjit
@@ -166,8 +166,10 @@ def ic_sums(lo, hi, xs, ys, tv, sd, m, projective, img, out):
     st = 0.0
     stt = 0.0
     sti = 0.0
-    vec = np.zeros(3 * n)
-    outside = np.zeros((n, n))
+    vec = np.empty(3 * n)
+    vec[:] = 0.0
+    outside = np.empty((n, n))
+    outside[:] = 0.0
     for s in range(lo, hi):
         px, py = map_point(m, float(xs[s]), float(ys[s]), projective)
         if inside(px, py, W, H):

@@ -3,7 +3,7 @@ counting sorts), region growing over edge-adjacent faces, feature sums and frame
 
 import numpy as np
 
-from . import leafjit, ngjit
+from . import leafjit, least, most, ngjit
 
 
 @ngjit
@@ -90,8 +90,8 @@ def chart_sums(corners, cross, area, chart, c_area, c_cross, c_centre, c_lo, c_h
             c_cross[c, k] += cross[f, k]
             c_centre[c, k] += a * (corners[f, 0, k] + corners[f, 1, k] + corners[f, 2, k]) / 3.0
             for i in range(3):
-                c_lo[c, k] = min(c_lo[c, k], corners[f, i, k])  # (the same as `if x < lo: lo = x`, NaN too)
-                c_hi[c, k] = max(c_hi[c, k], corners[f, i, k])
+                c_lo[c, k] = least(c_lo[c, k], corners[f, i, k])  # (the same as `if x < lo: lo = x`, NaN too)
+                c_hi[c, k] = most(c_hi[c, k], corners[f, i, k])
 
 
 @ngjit
@@ -164,10 +164,10 @@ def footprint_bounds(corners, chart, origin, e1, e2, lo, hi):
         c = chart[f]
         for i in range(3):
             a, b = project(corners, f, i, origin, e1, e2, c)
-            lo[c, 0] = min(lo[c, 0], a)
-            lo[c, 1] = min(lo[c, 1], b)
-            hi[c, 0] = max(hi[c, 0], a)
-            hi[c, 1] = max(hi[c, 1], b)
+            lo[c, 0] = least(lo[c, 0], a)
+            lo[c, 1] = least(lo[c, 1], b)
+            hi[c, 0] = most(hi[c, 0], a)
+            hi[c, 1] = most(hi[c, 1], b)
 
 
 @leafjit
@@ -198,20 +198,20 @@ def chart_frames(normal, t1, t2):
         Output.
     """
     for c in range(normal.shape[0]):
-        length = max(_norm(normal, c), 1e-300)
+        length = most(_norm(normal, c), 1e-300)
         for k in range(3):
             normal[c, k] = normal[c, k] / length
-        least = 0
+        axis = 0  # the least aligned
         for k in range(1, 3):
-            if abs(normal[c, k]) < abs(normal[c, least]):
-                least = k
-        a0 = 1.0 if least == 0 else 0.0
-        a1 = 1.0 if least == 1 else 0.0
-        a2 = 1.0 if least == 2 else 0.0
+            if abs(normal[c, k]) < abs(normal[c, axis]):
+                axis = k
+        a0 = 1.0 if axis == 0 else 0.0
+        a1 = 1.0 if axis == 1 else 0.0
+        a2 = 1.0 if axis == 2 else 0.0
         t1[c, 0] = a1 * normal[c, 2] - a2 * normal[c, 1]
         t1[c, 1] = a2 * normal[c, 0] - a0 * normal[c, 2]
         t1[c, 2] = a0 * normal[c, 1] - a1 * normal[c, 0]
-        length = max(_norm(t1, c), 1e-300)
+        length = most(_norm(t1, c), 1e-300)
         for k in range(3):
             t1[c, k] = t1[c, k] / length
         _cross(normal, t1, c, t2)
@@ -276,15 +276,17 @@ def sort_edges(welded_faces, ids, n_ids, count, order, lower, higher):
     for n in range(ids.shape[0]):
         for k in range(3):
             a, b = welded_faces[ids[n], k], welded_faces[ids[n], (k + 1) % 3]
-            lower[3 * n + k], higher[3 * n + k] = min(a, b), max(a, b)
-    edges = np.arange(m)
+            lower[3 * n + k], higher[3 * n + k] = least(a, b), most(a, b)
+    edges = np.empty(m, dtype=np.int64)
+    for t in range(m):
+        edges[t] = t
     by_higher = np.empty(m, dtype=np.int64)
     _counting_sort(higher, edges, by_higher, count)
     _counting_sort(lower, by_higher, order, count)
     for t in range(m):  # the keys in sorted order
         e = order[t]
         a, b = welded_faces[ids[e // 3], e % 3], welded_faces[ids[e // 3], (e % 3 + 1) % 3]
-        lower[t], higher[t] = min(a, b), max(a, b)
+        lower[t], higher[t] = least(a, b), most(a, b)
     shared = 0
     for t in range(m - 1):
         if lower[t] == lower[t + 1] and higher[t] == higher[t + 1] and order[t] // 3 != order[t + 1] // 3:
@@ -360,9 +362,11 @@ def repeated_faces(welded_faces, ids, n_ids, count, duplicate):
     key = np.empty((3, n), dtype=np.int64)  # the sorted triples
     for t in range(n):
         a, b, c = welded_faces[ids[t], 0], welded_faces[ids[t], 1], welded_faces[ids[t], 2]
-        lo, hi = min(a, b, c), max(a, b, c)
+        lo, hi = least(least(a, b), c), most(most(a, b), c)
         key[0, t], key[1, t], key[2, t] = lo, a + b + c - lo - hi, hi
-    order = np.arange(n)
+    order = np.empty(n, dtype=np.int64)
+    for t in range(n):
+        order[t] = t
     other = np.empty(n, dtype=np.int64)
     _counting_sort(key[2], order, other, count)
     _counting_sort(key[1], other, order, count)

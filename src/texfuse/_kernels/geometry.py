@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from . import leafjit, ngjit
+from . import leafjit, most, ngjit
 
 
 @ngjit
@@ -27,7 +27,8 @@ def weld_kernel(bits, group):
         size *= 2
     # slot -> first vertex k with that position and 32 bits of its hash, as k << 32 | tag: most probes
     # of a slot held by another position end at the tag, without reading that vertex's position
-    table = np.full(size, -1, np.int64)
+    table = np.empty(size, np.int64)
+    table[:] = -1
     count = 0
     for i in range(n):
         h = (bits[i, 0] * 0x1E3779B97F4A7C15) ^ (bits[i, 1] * 0x42B2AE3D27D4EB4F) ^ (bits[i, 2] * 0x165667B19E3779F9)
@@ -282,7 +283,8 @@ def compact_rows_kernel(index, base, normals, out):
     int
         The number of rows in use after packing.
     """
-    new = np.full(normals.shape[0], -1, np.int64)
+    new = np.empty(normals.shape[0], np.int64)
+    new[:] = -1
     n = base
     for c in range(index.shape[0]):
         r = index[c]
@@ -368,5 +370,5 @@ def face_geometry(vertices, faces, corners, cross, area, non_finite, zero_area):
                 ex = corners[f, i, 0] - corners[f, (i + 2) % 3, 0]
                 ey = corners[f, i, 1] - corners[f, (i + 2) % 3, 1]
                 ez = corners[f, i, 2] - corners[f, (i + 2) % 3, 2]
-                longest2 = max(longest2, (ex * ex + ez * ez) + ey * ey)
+                longest2 = most(longest2, (ex * ex + ez * ez) + ey * ey)
         zero_area[f] = finite and (twice == 0.0 or twice <= 1e-12 * longest2)

@@ -8,7 +8,7 @@ and releases the GIL; ``texfuse.glcm`` runs them on the shared pool.
 
 import numpy as np
 
-from . import llvm_inlined, ngjit
+from . import least, llvm_inlined, most, ngjit
 
 #: counts below this have their entropy term p ln p read from a table made once per region
 TERM_CACHE = 256
@@ -25,8 +25,8 @@ def label_range(lo, hi, labels, out):
     for i in range(lo, hi):
         row = labels[i]
         for j in range(row.shape[0]):
-            smallest = min(smallest, row[j])
-            largest = max(largest, row[j])
+            smallest = least(smallest, row[j])
+            largest = most(largest, row[j])
     out[0] = smallest
     out[1] = largest
 
@@ -147,20 +147,23 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
     K = g.shape[2]
     H, W = labels.shape
     n_cells = levels * levels
-    dense_from = max(n_cells // 8, 1)
+    dense_from = most(n_cells // 8, 1)
     max_area = 1
     for t in range(regions.shape[0]):
         r = regions[t]
         area = 0
         for u in range(starts[r], starts[r + 1]):
             area += run_hi[u] - run_lo[u]
-        max_area = max(max_area, min(area, dense_from))
+        max_area = most(max_area, least(area, dense_from))
     n_blocks = (n_cells + BLOCK - 1) // BLOCK
-    hist = np.zeros(n_blocks * BLOCK, dtype=np.int32)
-    marked_words = np.zeros((n_blocks + 7) // 8, dtype=np.uint64)  # 8 block marks a word: swept 8 at once
+    hist = np.empty(n_blocks * BLOCK, dtype=np.int32)
+    hist[:] = 0
+    marked_words = np.empty((n_blocks + 7) // 8, dtype=np.uint64)  # 8 block marks a word: swept 8 at once
     marked = marked_words.view(np.uint8)
+    marked_words[:] = 0
     touched = np.empty(max_area, dtype=np.uint32)
-    term = np.zeros(TERM_CACHE)  # term[c] = p ln p of a cell holding c pairs; term[0] = 0.0
+    term = np.empty(TERM_CACHE)
+    term[:] = 0.0  # term[c] = p ln p of a cell holding c pairs; term[0] = 0.0
     shift = np.uint32(BLOCK_SHIFT)
     flat = g.reshape(g.size)
     step = np.uint64(K)
@@ -206,7 +209,7 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
                         csum += square
                         n_pairs += 1
             if k == 0:  # the same pairs, so the same n_pairs, in every image
-                for c in range(1, min(TERM_CACHE, n_pairs + 1)):
+                for c in range(1, least(TERM_CACHE, n_pairs + 1)):
                     pr = c / n_pairs
                     term[c] = pr * np.log(pr)
             e = 0.0
@@ -253,7 +256,7 @@ def level_rows(lo, hi, values, colours, tables, levels, out):
             if values.shape[1] > 0:
                 src = values[k, i]
                 for j in range(W):
-                    v = min(max(np.rint(src[j]), 0.0), 255.0)
+                    v = least(most(np.rint(src[j]), 0.0), 255.0)
                     flat[at] = (np.int32(v) * levels) >> 8
                     at += step
             else:
@@ -265,7 +268,7 @@ def level_rows(lo, hi, values, colours, tables, levels, out):
                 c = np.uint64(i * W * 3)  # rgb[c] = colours[k][i, 0, 0], then j by j
                 for _ in range(W):
                     v = (w0 * np.float64(rgb[c]) + w1 * np.float64(rgb[c + one])) + w2 * np.float64(rgb[c + two])
-                    v = min(max(np.rint(v), 0.0), 255.0)
+                    v = least(most(np.rint(v), 0.0), 255.0)
                     flat[at] = (np.int32(v) * levels) >> 8
                     at += step
                     c += three

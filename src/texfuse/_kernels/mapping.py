@@ -3,7 +3,7 @@ islands and cells, tile packing, atlas filling and UVs, and seam blending."""
 
 import numpy as np
 
-from . import leafjit, ngjit
+from . import leafjit, least, most, ngjit
 
 
 @leafjit
@@ -45,8 +45,10 @@ def greedy_match(chart_log_area, segment_log_area, segment_order, log_tol, match
     to skip taken charts.
     """
     n = chart_log_area.shape[0]
-    right = np.arange(n + 1)  # root of p: first free position >= p (n: none)
-    left = np.arange(n + 1)   # root of p, minus 1: last free position <= p - 1 (-1: none)
+    right = np.empty(n + 1, np.int64)  # root of p: first free position >= p (n: none)
+    left = np.empty(n + 1, np.int64)   # root of p, minus 1: last free position <= p - 1 (-1: none)
+    for p in range(n + 1):
+        right[p] = left[p] = p
     for t in range(segment_order.shape[0]):
         s = segment_order[t]
         x = segment_log_area[s]
@@ -94,14 +96,20 @@ def min_cost_assignment(cost, col_of_row):
     same assignment (tested), ties included.
     """
     n_r, n_c = cost.shape
-    u = np.zeros(n_r)
-    v = np.zeros(n_c)
+    u = np.empty(n_r)
+    u[:] = 0.0
+    v = np.empty(n_c)
+    v[:] = 0.0
     dist = np.empty(n_c)  # cost of the shortest path found so far to each column
-    came_from = np.full(n_c, -1, dtype=np.int64)  # the row before each column on that path
-    row_of_col = np.full(n_c, -1, dtype=np.int64)
+    came_from = np.empty(n_c, dtype=np.int64)  # the row before each column on that path
+    came_from[:] = -1
+    row_of_col = np.empty(n_c, dtype=np.int64)
+    row_of_col[:] = -1
     col_of_row[:] = -1
-    row_seen = np.zeros(n_r, dtype=np.bool_)
-    col_done = np.zeros(n_c, dtype=np.bool_)
+    row_seen = np.empty(n_r, dtype=np.bool_)
+    row_seen[:] = False
+    col_done = np.empty(n_c, dtype=np.bool_)
+    col_done[:] = False
     todo = np.empty(n_c, dtype=np.int64)  # columns not yet reached, in scan order
     for start in range(n_r):
         for t in range(n_c):
@@ -219,15 +227,15 @@ def fill_atlas(lo, hi, fused, labels, window, dest, segment, outside, use_outsid
             continue
         masked = use_outside and segment[t] >= 0
         # the columns whose texel is the image's texel of the same column (no clamping): a plain copy
-        j_lo = max(-pad if pad_from_texture else 0, -c0)
-        j_hi = min(w + pad if pad_from_texture else w, w_img - c0)
+        j_lo = most(-pad if pad_from_texture else 0, -c0)
+        j_hi = least(w + pad if pad_from_texture else w, w_img - c0)
         plain = not masked and j_lo < j_hi
         skip = j_hi - j_lo if plain else 0  # columns copied plainly, left out of the texel loop
         for i in range(-pad, h + pad):
-            ti = i if pad_from_texture else min(max(i, 0), h - 1)
+            ti = i if pad_from_texture else least(most(i, 0), h - 1)
             sr = r0 + ti
             inside_r = 0 <= sr < h_img
-            sr = min(max(sr, 0), h_img - 1)
+            sr = least(most(sr, 0), h_img - 1)
             ar = dest[t, 0] + i
             if plain:
                 # unsigned flat indices: no wraparound checks, so the copy runs at memory speed
@@ -237,10 +245,10 @@ def fill_atlas(lo, hi, fused, labels, window, dest, segment, outside, use_outsid
                     atlas_flat[a0 + k] = fused_flat[f0 + k]
             for jj in range(-pad, w + pad - skip):
                 j = jj + skip if jj >= j_lo else jj
-                tj = j if pad_from_texture else min(max(j, 0), w - 1)
+                tj = j if pad_from_texture else least(most(j, 0), w - 1)
                 sc = c0 + tj
                 inside = inside_r and 0 <= sc < w_img
-                sc = min(max(sc, 0), w_img - 1)
+                sc = least(most(sc, 0), w_img - 1)
                 ac = dest[t, 1] + j
                 if masked and (not inside or labels[sr, sc] != segment[t]):
                     for k in range(3):
@@ -255,12 +263,12 @@ def _bilinear(image, x, y, out):
     """``out (3,)``: ``image (H, W, 3)`` sampled bilinearly at image point (x right, y down; texel
     centres at +0.5), clamped at the border."""
     h, w = image.shape[0], image.shape[1]
-    u = min(max(x - 0.5, 0.0), w - 1.0)
-    v = min(max(y - 0.5, 0.0), h - 1.0)
-    j0 = min(int(u), w - 1)
-    i0 = min(int(v), h - 1)
-    j1 = min(j0 + 1, w - 1)
-    i1 = min(i0 + 1, h - 1)
+    u = least(most(x - 0.5, 0.0), w - 1.0)
+    v = least(most(y - 0.5, 0.0), h - 1.0)
+    j0 = least(np.int64(u), w - 1)
+    i0 = least(np.int64(v), h - 1)
+    j1 = least(j0 + 1, w - 1)
+    i1 = least(i0 + 1, h - 1)
     fu = u - j0
     fv = v - i0
     for k in range(3):
@@ -279,7 +287,7 @@ def _row_span(x0, y0, x1, y1, band, y):
         dy = y - cy
         if dy * dy <= band * band:
             r = np.sqrt(band * band - dy * dy)
-            lo, hi = min(lo, cx - r), max(hi, cx + r)
+            lo, hi = least(lo, cx - r), most(hi, cx + r)
     dx, dy = x1 - x0, y1 - y0
     length = np.sqrt(dx * dx + dy * dy)
     # along: 0 <= ((x - x0) dx + (y - y0) dy) / length^2 <= 1; across: |dx (y - y0) - dy (x - x0)| <= band length
@@ -287,17 +295,17 @@ def _row_span(x0, y0, x1, y1, band, y):
     if dx != 0.0:
         a = x0 - (y - y0) * dy / dx
         b = x0 + (length * length - (y - y0) * dy) / dx
-        s_lo, s_hi = max(s_lo, min(a, b)), min(s_hi, max(a, b))
+        s_lo, s_hi = most(s_lo, least(a, b)), least(s_hi, most(a, b))
     elif not (0.0 <= (y - y0) * dy <= length * length):
         return lo, hi
     if dy != 0.0:
         a = x0 + (dx * (y - y0) - band * length) / dy
         b = x0 + (dx * (y - y0) + band * length) / dy
-        s_lo, s_hi = max(s_lo, min(a, b)), min(s_hi, max(a, b))
+        s_lo, s_hi = most(s_lo, least(a, b)), least(s_hi, most(a, b))
     elif abs(dx * (y - y0)) > band * length:
         return lo, hi
     if s_lo <= s_hi:
-        lo, hi = min(lo, s_lo), max(hi, s_hi)
+        lo, hi = least(lo, s_lo), most(hi, s_hi)
     return lo, hi
 
 
@@ -348,11 +356,12 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
     for t in range(lo, hi):
         u_lo, u_hi, v_lo, v_hi = _edge_area(edges, edge_ptr[t], edge_ptr[t + 1], window[t], pad, band)
         if u_hi > u_lo and v_hi > v_lo:
-            size = max(size, (u_hi - u_lo) * (v_hi - v_lo))
+            size = most(size, (u_hi - u_lo) * (v_hi - v_lo))
     # per texel: the squared distance to the nearest edge (negative outside) and that edge; the texels
     # with an edge, in the order found (int32: an atlas has fewer than 2^31 texels and edges)
     signed = np.empty(size, dtype=np.float32)
-    which = np.full(size, -1, dtype=np.int32)
+    which = np.empty(size, dtype=np.int32)
+    which[:] = -1
     touched = np.empty(size, dtype=np.int32)
     sample = np.empty(3)
     band2 = band * band
@@ -373,14 +382,14 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
             if length2 <= 0.0:
                 continue
             side = 1.0 if dx * (y2 - y0) - dy * (x2 - x0) >= 0.0 else -1.0
-            i_lo = max(int(np.floor(min(y0, y1) - band - r0)), 0)
-            i_hi = min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th)
+            i_lo = most(np.int64(np.floor(least(y0, y1) - band - r0)), 0)
+            i_hi = least(np.int64(np.ceil(most(y0, y1) + band - r0)) + 1, th)
             for i in range(i_lo, i_hi):
                 y = r0 + i + 0.5
                 j_lo, j_hi = _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi)
                 for j in range(j_lo, j_hi):
                     x = c0 + j + 0.5
-                    along = min(max(((x - x0) * dx + (y - y0) * dy) / length2, 0.0), 1.0)
+                    along = least(most(((x - x0) * dx + (y - y0) * dy) / length2, 0.0), 1.0)
                     px, py = x - (x0 + along * dx), y - (y0 + along * dy)
                     d2 = px * px + py * py
                     if d2 >= band2:
@@ -406,14 +415,14 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
             x, y = c0 + j + 0.5, r0 + i + 0.5
             d = np.sqrt(abs(signed[n]))
             d = d if signed[n] >= 0 else -d
-            weight = min(max(0.5 * (1.0 - d / band), 0.0), 1.0)
+            weight = least(most(0.5 * (1.0 - d / band), 0.0), 1.0)
             sx = affine[e, 0, 0] * x + affine[e, 0, 1] * y + affine[e, 0, 2]
             sy = affine[e, 1, 0] * x + affine[e, 1, 1] * y + affine[e, 1, 2]
             _bilinear(fused, sx, sy, sample)
             ar, ac = dest[t, 0] - pad + i, dest[t, 1] - pad + j
             for c in range(3):
                 value = (1.0 - weight) * atlas[ar, ac, c] + weight * sample[c]
-                atlas[ar, ac, c] = min(max(int(value + 0.5), 0), 255)
+                atlas[ar, ac, c] = least(most(np.int64(value + 0.5), 0), 255)
 
 
 @leafjit
@@ -425,10 +434,10 @@ def _edge_area(edges, e0, e1, window, pad, band):
     u_lo, u_hi, v_lo, v_hi = th, 0, tw, 0
     for e in range(e0, e1):
         y0, y1 = edges[e, 1], edges[e, 3]
-        u_lo = min(u_lo, max(int(np.floor(min(y0, y1) - band - r0)), 0))
-        u_hi = max(u_hi, min(int(np.ceil(max(y0, y1) + band - r0)) + 1, th))
-        v_lo = min(v_lo, max(int(np.floor(min(edges[e, 0], edges[e, 2]) - band - c0)), 0))
-        v_hi = max(v_hi, min(int(np.ceil(max(edges[e, 0], edges[e, 2]) + band - c0)) + 1, tw))
+        u_lo = least(u_lo, most(np.int64(np.floor(least(y0, y1) - band - r0)), 0))
+        u_hi = most(u_hi, least(np.int64(np.ceil(most(y0, y1) + band - r0)) + 1, th))
+        v_lo = least(v_lo, most(np.int64(np.floor(least(edges[e, 0], edges[e, 2]) - band - c0)), 0))
+        v_hi = most(v_hi, least(np.int64(np.ceil(most(edges[e, 0], edges[e, 2]) + band - c0)) + 1, tw))
     return u_lo, u_hi, v_lo, v_hi
 
 
@@ -443,14 +452,14 @@ def _edge_columns(x0, y0, x1, y1, side, band, y, c0, v_lo, v_hi):
     slope = side * dy
     reach = 1.5 * np.sqrt(dx * dx + dy * dy) + side * dx * (y - y0)
     if slope > 0.0:
-        x_hi = min(x_hi, x0 + reach / slope)
+        x_hi = least(x_hi, x0 + reach / slope)
     elif slope < 0.0:
-        x_lo = max(x_lo, x0 + reach / slope)
+        x_lo = most(x_lo, x0 + reach / slope)
     elif reach < 0.0:
         return 0, 0
     if x_lo > x_hi:  # (so never an infinity to int)
         return 0, 0
-    return max(int(np.ceil(x_lo - c0 - 0.5)), v_lo), min(int(np.floor(x_hi - c0 - 0.5)) + 1, v_hi)
+    return most(np.int64(np.ceil(x_lo - c0 - 0.5)), v_lo), least(np.int64(np.floor(x_hi - c0 - 0.5)) + 1, v_hi)
 
 
 @ngjit
@@ -469,8 +478,8 @@ def group_bounds(group, values, lo, hi):
         g = group[n]
         for c in range(values.shape[1]):
             for k in range(values.shape[2]):
-                lo[g, k] = min(lo[g, k], values[n, c, k])  # (the same as `if v < lo: lo = v`, NaN too)
-                hi[g, k] = max(hi[g, k], values[n, c, k])
+                lo[g, k] = least(lo[g, k], values[n, c, k])  # (the same as `if v < lo: lo = v`, NaN too)
+                hi[g, k] = most(hi[g, k], values[n, c, k])
 
 
 @ngjit
@@ -623,7 +632,7 @@ def cover_islands(face_chart, face, other, matched, normal, link, island):
             continue
         p, q = _find_root(link, p), _find_root(link, q)
         if p != q:
-            link[max(p, q)] = min(p, q)
+            link[most(p, q)] = least(p, q)
     count = 0
     for c in range(link.shape[0]):  # a root is its island's lowest chart: roots come first in chart order
         if matched[c]:
@@ -697,8 +706,8 @@ def cover_cells(texels, faces, group, h, cell, n_row, n_col, x, y, key):
         for c in range(3):
             x[n, c] = texels[m, c, 0]
             y[n, c] = h - texels[m, c, 1]
-        row = int((y[n, 0] + y[n, 1] + y[n, 2]) / (3 * cell))
-        col = int((x[n, 0] + x[n, 1] + x[n, 2]) / (3 * cell))
+        row = np.int64((y[n, 0] + y[n, 1] + y[n, 2]) / (3 * cell))
+        col = np.int64((x[n, 0] + x[n, 1] + x[n, 2]) / (3 * cell))
         key[m] = (group[m] * n_row + row) * n_col + col
 
 

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from . import leafjit, ngjit
+from . import leafjit, least, most, ngjit
 
 
 @leafjit
@@ -21,8 +21,8 @@ def sobel_at(g, i, j):
     difference along the derivative's axis, then the 1-2-1 sum across it.
     """
     H, W = g.shape
-    i0, i2 = max(i - 1, 0), min(i + 1, H - 1)
-    j0, j2 = max(j - 1, 0), min(j + 1, W - 1)
+    i0, i2 = most(i - 1, 0), least(i + 1, H - 1)
+    j0, j2 = most(j - 1, 0), least(j + 1, W - 1)
     sx = 2.0 * (g[i, j2] - g[i, j0]) + ((g[i0, j2] - g[i0, j0]) + (g[i2, j2] - g[i2, j0]))
     sy = 2.0 * (g[i2, j] - g[i0, j]) + ((g[i2, j0] - g[i0, j0]) + (g[i2, j2] - g[i0, j2]))
     return sx, sy
@@ -79,8 +79,8 @@ def gradient_rows(lo, hi, top, fused, sources, constants, rf2, cf2, ag, q_num, q
                 sx, sy = sobel_at(sources[k], b, j)
                 g_s = np.sqrt(sx * sx + sy * sy)
                 a_s = math.atan(sy / sx) if sx != 0.0 else half_pi
-                high = max(g_s, g_f)
-                G = min(g_s, g_f) / high if high > 0.0 else 1.0  # g_F / g_S if g_S > g_F else g_S / g_F
+                high = most(g_s, g_f)
+                G = least(g_s, g_f) / high if high > 0.0 else 1.0  # g_F / g_S if g_S > g_F else g_S / g_F
                 A = 1.0 - abs(a_s - a_f) / half_pi
                 q_g = gamma_g / (1.0 + np.exp(kappa_g * (G - sigma_g)))
                 q_a = gamma_a / (1.0 + np.exp(kappa_a * (A - sigma_a)))

@@ -7,7 +7,7 @@ kernels release the GIL).
 
 import numpy as np
 
-from . import leafjit, ngjit
+from . import leafjit, least, most, ngjit
 
 
 @ngjit
@@ -69,7 +69,7 @@ def valid_mean(lo, hi, gray, valid, has_valid, out):
                 if not has_valid or valid[k, i, j]:
                     s += gray[k, i, j]
                     n += 1
-            out[i, j] = s / max(n, 1)
+            out[i, j] = s / most(n, 1)
 
 
 @leafjit
@@ -107,7 +107,7 @@ def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice, composi
     deviations of three rows are kept in a ring, so each is computed once.
     """
     K, H, W = gray.shape
-    ring = np.zeros((3, K, W), dtype=np.float32)  # rows i - 1, i, i + 1 at slots (i - 1) % 3, i % 3, (i + 1) % 3
+    ring = np.empty((3, K, W), dtype=np.float32)  # rows i - 1, i, i + 1 at slots (i - 1) % 3, i % 3, (i + 1) % 3
     box = np.empty((K, W + 2), dtype=np.float32)  # 3-row sums, one zero column each side
     box[:, 0] = 0.0
     box[:, W + 1] = 0.0
@@ -173,7 +173,7 @@ def least_deviation(lo, hi, gray, predicted, valid, has_valid, rows, out):
             for k in range(K):
                 if not has_valid or valid[k, i, j]:
                     e = gray[k, i, j] - predicted[i, j]
-                    low = min(low, e * e)
+                    low = least(low, e * e)
             out[t, j] = low
 
 
@@ -240,7 +240,7 @@ def blur_cost(gray, rows, taps, valid, has_valid, scratch, blurred):
                     if m != k:
                         e = gray[m, i, j] - blurred[k, j]
                         s += e * e
-                best = min(best, s)
+                best = least(best, s)
             total += best
             count += 1
     return total, count

@@ -18,7 +18,7 @@ float64 and the top-left fill rule draws a shared edge once.
 
 import numpy as np
 
-from . import inlined, leafjit, llvm_inlined, ngjit
+from . import inlined, leafjit, least, llvm_inlined, most, ngjit
 
 # The helpers of ``shade_rows`` cost nothing: the kernel's machine code is that of the loop with their
 # code written out (the light sum: up to register allocation). Plain njit helpers are not: LLVM's cost
@@ -307,10 +307,10 @@ def setup_range(lo, hi, screen, faces, state, clip_c, width, height, cull, sxy, 
             plane[t, k, 1] = -(ex - sx) * scale
             plane[t, k, 2] = (sy * (ex - sx) - sx * (ey - sy)) * scale
         # pixels whose centre (j + 0.5, i + 0.5) lies in the bounding box
-        j0 = max(0, int(np.ceil(min(ax, bx, cx) - 0.5)))
-        j1 = min(width - 1, int(np.floor(max(ax, bx, cx) - 0.5)))
-        i0 = max(0, int(np.ceil(min(ay, by, cy) - 0.5)))
-        i1 = min(height - 1, int(np.floor(max(ay, by, cy) - 0.5)))
+        j0 = most(0, np.int64(np.ceil(least(least(ax, bx), cx) - 0.5)))
+        j1 = least(width - 1, np.int64(np.floor(most(most(ax, bx), cx) - 0.5)))
+        i0 = most(0, np.int64(np.ceil(least(least(ay, by), cy) - 0.5)))
+        i1 = least(height - 1, np.int64(np.floor(most(most(ay, by), cy) - 0.5)))
         if j0 > j1 or i0 > i1:
             continue
         bbox[t, 0], bbox[t, 1], bbox[t, 2], bbox[t, 3] = j0, j1, i0, i1
@@ -335,7 +335,7 @@ def bin_count_range(c0, c1, chunk, bbox, ok, band_h, counts):
     for c in range(c0, c1):
         for b in range(counts.shape[1]):  # (loops, not slices: slices compile several times slower)
             counts[c, b] = 0
-        for t in range(c * chunk, min(n, (c + 1) * chunk)):
+        for t in range(c * chunk, least(n, (c + 1) * chunk)):
             if ok[t]:
                 for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
                     counts[c, b] += 1
@@ -348,7 +348,7 @@ def setup_count_range(c0, c1, chunk, screen, faces, state, clip_c, width, height
     by ``bin_count_range`` while its boxes are still in cache (arguments as there)."""
     n = ok.shape[0]
     for c in range(c0, c1):
-        setup_range(c * chunk, min(n, (c + 1) * chunk), screen, faces, state, clip_c, width, height, cull, sxy,
+        setup_range(c * chunk, least(n, (c + 1) * chunk), screen, faces, state, clip_c, width, height, cull, sxy,
                     inv_w, plane, bbox, ok)
         bin_count_range(c, c + 1, chunk, bbox, ok, band_h, counts)
 
@@ -366,7 +366,7 @@ def bin_fill_range(c0, c1, chunk, bbox, ok, band_h, offsets, items):
     for c in range(c0, c1):
         for b in range(offsets.shape[1]):
             fill[b] = offsets[c, b]
-        for t in range(c * chunk, min(n, (c + 1) * chunk)):
+        for t in range(c * chunk, least(n, (c + 1) * chunk)):
             if ok[t]:
                 for b in range(bbox[t, 2] // band_h, bbox[t, 3] // band_h + 1):
                     items[fill[b]] = t
@@ -425,9 +425,9 @@ def tile_minima(zbuf, n_rows, zmin):
     for ti in range(zmin.shape[0]):
         for tj in range(zmin.shape[1]):
             m = np.inf
-            for i in range(ti * ZTILE, min((ti + 1) * ZTILE, n_rows)):
-                for j in range(tj * ZTILE, min((tj + 1) * ZTILE, width)):
-                    m = min(m, zbuf[i, j])
+            for i in range(ti * ZTILE, least((ti + 1) * ZTILE, n_rows)):
+                for j in range(tj * ZTILE, least((tj + 1) * ZTILE, width)):
+                    m = least(m, zbuf[i, j])
             zmin[ti, tj] = m
 
 
@@ -461,13 +461,13 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
     height, width = ids.shape
     zbuf = np.empty((band_h, width))  # interpolated 1 / w of the band: larger is nearer
     zmin = np.empty((-(-band_h // ZTILE), -(-width // ZTILE)))
-    most = 0
+    widest = 0
     for b in range(b0, b1):
-        most = max(most, starts[b + 1] - starts[b])
-    back = np.empty(most, np.int64)  # the band's back faces
+        widest = most(widest, starts[b + 1] - starts[b])
+    back = np.empty(widest, np.int64)  # the band's back faces
     for b in range(b0, b1):
         r0 = b * band_h
-        r1 = min(r0 + band_h, height)
+        r1 = least(r0 + band_h, height)
         zbuf[:] = -1.0
         for i in range(r0, r1):  # background until a triangle is drawn
             for j in range(width):
@@ -484,7 +484,7 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
                 n_back += 1
                 continue
             draw_triangle(t, ax, ay, wa, bx, by, wb, cx, cy, wc, 1.0 / area2, bbox[t, 0], bbox[t, 1],
-                          max(bbox[t, 2], r0), min(bbox[t, 3], r1 - 1), r0, inv_far, zbuf, ids)
+                          most(bbox[t, 2], r0), least(bbox[t, 3], r1 - 1), r0, inv_far, zbuf, ids)
         if n_back == 0:
             continue
         tile_minima(zbuf, r1 - r0, zmin)  # a lower bound of zbuf from now on
@@ -492,8 +492,8 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
             t = back[q]
             wa, wb, wc = inv_w[t, 0], inv_w[t, 1], inv_w[t, 2]
             j0, j1 = bbox[t, 0], bbox[t, 1]
-            i0, i1 = max(bbox[t, 2], r0), min(bbox[t, 3], r1 - 1)
-            nearest = max(wa, wb, wc) * (1.0 + Z_SLACK)  # no pixel of t has a larger interpolated 1 / w
+            i0, i1 = most(bbox[t, 2], r0), least(bbox[t, 3], r1 - 1)
+            nearest = most(most(wa, wb), wc) * (1.0 + Z_SLACK)  # no pixel of t has a larger interpolated 1 / w
             hidden = True
             for ti in range((i0 - r0) // ZTILE, (i1 - r0) // ZTILE + 1):
                 for tj in range(j0 // ZTILE, j1 // ZTILE + 1):
@@ -523,21 +523,21 @@ def sample_texture(texture, u, v, bilinear, repeat):
         u -= np.floor(u)
         v -= np.floor(v)
     else:
-        u = min(max(u, -1.0), 2.0)
-        v = min(max(v, -1.0), 2.0)
+        u = least(most(u, -1.0), 2.0)
+        v = least(most(v, -1.0), 2.0)
     if bilinear:
         x = u * tw - 0.5
         y = (1.0 - v) * th - 0.5
         x0 = np.floor(x)
         y0 = np.floor(y)
         fx, fy = x - x0, y - y0
-        ca, ra = int(x0), int(y0)
+        ca, ra = np.int64(x0), np.int64(y0)
         cb, rb = ca + 1, ra + 1
         if repeat:
             ca, cb, ra, rb = ca % tw, cb % tw, ra % th, rb % th
         else:  # clamp to edge
-            ca, cb = min(max(ca, 0), tw - 1), min(max(cb, 0), tw - 1)
-            ra, rb = min(max(ra, 0), th - 1), min(max(rb, 0), th - 1)
+            ca, cb = least(most(ca, 0), tw - 1), least(most(cb, 0), tw - 1)
+            ra, rb = least(most(ra, 0), th - 1), least(most(rb, 0), th - 1)
         ca, cb, ra, rb = np.uint64(ca), np.uint64(cb), np.uint64(ra), np.uint64(rb)  # (no wraparound code)
         w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
         w10, w11 = (1 - fx) * fy, fx * fy
@@ -548,11 +548,11 @@ def sample_texture(texture, u, v, bilinear, repeat):
         tb = (w00 * texture[ra, ca, 2] + w01 * texture[ra, cb, 2]
               + w10 * texture[rb, ca, 2] + w11 * texture[rb, cb, 2]) * INV255
     else:
-        ca, ra = int(np.floor(u * tw)), int(np.floor((1.0 - v) * th))
+        ca, ra = np.int64(np.floor(u * tw)), np.int64(np.floor((1.0 - v) * th))
         if repeat:
             ca, ra = ca % tw, ra % th
         else:
-            ca, ra = min(max(ca, 0), tw - 1), min(max(ra, 0), th - 1)
+            ca, ra = least(most(ca, 0), tw - 1), least(most(ra, 0), th - 1)
         tr, tg, tb = texture[ra, ca, 0] * INV255, texture[ra, ca, 1] * INV255, texture[ra, ca, 2] * INV255
     return tr, tg, tb
 
@@ -613,7 +613,7 @@ def light_sum(s, normal, position, to_eye, ambient, member, dir_l, dir_c, pt_pos
             lx, ly, lz = lx / dist, ly / dist, lz / dist
             # the fall-off's denominator is > 0 (lights.py), but a + b d + c d^2 can underflow to 0 next to
             # the light: 1e300 then (saturated, not inf, whose products with 0 would be nan)
-            att = 1.0 / max(pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist, 1e-300)
+            att = 1.0 / most(pt_att[p, 0] + pt_att[p, 1] * dist + pt_att[p, 2] * dist * dist, 1e-300)
             cr, cg, cb = pt_c[p, 0] * att, pt_c[p, 1] * att, pt_c[p, 2] * att
         ndl = nx * lx + ny * ly + nz * lz  # Lambert: cos theta = N . L
         if ndl <= 0.0:
@@ -706,7 +706,7 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     width = image.shape[2]
     scale = 255.0 / (ssaa * ssaa)
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
-    acc = np.zeros((n_sets, 3))  # sums over the samples of a pixel, images 1.. (image 0 sums in scalars)
+    acc = np.empty((n_sets, 3))  # sums over the samples of a pixel, images 1.. (image 0 sums in scalars)
     ex = ey = ez = 0.0
     # (loop invariants LLVM does not hoist: it cannot tell that writing the image leaves them unchanged)
     back_r, back_g, back_b = background[0] / 255.0, background[1] / 255.0, background[2] / 255.0
@@ -769,9 +769,9 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                         (dr, dg, db), (spec_r, spec_g, spec_b) = light_sum(
                             s, (nx, ny, nz), (wx, wy, wz), (ex, ey, ez), ambient, member, dir_l, dir_c, pt_pos, pt_c,
                             pt_att, specular, shininess)
-                        cr = min(max(tr * dr + spec_r, 0.0), 1.0)
-                        cg = min(max(tg * dg + spec_g, 0.0), 1.0)
-                        cb = min(max(tb * db + spec_b, 0.0), 1.0)
+                        cr = least(most(tr * dr + spec_r, 0.0), 1.0)
+                        cg = least(most(tg * dg + spec_g, 0.0), 1.0)
+                        cb = least(most(tb * db + spec_b, 0.0), 1.0)
                         if s == 0:
                             a0r += cr
                             a0g += cg
@@ -780,13 +780,13 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
                             acc[s, 0] += cr
                             acc[s, 1] += cg
                             acc[s, 2] += cb
-                    dmin = min(dmin, d)
-            image[0, i, j, 0] = np.uint8(min(np.floor(a0r * scale + 0.5), 255.0))
-            image[0, i, j, 1] = np.uint8(min(np.floor(a0g * scale + 0.5), 255.0))
-            image[0, i, j, 2] = np.uint8(min(np.floor(a0b * scale + 0.5), 255.0))
+                    dmin = least(dmin, d)
+            image[0, i, j, 0] = np.uint8(least(np.floor(a0r * scale + 0.5), 255.0))
+            image[0, i, j, 1] = np.uint8(least(np.floor(a0g * scale + 0.5), 255.0))
+            image[0, i, j, 2] = np.uint8(least(np.floor(a0b * scale + 0.5), 255.0))
             for s in range(1, n_sets):
-                image[s, i, j, 0] = np.uint8(min(np.floor(acc[s, 0] * scale + 0.5), 255.0))
-                image[s, i, j, 1] = np.uint8(min(np.floor(acc[s, 1] * scale + 0.5), 255.0))
-                image[s, i, j, 2] = np.uint8(min(np.floor(acc[s, 2] * scale + 0.5), 255.0))
+                image[s, i, j, 0] = np.uint8(least(np.floor(acc[s, 0] * scale + 0.5), 255.0))
+                image[s, i, j, 1] = np.uint8(least(np.floor(acc[s, 1] * scale + 0.5), 255.0))
+                image[s, i, j, 2] = np.uint8(least(np.floor(acc[s, 2] * scale + 0.5), 255.0))
             if want_depth is not None:
                 depth[i, j] = dmin

@@ -8,7 +8,7 @@ vector code without clamped indices.
 
 import numpy as np
 
-from . import leafjit, ngjit
+from . import leafjit, least, most, ngjit
 from .pixel_fusion import picked_gray_row
 
 
@@ -25,16 +25,16 @@ def mean_row(a0, a1, a2, out):
     for j in range(1, W - 1):
         out[j] = (a0[j - 1] + a0[j] + a0[j + 1] + a1[j - 1] + a1[j] + a1[j + 1]
                   + a2[j - 1] + a2[j] + a2[j + 1]) / 9.0
-    for j in range(0, W, max(W - 1, 1)):  # the two border columns (one when W == 1)
-        j0 = max(j - 1, 0)
-        j2 = min(j + 1, W - 1)
+    for j in range(0, W, most(W - 1, 1)):  # the two border columns (one when W == 1)
+        j0 = most(j - 1, 0)
+        j2 = least(j + 1, W - 1)
         out[j] = (a0[j0] + a0[j] + a0[j2] + a1[j0] + a1[j] + a1[j2] + a2[j0] + a2[j] + a2[j2]) / 9.0
 
 
 @leafjit
 def level(v, levels):
     """floor(levels * v / 255 + 1e-9), clipped to 0..255 (paper eq. 2)."""
-    return min(max(np.floor(levels * v / 255.0 + 1e-9), 0.0), 255.0)
+    return least(most(np.floor(levels * v / 255.0 + 1e-9), 0.0), 255.0)
 
 
 @ngjit
@@ -53,9 +53,9 @@ def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, lev
     W = q.shape[1] if q.shape[0] > 0 else smoothed.shape[1]
     ring = np.empty((passes + 1, 3, W))
     bad = 0
-    first = max(0, lo - passes)
+    first = most(0, lo - passes)
     for r in range(first, hi + passes):
-        if r < min(H, hi + passes):  # pass 0: the gray row r
+        if r < least(H, hi + passes):  # pass 0: the gray row r
             row = ring[0, r % 3]
             if plain.shape[0] > 0:
                 src = plain[r]
@@ -67,9 +67,9 @@ def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, lev
                 picked_gray_row(values, colour, tables, index, r, row)
         for p in range(1, passes + 1):
             m = r - p  # pass p's row m needs pass p - 1's rows m - 1, m, m + 1 (clamped)
-            if m < max(0, lo - (passes - p)) or m > min(H - 1, hi - 1 + passes - p):
+            if m < most(0, lo - (passes - p)) or m > least(H - 1, hi - 1 + passes - p):
                 continue
-            mean_row(ring[p - 1, max(m - 1, 0) % 3], ring[p - 1, m % 3], ring[p - 1, min(m + 1, H - 1) % 3],
+            mean_row(ring[p - 1, most(m - 1, 0) % 3], ring[p - 1, m % 3], ring[p - 1, least(m + 1, H - 1) % 3],
                      ring[p, m % 3])
         m = r - passes
         if lo <= m < hi:
@@ -108,13 +108,13 @@ def raw_dam_row(q, i, threshold, out):
     is vector code on 32 pixels at once (in int32 it ran on 8, 16 times slower).
     """
     H, W = q.shape
-    a = q[max(i - 1, 0)]
+    a = q[most(i - 1, 0)]
     b = q[i]
-    c = q[min(i + 1, H - 1)]
+    c = q[least(i + 1, H - 1)]
     if threshold < 0:
         out[:] = 1
         return
-    t = np.uint8(min(threshold, 8))
+    t = np.uint8(least(threshold, 8))
     one = np.uint8(1)
     zero = np.uint8(0)
     for j in range(1, W - 1):
@@ -123,9 +123,9 @@ def raw_dam_row(q, i, threshold, out):
                      + (one if b[j - 1] < v else zero) + (one if b[j + 1] < v else zero)
                      + (one if c[j - 1] < v else zero) + (one if c[j] < v else zero) + (one if c[j + 1] < v else zero))
         out[j] = n > t
-    for j in range(0, W, max(W - 1, 1)):  # the two border columns (one when W == 1)
-        j0 = max(j - 1, 0)
-        j2 = min(j + 1, W - 1)
+    for j in range(0, W, most(W - 1, 1)):  # the two border columns (one when W == 1)
+        j0 = most(j - 1, 0)
+        j2 = least(j + 1, W - 1)
         v = b[j]
         n = (np.int32(a[j0] < v) + np.int32(a[j] < v) + np.int32(a[j2] < v) + np.int32(b[j0] < v)
              + np.int32(b[j2] < v) + np.int32(c[j0] < v) + np.int32(c[j] < v) + np.int32(c[j2] < v))
@@ -157,24 +157,25 @@ def dam_rows(lo, hi, q, threshold, width, dams):
     """
     H, W = q.shape
     span = 2 * width + 1
-    ring = np.zeros((span, W), np.uint8)
+    ring = np.empty((span, W), np.uint8)
+    ring[:] = 0
     tmp = np.empty(W, np.uint8)
-    for r in range(max(0, lo - width), min(H, hi + width)):
+    for r in range(most(0, lo - width), least(H, hi + width)):
         row = ring[r % span]
         raw_dam_row(q, r, threshold, row)
         widen_row(row, width, tmp)
         m = r - width  # its rows m - width .. m + width (inside the image) are in the ring now
-        if r == min(H, hi + width) - 1:
+        if r == least(H, hi + width) - 1:
             last = hi - 1  # the bottom rows: no more rows below
         else:
             last = m
-        for i in range(max(lo, m), last + 1):
+        for i in range(most(lo, m), last + 1):
             if i < lo:
                 continue
             out = dams[i]
             for j in range(W):
                 out[j] = False
-            for rr in range(max(0, i - width), min(H - 1, i + width) + 1):
+            for rr in range(most(0, i - width), least(H - 1, i + width) + 1):
                 src = ring[rr % span]
                 for j in range(W):
                     out[j] |= src[j] != 0
@@ -318,7 +319,7 @@ def label_stats(lo, hi, labels, sizes, first_pixel):
     for p in range(lo * labels.shape[1], hi * labels.shape[1]):
         lab = flat[p]
         sizes[lab] += 1
-        first_pixel[lab] = min(first_pixel[lab], p)
+        first_pixel[lab] = least(first_pixel[lab], p)
 
 
 @ngjit
@@ -402,7 +403,7 @@ def fill_rows(lo, hi, labels, above, below, first_fill):
             # scipy computes these in float64; every quantity is an integer below 2^53 (W^3, W H^2),
             # so integer arithmetic makes the same comparisons, hence the same ties
             n = -1
-            for col in range(max(gap_lo - 1, 0), min(gap_hi, W - 1) + 1):
+            for col in range(most(gap_lo - 1, 0), least(gap_hi, W - 1) + 1):
                 fr = fi[col]
                 if fr < 0:
                     continue
@@ -431,7 +432,7 @@ def fill_rows(lo, hi, labels, above, below, first_fill):
                     if col <= s:
                         break
                     l += 1
-                end = gap_hi if l == n else min(gap_hi, s + 1)
+                end = gap_hi if l == n else least(gap_hi, s + 1)
                 lab = labels[fi[g[l]], g[l]]
                 for c in range(col, end):
                     row[c] = lab
