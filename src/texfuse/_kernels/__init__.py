@@ -30,8 +30,11 @@ ngjit = numba.njit(**_FAST_COMPILE)
 #: helpers, and row kernels, that only other kernels call: no Python wrapper, and no reference counting
 #: of their arrays (it costs an atomic operation per call); they must not allocate
 leafjit = numba.njit(**_FAST_COMPILE, _nrt=False, no_cpython_wrapper=True)
-#: helpers whose code numba writes into the calling kernel before typing (``inline="always"``);
-#: they must call no other helper (that call would stay a call)
+#: helpers whose code numba writes into the calling kernel before typing (``inline="always"``): no
+#: function of their own to compile, optimise and link. This pays most for a chain of helpers (a
+#: helper's code is optimised again in each library it is linked into: scan_row and the two it calls,
+#: 0.8 s of scan_band's compile); inlining into a large kernel can cost more than it saves
+#: (blend_seams' three took 0.4 s longer), so each is measured with ``bench/compile.py``
 inlined = numba.njit(inline="always", error_model="numpy", no_cfunc_wrapper=True, no_cpython_wrapper=True)
 #: helpers LLVM always inlines into the calling kernel (``forceinline``), their arrays not reference
 #: counted (``_nrt=False``): they must not allocate

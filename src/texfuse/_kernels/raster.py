@@ -317,7 +317,7 @@ def setup_range(lo, hi, screen, faces, state, clip_c, width, height, cull, sxy, 
         ok[t] = True
 
 
-@leafjit
+@inlined
 def bin_count_range(c0, c1, chunk, bbox, ok, band_h, counts):
     """Count, for triangle chunks c0..c1-1 (``chunk`` triangles each), the triangles touching each band.
 
@@ -418,7 +418,7 @@ def draw_triangle(t, ax, ay, wa, bx, by, wb, cx, cy, wc, inv_area, j0, j1, i0, i
             e2 += by - ay
 
 
-@leafjit
+@inlined
 def tile_minima(zbuf, n_rows, zmin):
     """``zmin[ti, tj]``: the smallest of ``zbuf`` (its first n_rows rows) over each ZTILE x ZTILE tile."""
     width = zbuf.shape[1]

@@ -8,7 +8,7 @@ vector code without clamped indices.
 
 import numpy as np
 
-from . import leafjit, least, most, ngjit
+from . import inlined, leafjit, least, most, ngjit
 from .pixel_fusion import picked_gray_row
 
 
@@ -98,7 +98,7 @@ def reduce_rows(lo, hi, smoothed, levels, q):
 
 # --------------------------------------------------------------------------- dams (arrows) and closing
 
-@leafjit
+@inlined
 def raw_dam_row(q, i, threshold, out):
     """out[j] = 1 where pixel (i, j) has more than ``threshold`` lower 8-neighbours (Q replicated outside).
 
@@ -132,7 +132,7 @@ def raw_dam_row(q, i, threshold, out):
         out[j] = n > threshold
 
 
-@leafjit
+@inlined
 def widen_row(row, width, tmp):
     """Dilate a 0/1 row by ``width`` columns each side (``width`` 3-wide ORs, inside the row)."""
     W = row.shape[0]
