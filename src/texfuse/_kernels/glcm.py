@@ -156,12 +156,12 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
             area += run_hi[u] - run_lo[u]
         max_area = most(max_area, least(area, dense_from))
     n_blocks = (n_cells + BLOCK - 1) // BLOCK
-    hist = np.empty(n_blocks * BLOCK, dtype=np.int32)
+    hist = np.empty(n_blocks * BLOCK, np.int32)
     hist[:] = 0
-    marked_words = np.empty((n_blocks + 7) // 8, dtype=np.uint64)  # 8 block marks a word: swept 8 at once
+    marked_words = np.empty((n_blocks + 7) // 8, np.uint64)  # 8 block marks a word: swept 8 at once
     marked = marked_words.view(np.uint8)
     marked_words[:] = 0
-    touched = np.empty(max_area, dtype=np.uint32)
+    touched = np.empty(max_area, np.uint32)
     term = np.empty(TERM_CACHE)
     term[:] = 0.0  # term[c] = p ln p of a cell holding c pairs; term[0] = 0.0
     shift = np.uint32(BLOCK_SHIFT)

@@ -101,16 +101,16 @@ def min_cost_assignment(cost, col_of_row):
     v = np.empty(n_c)
     v[:] = 0.0
     dist = np.empty(n_c)  # cost of the shortest path found so far to each column
-    came_from = np.empty(n_c, dtype=np.int64)  # the row before each column on that path
+    came_from = np.empty(n_c, np.int64)  # the row before each column on that path
     came_from[:] = -1
-    row_of_col = np.empty(n_c, dtype=np.int64)
+    row_of_col = np.empty(n_c, np.int64)
     row_of_col[:] = -1
     col_of_row[:] = -1
-    row_seen = np.empty(n_r, dtype=np.bool_)
+    row_seen = np.empty(n_r, np.bool_)
     row_seen[:] = False
-    col_done = np.empty(n_c, dtype=np.bool_)
+    col_done = np.empty(n_c, np.bool_)
     col_done[:] = False
-    todo = np.empty(n_c, dtype=np.int64)  # columns not yet reached, in scan order
+    todo = np.empty(n_c, np.int64)  # columns not yet reached, in scan order
     for start in range(n_r):
         for t in range(n_c):
             todo[t] = n_c - 1 - t
@@ -359,10 +359,10 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
             size = most(size, (u_hi - u_lo) * (v_hi - v_lo))
     # per texel: the squared distance to the nearest edge (negative outside) and that edge; the texels
     # with an edge, in the order found (int32: an atlas has fewer than 2^31 texels and edges)
-    signed = np.empty(size, dtype=np.float32)
-    which = np.empty(size, dtype=np.int32)
+    signed = np.empty(size, np.float32)
+    which = np.empty(size, np.int32)
     which[:] = -1
-    touched = np.empty(size, dtype=np.int32)
+    touched = np.empty(size, np.int32)
     sample = np.empty(3)
     band2 = band * band
     for t in range(lo, hi):

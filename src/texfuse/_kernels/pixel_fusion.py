@@ -19,7 +19,7 @@ runs them over row ranges or bands on the shared pool (``texfuse._threads``).
 """
 
 import numpy as np
-from . import inlined, leafjit, ngjit
+from . import inlined, leafjit, llvm_inlined, ngjit
 
 
 @leafjit
@@ -78,7 +78,7 @@ def seed_row(g, out_f, out_s, ks):
         out_s[j] = bk
 
 
-@inlined
+@llvm_inlined
 def _add_three(s, n, row, j):
     """``s + row[j - 1] + row[j] + row[j + 1]`` (those inside the row, added in that order), and n + their number."""
     if j > 0:
@@ -123,7 +123,7 @@ def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
         count[j] = n
 
 
-@inlined
+@llvm_inlined
 def _nearest(g, n, j, s, K):
     """The k with the least |n g[k, j] - s|, ties to the larger g[k, j], then to the lowest k."""
     bd = abs(n * g[0, j] - s)

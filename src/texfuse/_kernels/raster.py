@@ -510,7 +510,7 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
                           ids)
 
 
-@inlined
+@llvm_inlined
 def sample_texture(texture, u, v, bilinear, repeat):
     """The colour (0..1) of ``texture`` at texture coordinates (u, v), nearest texel or bilinear.
 
@@ -557,7 +557,7 @@ def sample_texture(texture, u, v, bilinear, repeat):
     return tr, tg, tb
 
 
-@inlined
+@llvm_inlined
 def surface_normal(f, u0, u1, u2, smooth, normals, normal_index, face_n):
     """The unit normal of face f at weights (u0, u1, u2) of its corners.
 

@@ -377,9 +377,9 @@ def fill_rows(lo, hi, labels, above, below, first_fill):
     the first flat index filled with label l here.
     """
     H, W = labels.shape
-    fi = np.empty(W, dtype=np.int64)  # pass 1's row i: the row of each column's nearest kept pixel, -1 for none
-    g = np.empty(W, dtype=np.int64)  # columns on the lower envelope
-    gw = np.empty(W, dtype=np.int64)  # their squared row distance to row i
+    fi = np.empty(W, np.int64)  # pass 1's row i: the row of each column's nearest kept pixel, -1 for none
+    g = np.empty(W, np.int64)  # columns on the lower envelope
+    gw = np.empty(W, np.int64)  # their squared row distance to row i
     for i in range(lo, hi):
         row = labels[i]
         for j in range(W):  # vector code
