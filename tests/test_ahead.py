@@ -12,7 +12,9 @@ import pytest
 
 pytestmark = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="nothing compiles without the JIT")
 
-MESH_SIDE = ("raster", "mapping", "geometry", "charts", "metrics", "pictures")
+#: the kernel modules of the steps after the fusion that the stand-in compiles (the fusion's metrics are
+#: not among them: the run computes them itself, right after fusing)
+MESH_SIDE = ("raster", "mapping", "geometry", "charts", "pictures")
 
 
 def _env(cache: Path) -> dict:
@@ -40,6 +42,7 @@ _mesh_side(primitive("torus"), MappingParams(), RenderParams(size=RUN_SIZE), [pa
     compiled = set(re.findall(r"data saved to '[^']*/(\w+)\.\w+-\d+\.py", done.stdout + done.stderr))
     assert compiled, "nothing compiled: the fusion's kernels should have"
     assert not compiled & set(MESH_SIDE), compiled
+    assert "metrics" in compiled, compiled
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads process states from /proc (Linux)")

@@ -81,11 +81,12 @@ def _watch_parent() -> None:
 
 
 def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
-    """The child: the metrics, renders, exports, mapping and fusion pictures of a stand-in, in that order.
+    """The child: the renders, exports, mapping and fusion pictures of a stand-in, in that order.
 
-    The parent needs them in the opposite order, once it has fused: so the
-    two meet in the middle when this process has not finished by then, and
-    neither compiles what the other has.
+    The parent needs them in the opposite order, once it has fused (and has
+    computed the fusion's metrics, whose kernels it compiles itself, so that
+    this process has less to do): so the two meet in the middle when this
+    process has not finished by then.
     """
     import dataclasses
     import signal
@@ -105,7 +106,7 @@ def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
     from .fusion import FusionResult
     from .mapping import map_texture
     from .mesh import TexturedMesh, primitive
-    from .pipeline import _metrics, render_all, write_fusion
+    from .pipeline import render_all, write_fusion
 
     mesh = primitive("sphere", subdivisions=4) if mesh is None else mesh
     fused = np.random.default_rng(0).integers(0, 256, (64, 64, 3), dtype=np.uint8)
@@ -121,7 +122,6 @@ def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
     normals = dict(shading=render.shading, crease_angle=render.crease_angle)
     with tempfile.TemporaryDirectory(prefix="texfuse-ahead-") as tmp:
         folder = Path(tmp)
-        _metrics([fused, fused], fused)
         if renders:
             render_all(textured, lights, dataclasses.replace(render, size=(64, 64)))
         export_obj(textured, folder / "model.obj", **normals)

@@ -121,14 +121,14 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
             result = fuse(images, names=input_names, progress=progress, **fusion.kwargs())
             timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
             files = write_fusion(tmp, result, progress, timings)
+            sources = [to_rgb8(as_image(im)) for im in images]
+            with timed(progress, timings, "metrics"):  # here, on a first run, while the other process compiles
+                metrics = _metrics(sources, result.fused)
             textured, mreport = map_texture(mesh, result, progress=progress, **mapping.kwargs())
             timings.update({f"mapping: {k}": v for k, v in mreport.timings.items()})
             files.update(write_model(tmp, textured, mreport, render, progress, timings))
             shown, covered = render_all(textured, lights, render, progress, timings) if renders else ({}, None)
             files.update(zip(shown, save_images((tmp / f"{name}.png", img) for name, img in shown.items())))
-            sources = [to_rgb8(as_image(im)) for im in images]
-            with timed(progress, timings, "metrics"):
-                metrics = _metrics(sources, result.fused)
             timings["total"] = time.perf_counter() - t_start
             report = {
                 "texfuse": versions()["texfuse"],
