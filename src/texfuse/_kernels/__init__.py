@@ -31,11 +31,11 @@ ngjit = numba.njit(**_FAST_COMPILE)
 #: of their arrays (it costs an atomic operation per call); they must not allocate
 leafjit = numba.njit(**_FAST_COMPILE, _nrt=False, no_cpython_wrapper=True)
 #: helpers whose code numba writes into the calling kernel before typing (``inline="always"``): no
-#: function of their own to compile, optimise and link. This pays most for a chain of helpers that one
-#: kernel calls (a helper's code is optimised again in each library it is linked into: scan_row and the
-#: two it calls). But numba reads the helper's bytecode anew at every call site (about 0.1 s a site for
-#: _nearest), and a larger kernel can take longer to optimise (blend_seams' helpers, 0.4 s): so a helper
-#: called from several sites is ``llvm_inlined``, and each choice was timed (``bench/compile.py``)
+#: function of their own to compile, optimise and link. But numba reads the helper's bytecode anew at
+#: every call site (about 0.1 s a site for the scan's _nearest), and the kernel can come out slower (the
+#: scan's row helpers inlined so lost their vector loop: 2.3 x slower). So each use was timed, compile
+#: (``bench/compile.py``) and run (``bench/fusion.py``, ``bench/render.py``); a helper called from
+#: several sites is ``llvm_inlined``
 inlined = numba.njit(inline="always", error_model="numpy", no_cfunc_wrapper=True, no_cpython_wrapper=True)
 #: helpers LLVM always inlines into the calling kernel (``forceinline``), their arrays not reference
 #: counted (``_nrt=False``): they must not allocate

@@ -19,7 +19,7 @@ runs them over row ranges or bands on the shared pool (``texfuse._threads``).
 """
 
 import numpy as np
-from . import inlined, leafjit, llvm_inlined, ngjit
+from . import leafjit, llvm_inlined, ngjit
 
 
 @leafjit
@@ -92,7 +92,7 @@ def _add_three(s, n, row, j):
     return s, n
 
 
-@inlined
+@leafjit
 def neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count):
     """base[j]: the sum of pixel j's neighbours but the left one; count[j]: the neighbours' number.
 
@@ -139,7 +139,7 @@ def _nearest(g, n, j, s, K):
     return bk
 
 
-@inlined
+@leafjit
 def choices_after(base, count, g, bits, word, ks):
     """The input chosen at pixel j for each input the left neighbour can take, packed into ``word``.
 
@@ -172,7 +172,7 @@ def choices_after(base, count, g, bits, word, ks):
                 w[j] |= np.uint64(_nearest(g, count[j], j, base[j] + g[left, j - 1], K)) << shift
 
 
-@inlined
+@leafjit
 def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, word, out_s, out_f, ks):
     """One row of the scan: out_s (W,) the inputs chosen, out_f (W,) their gray values.
 
