@@ -122,7 +122,9 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
             timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
             files = write_fusion(tmp, result, progress, timings)
             sources = [to_rgb8(as_image(im)) for im in images]
-            with timed(progress, timings, "metrics"):  # here, on a first run, while the other process compiles
+            # the metrics before the mapping: on a first run their kernels compile in this process while the
+            # compile-ahead one (texfuse._ahead) still compiles the mesh side
+            with timed(progress, timings, "metrics"):
                 metrics = _metrics(sources, result.fused)
             textured, mreport = map_texture(mesh, result, progress=progress, **mapping.kwargs())
             timings.update({f"mapping: {k}": v for k, v in mreport.timings.items()})
