@@ -12,9 +12,7 @@ import pytest
 
 pytestmark = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="nothing compiles without the JIT")
 
-#: the kernel modules of the steps after the fusion that the stand-in compiles (the fusion's metrics are
-#: not among them: the run computes them itself, right after fusing)
-MESH_SIDE = ("raster", "mapping", "geometry", "charts", "pictures")
+MESH_SIDE = ("raster", "mapping", "geometry", "charts", "metrics", "pictures")
 
 
 def _env(cache: Path) -> dict:
@@ -42,7 +40,6 @@ _mesh_side(primitive("torus"), MappingParams(), RenderParams(size=RUN_SIZE), [pa
     compiled = set(re.findall(r"data saved to '[^']*/(\w+)\.\w+-\d+\.py", done.stdout + done.stderr))
     assert compiled, "nothing compiled: the fusion's kernels should have"
     assert not compiled & set(MESH_SIDE), compiled
-    assert "metrics" in compiled, compiled
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads process states from /proc (Linux)")

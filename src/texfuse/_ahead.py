@@ -81,12 +81,11 @@ def _watch_parent() -> None:
 
 
 def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
-    """The child: the renders, exports, mapping and fusion pictures of a stand-in, in that order.
+    """The child: the renders, exports, mapping, metrics and fusion pictures of a stand-in, in that order.
 
-    The parent needs them in the opposite order, once it has fused (and has
-    computed the fusion's metrics, whose kernels it compiles itself, so that
-    this process has less to do): so the two meet in the middle when this
-    process has not finished by then.
+    The parent needs them in the opposite order, once it has fused: so the
+    two meet in the middle when this process has not finished by then, and
+    only the step where they meet can be compiled by both.
     """
     import dataclasses
     import signal
@@ -106,7 +105,7 @@ def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
     from .fusion import FusionResult
     from .mapping import map_texture
     from .mesh import TexturedMesh, primitive
-    from .pipeline import render_all, write_fusion
+    from .pipeline import _metrics, render_all, write_fusion
 
     mesh = primitive("sphere", subdivisions=4) if mesh is None else mesh
     fused = np.random.default_rng(0).integers(0, 256, (64, 64, 3), dtype=np.uint8)
@@ -127,4 +126,5 @@ def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
         export_obj(textured, folder / "model.obj", **normals)
         export_glb(textured, folder / "model.glb", **normals)
         map_texture(mesh, result, **mapping.kwargs())
+        _metrics([fused, fused], fused)
         write_fusion(folder, result)

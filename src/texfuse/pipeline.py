@@ -122,8 +122,8 @@ def run(images, mesh, output, *, fusion=None, mapping=None, render=None, lights=
             timings.update({f"fusion: {k}": v for k, v in result.timings.items() if k != "total"})
             files = write_fusion(tmp, result, progress, timings)
             sources = [to_rgb8(as_image(im)) for im in images]
-            # the metrics before the mapping: on a first run their kernels compile in this process while the
-            # compile-ahead one (texfuse._ahead) still compiles the mesh side
+            # the metrics before the mapping: on a first run, the compile-ahead process (texfuse._ahead)
+            # gets to them last, so this one compiles them when it has fused first
             with timed(progress, timings, "metrics"):
                 metrics = _metrics(sources, result.fused)
             textured, mreport = map_texture(mesh, result, progress=progress, **mapping.kwargs())
