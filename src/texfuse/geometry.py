@@ -357,8 +357,9 @@ def face_checks(vertices: np.ndarray, faces: np.ndarray):
     """
     from ._kernels.charts import repeated_faces
 
-    corners, cross, area, non_finite, zero_area = face_geometry(vertices, faces)
+    # welded first: on a first run the compile-ahead process (texfuse._ahead) soon needs weld's kernel too
     welded = weld(np.where(np.isfinite(vertices), vertices, np.inf))[0][faces] if len(faces) else faces.copy()
+    corners, cross, area, non_finite, zero_area = face_geometry(vertices, faces)
     ok = ~(non_finite | zero_area)
     duplicate = np.zeros(len(faces), dtype=bool)
     if ok.any():
