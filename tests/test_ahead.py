@@ -43,7 +43,7 @@ _mesh_side(primitive("torus"), MappingParams(), RenderParams(size=RUN_SIZE), [pa
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads process states from /proc (Linux)")
-def test_the_helper_process_ends_with_the_run_and_when_the_run_is_killed(tmp_path):
+def test_the_helper_process_ends_with_the_run_and_when_the_run_is_killed_and_leaves_no_folder(tmp_path):
     script = """
 import sys, time
 from texfuse._ahead import compile_ahead
@@ -51,16 +51,18 @@ from texfuse.mesh import primitive
 from texfuse.params import MappingParams, RenderParams
 with compile_ahead(primitive("cube"), MappingParams(), RenderParams(), []) as child:
     print(child.pid if child else -1, flush=True)
-    if sys.argv[1] == "kill":
-        time.sleep(120)
+    time.sleep(120 if sys.argv[1] == "kill" else 3)  # 3 s: the helper is compiling, its folder in use
 print("ended", flush=True)
 """
     for how in ("end", "kill"):
-        proc = subprocess.Popen([sys.executable, "-c", script, how], env=_env(tmp_path / how), stdout=subprocess.PIPE,
-                                text=True)
+        tmp = tmp_path / how / "tmp"
+        tmp.mkdir(parents=True)
+        proc = subprocess.Popen([sys.executable, "-c", script, how], env=dict(_env(tmp_path / how), TMPDIR=str(tmp)),
+                                stdout=subprocess.PIPE, text=True)
         try:
             pid = int(proc.stdout.readline())
             assert pid > 0, "no helper process on an empty cache"
+            assert list(tmp.glob("texfuse-ahead-*")), "the helper's folder is made before it starts"
             if how == "kill":
                 os.kill(proc.pid, signal.SIGKILL)
             proc.wait(60)
@@ -68,6 +70,7 @@ print("ended", flush=True)
             while _alive(pid) and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert not _alive(pid), f"the helper process outlived its run ({how})"
+            assert not list(tmp.glob("texfuse-ahead-*")), f"the helper's folder outlived the run ({how})"
         finally:
             if proc.poll() is None:
                 proc.kill()

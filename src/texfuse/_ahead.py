@@ -7,8 +7,10 @@ small sphere in place of a large one), a made-up 64 x 64 fusion result of the
 same types, the job's mapping and render parameters and lights. Its kernels
 compile into the shared cache, and this process loads them from there when
 it gets to them. Nothing of the stand-in is kept: it works in a temporary
-folder, and the cache is numba's own (safe for concurrent writers: each file
-is written under a temporary name, then renamed).
+folder that this process makes and removes when the run ends (the helper
+removes it itself when this process is killed), and the cache is numba's own
+(safe for concurrent writers: each file is written under a temporary name,
+then renamed).
 
 It starts only when it can pay: the mesh side's cache is empty and writable,
 and the machine has a second core. It is stopped when the run ends, and it
@@ -47,24 +49,38 @@ def compile_ahead(mesh, mapping, render, lights, renders: bool = True, enabled: 
 
     Yields the process, or None when none was started.
     """
-    process = None
+    process = folder = None
     if enabled and (os.cpu_count() or 1) > 1 and _cold():
         import multiprocessing
+        import tempfile
 
         stand_in = mesh if len(mesh.faces) <= MAX_STAND_IN_FACES else None
+        folder = tempfile.mkdtemp(prefix="texfuse-ahead-")  # made here: a terminated helper cannot remove its own
         process = multiprocessing.get_context("spawn").Process(
-            target=_mesh_side, args=(stand_in, mapping, render, lights, renders), daemon=True, name="texfuse-compile-ahead")
-        process.start()
+            target=_mesh_side, args=(stand_in, mapping, render, lights, renders, folder), daemon=True,
+            name="texfuse-compile-ahead")
+        try:
+            process.start()
+        except BaseException:
+            _remove(folder)
+            raise
     try:
         yield process
     finally:
         if process is not None:
             process.terminate()
             process.join(5.0)
+            _remove(folder)
 
 
-def _watch_parent() -> None:
-    """Exit as soon as the process that started this one is gone (even killed)."""
+def _remove(folder) -> None:
+    import shutil
+
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def _watch_parent(folder) -> None:
+    """Remove ``folder`` and exit as soon as the process that started this one is gone (even killed)."""
     import multiprocessing
     import multiprocessing.connection
     import threading
@@ -75,13 +91,18 @@ def _watch_parent() -> None:
 
     def wait():
         multiprocessing.connection.wait([parent.sentinel])
+        if folder is not None:
+            _remove(folder)
         os._exit(0)
 
     threading.Thread(target=wait, daemon=True).start()
 
 
-def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
+def _mesh_side(mesh, mapping, render, lights, renders=True, folder=None) -> None:
     """The child: the renders, exports, mapping, metrics and fusion pictures of a stand-in, in that order.
+
+    Its files go to ``folder``, which the parent made and removes (a
+    temporary folder of its own when called without one).
 
     The parent needs them in the opposite order, once it has fused: so the
     two meet in the middle when this process has not finished by then, and
@@ -94,7 +115,7 @@ def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
     from pathlib import Path
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops this process
-    _watch_parent()
+    _watch_parent(folder)
     sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - nothing of this process is shown
     import numba
     import numpy as np
@@ -119,7 +140,7 @@ def _mesh_side(mesh, mapping, render, lights, renders=True) -> None:
     textured = TexturedMesh(mesh.vertices, mesh.faces, np.full((len(mesh.faces), 3, 2), 0.5), fused,
                             getattr(mesh, "normals", None))
     normals = dict(shading=render.shading, crease_angle=render.crease_angle)
-    with tempfile.TemporaryDirectory(prefix="texfuse-ahead-") as tmp:
+    with contextlib.nullcontext(folder) if folder is not None else tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         if renders:
             render_all(textured, lights, dataclasses.replace(render, size=(64, 64)))
