@@ -12,6 +12,7 @@ import operator
 import numba
 import numba.core.typing
 import numba.extending
+import numpy as np
 
 # Flags that shorten the compile (a first run compiles every kernel) and change no result:
 # - ``error_model="numpy"``: a division by zero gives inf or nan (0 for integers), as in NumPy, and
@@ -84,7 +85,39 @@ def least(typingctx, a, b):
                                                                                operator.lt)
 
 
+try:  # numba's own code for np.empty (private; another numba without it: np.empty itself, below)
+    from numba.core.typing.npydecl import parse_dtype as _parse_dtype, parse_shape as _parse_ndim
+    from numba.np.arrayobj import _empty_nd_impl, _parse_shape
+except ImportError:  # pragma: no cover - numba 0.59-0.68 have them
+    _empty_nd_impl = None
+
+
+@numba.extending.intrinsic
+def empty(typingctx, shape, dtype):
+    """``np.empty(shape, dtype)``, the same array, its allocation written into the calling kernel.
+
+    numba compiles np.empty's implementation as a function of its own, once
+    per shape type and dtype (about 45 ms each, some 17 of them in a first
+    run); this writes the code that function holds (``numpy_empty_nd``) in
+    place. ``dtype`` is always given, a NumPy scalar type (``np.float64``).
+    """
+    nb_dtype, ndim = _parse_dtype(dtype), _parse_ndim(shape)
+    if nb_dtype is None or ndim is None:
+        return None
+    array = numba.types.Array(nb_dtype, ndim, "C")
+
+    def codegen(context, builder, sig, args):
+        shapes = _parse_shape(context, builder, sig.args[0], args[0])
+        return _empty_nd_impl(context, builder, sig.return_type, shapes)._getvalue()
+
+    return array(shape, dtype), codegen
+
+
+if _empty_nd_impl is None:  # pragma: no cover
+    empty = np.empty  # noqa: F811
+
 if numba.config.DISABLE_JIT:  # the kernels run as plain Python (the coverage pass of .ci/run)
+    empty = np.empty  # noqa: F811
 
     def most(a, b):  # noqa: F811 - Python's max of two
         return b if b > a else a

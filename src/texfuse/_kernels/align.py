@@ -9,7 +9,7 @@ A point is inside a (H, W) image when 0 <= x <= W - 1 and 0 <= y <= H - 1.
 
 import numpy as np
 
-from . import leafjit, least, most, ngjit
+from . import empty, leafjit, least, most, ngjit
 
 
 @ngjit
@@ -166,9 +166,9 @@ def ic_sums(lo, hi, xs, ys, tv, sd, m, projective, img, out):
     st = 0.0
     stt = 0.0
     sti = 0.0
-    vec = np.empty(3 * n)
+    vec = empty(3 * n, np.float64)
     vec[:] = 0.0
-    outside = np.empty((n, n))
+    outside = empty((n, n), np.float64)
     outside[:] = 0.0
     for s in range(lo, hi):
         px, py = map_point(m, float(xs[s]), float(ys[s]), projective)

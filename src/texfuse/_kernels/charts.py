@@ -3,7 +3,7 @@ counting sorts), region growing over edge-adjacent faces, feature sums and frame
 
 import numpy as np
 
-from . import leafjit, least, most, ngjit
+from . import empty, leafjit, least, most, ngjit
 
 
 @ngjit
@@ -277,10 +277,10 @@ def sort_edges(welded_faces, ids, n_ids, count, order, lower, higher):
         for k in range(3):
             a, b = welded_faces[ids[n], k], welded_faces[ids[n], (k + 1) % 3]
             lower[3 * n + k], higher[3 * n + k] = least(a, b), most(a, b)
-    edges = np.empty(m, np.int64)
+    edges = empty(m, np.int64)
     for t in range(m):
         edges[t] = t
-    by_higher = np.empty(m, np.int64)
+    by_higher = empty(m, np.int64)
     _counting_sort(higher, edges, by_higher, count)
     _counting_sort(lower, by_higher, order, count)
     for t in range(m):  # the keys in sorted order
@@ -359,15 +359,15 @@ def repeated_faces(welded_faces, ids, n_ids, count, duplicate):
         Output, False from the caller.
     """
     n = ids.shape[0]
-    key = np.empty((3, n), np.int64)  # the sorted triples
+    key = empty((3, n), np.int64)  # the sorted triples
     for t in range(n):
         a, b, c = welded_faces[ids[t], 0], welded_faces[ids[t], 1], welded_faces[ids[t], 2]
         lo, hi = least(least(a, b), c), most(most(a, b), c)
         key[0, t], key[1, t], key[2, t] = lo, a + b + c - lo - hi, hi
-    order = np.empty(n, np.int64)
+    order = empty(n, np.int64)
     for t in range(n):
         order[t] = t
-    other = np.empty(n, np.int64)
+    other = empty(n, np.int64)
     _counting_sort(key[2], order, other, count)
     _counting_sort(key[1], other, order, count)
     _counting_sort(key[0], order, other, count)

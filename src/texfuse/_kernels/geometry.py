@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from . import leafjit, most, ngjit
+from . import empty, leafjit, most, ngjit
 
 
 @ngjit
@@ -27,7 +27,7 @@ def weld_kernel(bits, group):
         size *= 2
     # slot -> first vertex k with that position and 32 bits of its hash, as k << 32 | tag: most probes
     # of a slot held by another position end at the tag, without reading that vertex's position
-    table = np.empty(size, np.int64)
+    table = empty(size, np.int64)
     table[:] = -1
     count = 0
     for i in range(n):
@@ -283,7 +283,7 @@ def compact_rows_kernel(index, base, normals, out):
     int
         The number of rows in use after packing.
     """
-    new = np.empty(normals.shape[0], np.int64)
+    new = empty(normals.shape[0], np.int64)
     new[:] = -1
     n = base
     for c in range(index.shape[0]):

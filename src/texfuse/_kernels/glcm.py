@@ -8,7 +8,7 @@ and releases the GIL; ``texfuse.glcm`` runs them on the shared pool.
 
 import numpy as np
 
-from . import least, llvm_inlined, most, ngjit
+from . import empty, least, llvm_inlined, most, ngjit
 
 #: counts below this have their entropy term p ln p read from a table made once per region
 TERM_CACHE = 256
@@ -156,13 +156,13 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
             area += run_hi[u] - run_lo[u]
         max_area = most(max_area, least(area, dense_from))
     n_blocks = (n_cells + BLOCK - 1) // BLOCK
-    hist = np.empty(n_blocks * BLOCK, np.int32)
+    hist = empty(n_blocks * BLOCK, np.int32)
     hist[:] = 0
-    marked_words = np.empty((n_blocks + 7) // 8, np.uint64)  # 8 block marks a word: swept 8 at once
+    marked_words = empty((n_blocks + 7) // 8, np.uint64)  # 8 block marks a word: swept 8 at once
     marked = marked_words.view(np.uint8)
     marked_words[:] = 0
-    touched = np.empty(max_area, np.uint32)
-    term = np.empty(TERM_CACHE)
+    touched = empty(max_area, np.uint32)
+    term = empty(TERM_CACHE, np.float64)
     term[:] = 0.0  # term[c] = p ln p of a cell holding c pairs; term[0] = 0.0
     shift = np.uint32(BLOCK_SHIFT)
     flat = g.reshape(g.size)

@@ -3,7 +3,7 @@ islands and cells, tile packing, atlas filling and UVs, and seam blending."""
 
 import numpy as np
 
-from . import leafjit, least, most, ngjit
+from . import empty, leafjit, least, most, ngjit
 
 
 @leafjit
@@ -45,8 +45,8 @@ def greedy_match(chart_log_area, segment_log_area, segment_order, log_tol, match
     to skip taken charts.
     """
     n = chart_log_area.shape[0]
-    right = np.empty(n + 1, np.int64)  # root of p: first free position >= p (n: none)
-    left = np.empty(n + 1, np.int64)   # root of p, minus 1: last free position <= p - 1 (-1: none)
+    right = empty(n + 1, np.int64)  # root of p: first free position >= p (n: none)
+    left = empty(n + 1, np.int64)   # root of p, minus 1: last free position <= p - 1 (-1: none)
     for p in range(n + 1):
         right[p] = left[p] = p
     for t in range(segment_order.shape[0]):
@@ -96,21 +96,21 @@ def min_cost_assignment(cost, col_of_row):
     same assignment (tested), ties included.
     """
     n_r, n_c = cost.shape
-    u = np.empty(n_r)
+    u = empty(n_r, np.float64)
     u[:] = 0.0
-    v = np.empty(n_c)
+    v = empty(n_c, np.float64)
     v[:] = 0.0
-    dist = np.empty(n_c)  # cost of the shortest path found so far to each column
-    came_from = np.empty(n_c, np.int64)  # the row before each column on that path
+    dist = empty(n_c, np.float64)  # cost of the shortest path found so far to each column
+    came_from = empty(n_c, np.int64)  # the row before each column on that path
     came_from[:] = -1
-    row_of_col = np.empty(n_c, np.int64)
+    row_of_col = empty(n_c, np.int64)
     row_of_col[:] = -1
     col_of_row[:] = -1
-    row_seen = np.empty(n_r, np.bool_)
+    row_seen = empty(n_r, np.bool_)
     row_seen[:] = False
-    col_done = np.empty(n_c, np.bool_)
+    col_done = empty(n_c, np.bool_)
     col_done[:] = False
-    todo = np.empty(n_c, np.int64)  # columns not yet reached, in scan order
+    todo = empty(n_c, np.int64)  # columns not yet reached, in scan order
     for start in range(n_r):
         for t in range(n_c):
             todo[t] = n_c - 1 - t
@@ -359,11 +359,11 @@ def blend_seams(lo, hi, edge_ptr, edges, affine, window, dest, pad, band, fused,
             size = most(size, (u_hi - u_lo) * (v_hi - v_lo))
     # per texel: the squared distance to the nearest edge (negative outside) and that edge; the texels
     # with an edge, in the order found (int32: an atlas has fewer than 2^31 texels and edges)
-    signed = np.empty(size, np.float32)
-    which = np.empty(size, np.int32)
+    signed = empty(size, np.float32)
+    which = empty(size, np.int32)
     which[:] = -1
-    touched = np.empty(size, np.int32)
-    sample = np.empty(3)
+    touched = empty(size, np.int32)
+    sample = empty(3, np.float64)
     band2 = band * band
     for t in range(lo, hi):
         e0, e1 = edge_ptr[t], edge_ptr[t + 1]

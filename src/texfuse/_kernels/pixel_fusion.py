@@ -19,7 +19,7 @@ runs them over row ranges or bands on the shared pool (``texfuse._threads``).
 """
 
 import numpy as np
-from . import leafjit, llvm_inlined, ngjit
+from . import empty, leafjit, llvm_inlined, ngjit
 
 
 @leafjit
@@ -242,22 +242,22 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
     H, W = source.shape
     gather = intermediate.shape[0] > 0
     negate = not use_max
-    g_cur = np.empty((K, W))
-    g_nxt = np.empty((K, W))
-    prev = np.empty(W)
-    cur = np.empty(W)
-    nxt = np.empty(W)
-    cur_s = np.empty(W, np.int32)
-    nxt_s = np.empty(W, np.int32)
-    new_s = np.empty(W, np.int32)
-    new_f = np.empty(W)
-    base = np.empty(W)
-    count = np.empty(W)
+    g_cur = empty((K, W), np.float64)
+    g_nxt = empty((K, W), np.float64)
+    prev = empty(W, np.float64)
+    cur = empty(W, np.float64)
+    nxt = empty(W, np.float64)
+    cur_s = empty(W, np.int32)
+    nxt_s = empty(W, np.int32)
+    new_s = empty(W, np.int32)
+    new_f = empty(W, np.float64)
+    base = empty(W, np.float64)
+    count = empty(W, np.float64)
     bits = 1
     while (1 << bits) < K:
         bits += 1
-    word = np.empty((K + 64 // bits - 1) // (64 // bits) * W, np.uint64)
-    rows = np.empty((K, 3 * W) if gather else (K, 0), np.uint8)  # the colour rows for gather_row
+    word = empty((K + 64 // bits - 1) // (64 // bits) * W, np.uint64)
+    rows = empty((K, 3 * W) if gather else (K, 0), np.uint8)  # the colour rows for gather_row
     if r0 > 0:
         gray_row(values, colours, tables, negate, valid, r0 - 1, g_nxt)
         if mend:
@@ -299,9 +299,9 @@ def pick_rows(lo, hi, values, colours, tables, valid, use_max, source, intermedi
     K = len(colours)
     ks = colours
     W = source.shape[1]
-    g = np.empty((K, W))
-    f = np.empty(W)
-    rows = np.empty((K, 3 * W), np.uint8)
+    g = empty((K, W), np.float64)
+    f = empty(W, np.float64)
+    rows = empty((K, 3 * W), np.uint8)
     for i in range(lo, hi):
         gray_row(values, colours, tables, not use_max, valid, i, g)
         seed_row(g, f, source[i], ks)
@@ -362,8 +362,8 @@ def gray_rows(lo, hi, values, colours, tables, out):
     """out[:, i] = the K gray rows i, for rows lo..hi-1 (the float64 gray stack)."""
     K = out.shape[0]
     W = out.shape[2]
-    row = np.empty((K, W))
-    none = np.empty((K, 0, 0), np.bool_)
+    row = empty((K, W), np.float64)
+    none = empty((K, 0, 0), np.bool_)
     for i in range(lo, hi):
         gray_row(values, colours, tables, False, none, i, row)
         for k in range(K):
@@ -380,8 +380,8 @@ def gather_rows(lo, hi, colours, index, lut, out):
     region -> input choice for a label map.
     """
     W = out.shape[1]
-    which = np.empty(W, np.int32)
-    rows = np.empty((len(colours), 3 * W), np.uint8)
+    which = empty(W, np.int32)
+    rows = empty((len(colours), 3 * W), np.uint8)
     for i in range(lo, hi):
         idx = index[i]
         for j in range(W):

@@ -7,7 +7,7 @@ kernels release the GIL).
 
 import numpy as np
 
-from . import leafjit, least, most, ngjit
+from . import empty, leafjit, least, most, ngjit
 
 
 @ngjit
@@ -33,8 +33,8 @@ def blur_rows(lo, hi, src, rows, taps, out):
     H, W = src.shape
     n = taps.shape[0]
     r = (n - 1) // 2
-    col = np.empty(W + 2 * r, np.float32)
-    acc = np.empty(W, np.float32)
+    col = empty(W + 2 * r, np.float32)
+    acc = empty(W, np.float32)
     for t in range(lo, hi):
         i = rows[t]
         c = col[r:r + W]
@@ -107,8 +107,8 @@ def decide(lo, hi, gray, predicted, valid, has_valid, tau, fine, choice, composi
     deviations of three rows are kept in a ring, so each is computed once.
     """
     K, H, W = gray.shape
-    ring = np.empty((3, K, W), np.float32)  # rows i - 1, i, i + 1 at slots (i - 1) % 3, i % 3, (i + 1) % 3
-    box = np.empty((K, W + 2), np.float32)  # 3-row sums, one zero column each side
+    ring = empty((3, K, W), np.float32)  # rows i - 1, i, i + 1 at slots (i - 1) % 3, i % 3, (i + 1) % 3
+    box = empty((K, W + 2), np.float32)  # 3-row sums, one zero column each side
     box[:, 0] = 0.0
     box[:, W + 1] = 0.0
     if lo > 0:

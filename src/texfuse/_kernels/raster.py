@@ -18,7 +18,7 @@ float64 and the top-left fill rule draws a shared edge once.
 
 import numpy as np
 
-from . import inlined, leafjit, least, llvm_inlined, most, ngjit
+from . import empty, inlined, leafjit, least, llvm_inlined, most, ngjit
 
 # The helpers of ``shade_rows`` cost nothing: the kernel's machine code is that of the loop with their
 # code written out (the light sum: up to register allocation). Plain njit helpers are not: LLVM's cost
@@ -160,10 +160,10 @@ def clip_kernel(clip_v, faces, cross, outcode, near, gx, gy, out_clip, out_bary,
     int
         The number of triangles written.
     """
-    poly_c = np.empty((9, 4))  # polygon being clipped: up to 3 + 5 corners
-    poly_b = np.empty((9, 3))
-    next_c = np.empty((9, 4))
-    next_b = np.empty((9, 3))
+    poly_c = empty((9, 4), np.float64)  # polygon being clipped: up to 3 + 5 corners
+    poly_b = empty((9, 3), np.float64)
+    next_c = empty((9, 4), np.float64)
+    next_b = empty((9, 3), np.float64)
     n = 0
     for q in range(cross.shape[0]):
         f = cross[q]
@@ -362,7 +362,7 @@ def bin_fill_range(c0, c1, chunk, bbox, ok, band_h, offsets, items):
     list ends up in triangle order whatever order the chunks run in.
     """
     n = ok.shape[0]
-    fill = np.empty(offsets.shape[1], np.int64)
+    fill = empty(offsets.shape[1], np.int64)
     for c in range(c0, c1):
         for b in range(offsets.shape[1]):
             fill[b] = offsets[c, b]
@@ -459,12 +459,12 @@ def raster_bands(b0, b1, sxy, inv_w, bbox, starts, items, band_h, inv_far, ids):
         Triangle drawn at each pixel. On equal depth the earlier triangle wins.
     """
     height, width = ids.shape
-    zbuf = np.empty((band_h, width))  # interpolated 1 / w of the band: larger is nearer
-    zmin = np.empty((-(-band_h // ZTILE), -(-width // ZTILE)))
+    zbuf = empty((band_h, width), np.float64)  # interpolated 1 / w of the band: larger is nearer
+    zmin = empty((-(-band_h // ZTILE), -(-width // ZTILE)), np.float64)
     widest = 0
     for b in range(b0, b1):
         widest = most(widest, starts[b + 1] - starts[b])
-    back = np.empty(widest, np.int64)  # the band's back faces
+    back = empty(widest, np.int64)  # the band's back faces
     for b in range(b0, b1):
         r0 = b * band_h
         r1 = least(r0 + band_h, height)
@@ -706,7 +706,7 @@ def shade_rows(r0, r1, ids, ssaa, plane, n_faces, clip_face, clip_bary, vertices
     width = image.shape[2]
     scale = 255.0 / (ssaa * ssaa)
     need_position = specular > 0.0 or pt_pos.shape[0] > 0
-    acc = np.empty((n_sets, 3))  # sums over the samples of a pixel, images 1.. (image 0 sums in scalars)
+    acc = empty((n_sets, 3), np.float64)  # sums over the samples of a pixel, images 1.. (image 0 sums in scalars)
     ex = ey = ez = 0.0
     # (loop invariants LLVM does not hoist: it cannot tell that writing the image leaves them unchanged)
     back_r, back_g, back_b = background[0] / 255.0, background[1] / 255.0, background[2] / 255.0

@@ -8,7 +8,7 @@ vector code without clamped indices.
 
 import numpy as np
 
-from . import inlined, leafjit, least, most, ngjit
+from . import empty, inlined, leafjit, least, most, ngjit
 from .pixel_fusion import picked_gray_row
 
 
@@ -51,7 +51,7 @@ def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, lev
     """
     H = q.shape[0] if q.shape[0] > 0 else smoothed.shape[0]
     W = q.shape[1] if q.shape[0] > 0 else smoothed.shape[1]
-    ring = np.empty((passes + 1, 3, W))
+    ring = empty((passes + 1, 3, W), np.float64)
     bad = 0
     first = most(0, lo - passes)
     for r in range(first, hi + passes):
@@ -157,9 +157,9 @@ def dam_rows(lo, hi, q, threshold, width, dams):
     """
     H, W = q.shape
     span = 2 * width + 1
-    ring = np.empty((span, W), np.uint8)
+    ring = empty((span, W), np.uint8)
     ring[:] = 0
-    tmp = np.empty(W, np.uint8)
+    tmp = empty(W, np.uint8)
     for r in range(most(0, lo - width), least(H, hi + width)):
         row = ring[r % span]
         raw_dam_row(q, r, threshold, row)
@@ -377,9 +377,9 @@ def fill_rows(lo, hi, labels, above, below, first_fill):
     the first flat index filled with label l here.
     """
     H, W = labels.shape
-    fi = np.empty(W, np.int64)  # pass 1's row i: the row of each column's nearest kept pixel, -1 for none
-    g = np.empty(W, np.int64)  # columns on the lower envelope
-    gw = np.empty(W, np.int64)  # their squared row distance to row i
+    fi = empty(W, np.int64)  # pass 1's row i: the row of each column's nearest kept pixel, -1 for none
+    g = empty(W, np.int64)  # columns on the lower envelope
+    gw = empty(W, np.int64)  # their squared row distance to row i
     for i in range(lo, hi):
         row = labels[i]
         for j in range(W):  # vector code
