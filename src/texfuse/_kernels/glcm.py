@@ -175,8 +175,8 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
             area += run_hi[u] - run_lo[u]
         dense = area >= dense_from
         for k in range(K):
-            n_pairs = 0
-            n_touched = 0
+            n_pairs = np.int64(0)  # not a literal 0: numba would compile _count_pair and _term for it too
+            n_touched = np.int64(0)
             csum = np.int64(0)  # int64 in Python too (NUMBA_DISABLE_JIT): NumPy 2 keeps 0 + int32 an int32
             for u in range(starts[r], starts[r + 1]):
                 i = run_row[u]

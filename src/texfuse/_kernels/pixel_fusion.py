@@ -195,7 +195,7 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, word, ou
     neighbour_sums(prev, has_prev, cur, nxt, has_next, base, count)
     c = cur_s[0]
     if count[0] > 0.0:  # pixel 0 has no left neighbour
-        c = _nearest(g, count[0], 0, base[0], K)
+        c = _nearest(g, count[0], np.int64(0), base[0], K)  # j = 0 not a literal: one _nearest to compile
     # the K choices of a pixel packed in words of 64 bits, ``per`` choices of ``bits`` bits a word
     bits = 1
     while (1 << bits) < K:
