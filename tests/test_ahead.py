@@ -22,17 +22,17 @@ def _env(cache: Path) -> dict:
 def test_the_stand_in_compiles_every_kernel_of_the_demos_mesh_side(tmp_path):
     cache = tmp_path / "cache"
     script = """
-from texfuse._ahead import _cold, _mesh_side
+from texfuse._ahead import _cold, _mesh_side, _probably_warm
 from texfuse.lights import parse_light
 from texfuse.mesh import primitive
 from texfuse.params import MappingParams, RenderParams
 from texfuse.pipeline import DEFAULT_LIGHTS, RUN_SIZE
-assert _cold()
+assert _cold() and not _probably_warm()
 _mesh_side(primitive("torus"), MappingParams(), RenderParams(size=RUN_SIZE), [parse_light(x) for x in DEFAULT_LIGHTS])
 """
     subprocess.run([sys.executable, "-c", script], env=_env(cache), check=True, timeout=600)
-    assert subprocess.run([sys.executable, "-c", "from texfuse._ahead import _cold; assert not _cold()"],
-                          env=_env(cache), timeout=120).returncode == 0
+    check = "from texfuse._ahead import _cold, _probably_warm; assert not _cold() and _probably_warm()"
+    assert subprocess.run([sys.executable, "-c", check], env=_env(cache), timeout=120).returncode == 0
     # the demo then compiles only the fusion's kernels: the mesh side loads from the cache
     done = subprocess.run([sys.executable, "-m", "texfuse", "demo", "-q", "-o", str(tmp_path / "demo")],
                           env=dict(_env(cache), NUMBA_DEBUG_CACHE="1"), capture_output=True, text=True, timeout=600)
@@ -43,22 +43,28 @@ _mesh_side(primitive("torus"), MappingParams(), RenderParams(size=RUN_SIZE), [pa
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads process states from /proc (Linux)")
-def test_the_helper_process_ends_with_the_run_and_when_the_run_is_killed_and_leaves_no_folder(tmp_path):
+@pytest.mark.parametrize("early", [False, True], ids=["started-by-the-run", "started-early"])
+def test_the_helper_process_ends_with_the_run_and_when_the_run_is_killed_and_leaves_no_folder(tmp_path, early):
     script = """
 import sys, time
-from texfuse._ahead import compile_ahead
+from texfuse import _ahead
 from texfuse.mesh import primitive
 from texfuse.params import MappingParams, RenderParams
-with compile_ahead(primitive("cube"), MappingParams(), RenderParams(), []) as child:
+if sys.argv[2] == "True":
+    _ahead.start_early()
+    early = _ahead._early[0].pid
+with _ahead.compile_ahead(primitive("cube"), MappingParams(), RenderParams(), []) as child:
     print(child.pid if child else -1, flush=True)
+    if sys.argv[2] == "True":
+        assert child.pid == early, "the process started early is given the job"
     time.sleep(120 if sys.argv[1] == "kill" else 3)  # 3 s: the helper is compiling, its folder in use
 print("ended", flush=True)
 """
     for how in ("end", "kill"):
         tmp = tmp_path / how / "tmp"
         tmp.mkdir(parents=True)
-        proc = subprocess.Popen([sys.executable, "-c", script, how], env=dict(_env(tmp_path / how), TMPDIR=str(tmp)),
-                                stdout=subprocess.PIPE, text=True)
+        proc = subprocess.Popen([sys.executable, "-c", script, how, str(early)],
+                                env=dict(_env(tmp_path / how), TMPDIR=str(tmp)), stdout=subprocess.PIPE, text=True)
         try:
             pid = int(proc.stdout.readline())
             assert pid > 0, "no helper process on an empty cache"
@@ -107,3 +113,38 @@ def test_a_first_run_says_why_it_is_slow_once_its_checks_have_passed(tmp_path, m
     monkeypatch.setattr(ahead, "_cold", lambda: False)
     run(images, primitive("cube"), tmp_path / "warm", compile_ahead=True, render={"size": (32, 32)})
     assert ahead.FIRST_RUN not in caplog.text
+
+
+def test_the_command_line_starts_the_helper_early_for_the_commands_that_compile_ahead():
+    from texfuse._entry import _compiles_ahead
+
+    assert _compiles_ahead(["demo"]) and _compiles_ahead(["run", "job.toml", "-q"])
+    assert _compiles_ahead(["map", "job.toml"])
+    assert not _compiles_ahead(["demo", "--help"]) and not _compiles_ahead(["run", "-h"])
+    assert not _compiles_ahead(["fuse", "a.png", "b.png"]) and not _compiles_ahead(["batch", "jobs"])
+    assert not _compiles_ahead([]) and not _compiles_ahead(["--version"])
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads process states from /proc (Linux)")
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="no helper on one core")
+def test_a_helper_started_early_ends_when_the_run_has_no_job_for_it(tmp_path, monkeypatch):
+    import texfuse._ahead as ahead
+    from texfuse.mesh import primitive
+    from texfuse.params import MappingParams, RenderParams
+
+    monkeypatch.setattr(ahead, "_probably_warm", lambda: False)  # the guess got it wrong, or the cache was cold then
+    monkeypatch.setattr(ahead, "_cold", lambda: False)  # a warm cache: nothing to compile
+    ahead.start_early()
+    process = ahead._early[0]
+    assert _alive(process.pid)
+    with ahead.compile_ahead(primitive("cube"), MappingParams(), RenderParams(), []) as child:
+        assert not child
+        assert ahead._early is None
+        deadline = time.monotonic() + 30
+        while _alive(process.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(process.pid), "the helper started early outlived a warm run's start"
+    ahead.start_early()
+    process = ahead._early[0]
+    ahead.stop_early()  # as the command line does when it ends before any run (a usage error)
+    assert ahead._early is None and not process.is_alive()

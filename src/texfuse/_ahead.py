@@ -15,6 +15,12 @@ then renamed).
 It starts only when it can pay: the mesh side's cache is empty and writable,
 and the machine has a second core. It is stopped when the run ends, and it
 stops itself if this process dies.
+
+The command line starts it sooner (``start_early``, before its own imports):
+the process then imports numba and texfuse and readies numba's compiler (about
+0.9 s of a core) while this one reads its arguments and makes its data, and it
+waits for the job, which ``compile_ahead`` sends it; on a warm cache it is sent
+nothing and ends.
 """
 
 from __future__ import annotations
@@ -56,14 +62,17 @@ def compile_ahead(mesh, mapping, render, lights, renders: bool = True, enabled: 
 
         stand_in = mesh if len(mesh.faces) <= MAX_STAND_IN_FACES else None
         folder = tempfile.mkdtemp(prefix="texfuse-ahead-")  # made here: a terminated helper cannot remove its own
-        process = multiprocessing.get_context("spawn").Process(
-            target=_mesh_side, args=(stand_in, mapping, render, lights, renders, folder), daemon=True,
-            name="texfuse-compile-ahead")
-        try:
-            process.start()
-        except BaseException:
-            _remove(folder)
-            raise
+        job = (stand_in, mapping, render, lights, renders, folder)
+        process = _give_job(job)
+        if process is None:
+            process = multiprocessing.get_context("spawn").Process(
+                target=_mesh_side, args=job, daemon=True, name="texfuse-compile-ahead")
+            try:
+                process.start()
+            except BaseException:
+                _remove(folder)
+                raise
+    stop_early()  # a process started early and given no job (a warm cache) ends here
     try:
         yield process
     finally:
@@ -73,26 +82,143 @@ def compile_ahead(mesh, mapping, render, lights, renders: bool = True, enabled: 
             _remove(folder)
 
 
+#: the helper started by ``start_early`` and the end of its pipe, until ``compile_ahead`` or ``stop_early``
+_early = None
+
+
+def start_early() -> None:
+    """Start the helper now, before this process's imports; it waits for a job from ``compile_ahead``.
+
+    For commands that may compile ahead (the command line's ``demo``, ``run``
+    and ``map``). Nothing happens on one core, with the JIT off, or when a
+    helper was started already. The caller must call ``stop_early`` before it
+    exits (``compile_ahead`` gives the helper its job or ends it).
+    """
+    global _early
+    if (_early is not None or (os.cpu_count() or 1) < 2 or os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
+            or _probably_warm()):
+        return
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    here, there = context.Pipe()
+    process = context.Process(target=_wait_for_job, args=(there,), daemon=True, name="texfuse-compile-ahead")
+    process.start()
+    there.close()
+    _early = (process, here)
+
+
+def _probably_warm() -> bool:
+    """A guess at ``not _cold()`` without importing numba: ``shade_rows`` has a cache index where numba keeps it.
+
+    numba's two usual cache folders (``NUMBA_CACHE_DIR``'s, or the kernels'
+    ``__pycache__``), as numba 0.59-0.68 name them. Wrong, it costs a warm run
+    an idle process (0.5 s of the other core) or a cold one its early start.
+    """
+    import glob
+    import hashlib
+    import sys
+
+    kernels = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels")
+    cache = os.environ.get("NUMBA_CACHE_DIR")
+    folder = (os.path.join(cache, "_kernels_" + hashlib.sha1(kernels.encode()).hexdigest()) if cache
+              else os.path.join(kernels, "__pycache__"))
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    return bool(glob.glob(os.path.join(glob.escape(folder), f"raster.shade_rows-*.{tag}.nbi")))
+
+
+def stop_early() -> None:
+    """End a helper ``start_early`` started that has not been given a job (no-op otherwise)."""
+    global _early
+    if _early is None:
+        return
+    process, conn = _early
+    _early = None
+    with contextlib.suppress(OSError, ValueError):
+        conn.send(None)  # "no job": it returns at once
+        conn.close()
+    process.join(0.05)
+    if process.is_alive():
+        process.terminate()
+        process.join(5.0)
+
+
+def _give_job(job):
+    """Send ``job`` to the helper ``start_early`` started; its process, or None when there is none (or it died)."""
+    global _early
+    if _early is None:
+        return None
+    process, conn = _early
+    _early = None
+    try:
+        conn.send(job)
+        conn.close()
+    except (OSError, ValueError):  # it has gone: a new process is started
+        process.terminate()
+        return None
+    return process
+
+
+def _wait_for_job(conn) -> None:
+    """The child of ``start_early``: get ready to compile, then take the job (``_mesh_side``'s arguments) or end."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops this process
+    _watch_parent(None)
+    _imports()
+    with contextlib.suppress(Exception):  # numba's compiler made ready (private; 0.3 s of the first compile)
+        from numba.core.registry import cpu_target
+
+        cpu_target.target_context.refresh()
+        cpu_target.typing_context.refresh()
+    try:
+        job = conn.recv()
+    except EOFError:  # the parent closed the pipe without a word
+        return
+    finally:
+        conn.close()
+    if job is not None:
+        _mesh_side(*job)
+
+
+def _imports() -> None:
+    """The modules the helper uses."""
+    import numba  # noqa: F401
+    import numpy  # noqa: F401
+
+    from . import export, fusion, mapping, mesh, pipeline  # noqa: F401
+
+
 def _remove(folder) -> None:
     import shutil
 
     shutil.rmtree(folder, ignore_errors=True)
 
 
+#: the helper's watch on its parent (``_watch_parent``): whether it runs, and the folder it removes
+_watch = {"started": False, "folder": None}
+
+
 def _watch_parent(folder) -> None:
-    """Remove ``folder`` and exit as soon as the process that started this one is gone (even killed)."""
+    """Remove ``folder`` and exit as soon as the process that started this one is gone (even killed).
+
+    Called again with a folder, it only changes the folder it removes.
+    """
     import multiprocessing
     import multiprocessing.connection
     import threading
 
+    if folder is not None:
+        _watch["folder"] = folder
     parent = multiprocessing.parent_process()
-    if parent is None:
+    if parent is None or _watch["started"]:
         return
+    _watch["started"] = True
 
     def wait():
         multiprocessing.connection.wait([parent.sentinel])
-        if folder is not None:
-            _remove(folder)
+        if _watch["folder"] is not None:
+            _remove(_watch["folder"])
         os._exit(0)
 
     threading.Thread(target=wait, daemon=True).start()

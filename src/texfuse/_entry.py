@@ -2,21 +2,34 @@
 
 It imports the CLI inside a ``try``, so an interrupt during start-up is one
 line too, and it leaves without the interpreter's slow teardown once every
-file is written and the streams are flushed.
+file is written and the streams are flushed. For the commands that compile
+ahead on a first run (``demo``, ``run``, ``map``) it starts the compile-ahead
+process first of all, so that process's imports overlap this one's
+(``texfuse._ahead.start_early``).
 """
 
 import os
 import sys
 
 
+#: the subcommands that compile ahead on a first run (``compile_ahead=True``)
+COMPILE_AHEAD = ("demo", "run", "map")
+
+
 def main() -> None:
+    from . import _ahead
+
     try:
+        if _compiles_ahead(sys.argv[1:]):
+            _ahead.start_early()
         from .cli import main as cli_main
 
         code = cli_main()
     except KeyboardInterrupt:
         sys.stderr.write("texfuse: interrupted; no partial output was left\n")
         code = 130
+    finally:
+        _ahead.stop_early()  # a helper the run never gave a job (a usage error, a warm cache)
     _release_semaphores()
     for stream in (sys.stdout, sys.stderr):
         try:
@@ -25,6 +38,11 @@ def main() -> None:
         except (OSError, ValueError):
             pass
     os._exit(code)
+
+
+def _compiles_ahead(argv) -> bool:
+    """Whether the command line ``argv`` is a run of a subcommand that compiles ahead (not its --help)."""
+    return bool(argv) and argv[0] in COMPILE_AHEAD and not {"-h", "--help"} & set(argv)
 
 
 def _release_semaphores() -> None:
