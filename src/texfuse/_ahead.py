@@ -134,13 +134,9 @@ def stop_early() -> None:
         return
     process, conn = _early
     _early = None
-    with contextlib.suppress(OSError, ValueError):
-        conn.send(None)  # "no job": it returns at once
-        conn.close()
-    process.join(0.05)
-    if process.is_alive():
-        process.terminate()
-        process.join(5.0)
+    conn.close()
+    process.terminate()
+    process.join(5.0)
 
 
 def _give_job(job):
@@ -160,11 +156,16 @@ def _give_job(job):
 
 
 def _wait_for_job(conn) -> None:
-    """The child of ``start_early``: get ready to compile, then take the job (``_mesh_side``'s arguments) or end."""
+    """The child of ``start_early``: get ready to compile, then take the job (``_mesh_side``'s arguments).
+
+    The parent ends it when it has no job for it.
+    """
     import signal
+    import sys
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops this process
     _watch_parent(None)
+    sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - nothing of this process is shown
     _imports()
     with contextlib.suppress(Exception):  # numba's compiler made ready (private; 0.3 s of the first compile)
         from numba.core.registry import cpu_target
@@ -173,7 +174,7 @@ def _wait_for_job(conn) -> None:
         cpu_target.typing_context.refresh()
     try:
         job = conn.recv()
-    except EOFError:  # the parent closed the pipe without a word
+    except EOFError:  # the parent closed the pipe: no job
         return
     finally:
         conn.close()
