@@ -43,9 +43,10 @@ print("USED", used)
 """
 
 
-def test_the_demo_compiles_each_kernel_for_one_signature():
+def test_the_demo_compiles_each_kernel_for_one_signature(tmp_path):
+    # an empty cache: with the kernels loaded from it, their helpers are not compiled, nor checked
     done = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=900,
-                          env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
+                          env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), NUMBA_CACHE_DIR=str(tmp_path)))
     assert done.returncode == 0, done.stderr
     assert "TWICE" not in done.stdout, done.stdout
-    assert int(done.stdout.split("USED")[-1]) > 60, done.stdout  # the listing saw the kernels it checks
+    assert int(done.stdout.split("USED")[-1]) > 80, done.stdout  # the listing saw the kernels and helpers
