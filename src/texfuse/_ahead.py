@@ -112,7 +112,7 @@ def _probably_warm() -> bool:
     """A guess at ``not _cold()`` without importing numba: ``shade_rows`` has a cache index where numba keeps it.
 
     numba's two usual cache folders (``NUMBA_CACHE_DIR``'s, or the kernels'
-    ``__pycache__``), as numba 0.59-0.68 name them. Wrong, it costs a warm run
+    ``__pycache__``), as numba 0.68 names them. Wrong, it costs a warm run
     an idle process (0.5 s of the other core) or a cold one its early start.
     """
     import glob

@@ -88,7 +88,7 @@ def least(typingctx, a, b):
 try:  # numba's own code for np.empty (private; another numba without it: np.empty itself, below)
     from numba.core.typing.npydecl import parse_dtype as _parse_dtype, parse_shape as _parse_ndim
     from numba.np.arrayobj import _empty_nd_impl, _parse_shape
-except ImportError:  # pragma: no cover - numba 0.59-0.68 have them
+except ImportError:  # pragma: no cover - numba 0.68 has them
     _empty_nd_impl = None
 
 
@@ -97,9 +97,10 @@ def empty(typingctx, shape, dtype):
     """``np.empty(shape, dtype)``, the same array, its allocation written into the calling kernel.
 
     numba compiles np.empty's implementation as a function of its own, once
-    per shape type and dtype (about 45 ms each, some 17 of them in a first
-    run); this writes the code that function holds (``numpy_empty_nd``) in
-    place. ``dtype`` is always given, a NumPy scalar type (``np.float64``).
+    per shape type and dtype (17 of them in a first run; 10-45 ms each, the
+    larger figure with costs of the process's first use counted in); this
+    writes the code that function holds (``numpy_empty_nd``) in place.
+    ``dtype`` is always given, a NumPy scalar type (``np.float64``).
     """
     nb_dtype, ndim = _parse_dtype(dtype), _parse_ndim(shape)
     if nb_dtype is None or ndim is None:
