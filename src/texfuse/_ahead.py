@@ -190,6 +190,26 @@ def _imports() -> None:
     from . import export, fusion, mapping, mesh, pipeline  # noqa: F401
 
 
+def _longest_first(fused, labels) -> None:
+    """Compile the mapping's two longest kernels, ``blend_seams`` and ``fill_atlas`` (2-2.5 s), before the steps.
+
+    The run meets this process in the mapping, and at the kernel they meet
+    both compile it: when that is one of these two, near the mapping's end,
+    the run waits as long. Done first, the meeting is at a shorter kernel.
+    The calls fill and blend no tile, with the types of ``texfuse.atlas``'s
+    calls (``tests/test_compiles.py`` finds a second signature if they part).
+    """
+    import numpy as np
+
+    from ._kernels.mapping import blend_seams, fill_atlas
+
+    none = np.zeros((0, 2), np.int64)
+    blend_seams(0, 0, np.zeros(0, np.int64), np.zeros((0, 6)), np.zeros((0, 2, 3)), np.zeros((0, 4), np.int64), none,
+                0, 1.0, fused, fused.copy())
+    fill_atlas(0, 0, fused, labels, np.zeros((0, 4), np.int64), none, np.zeros(0, np.int64), np.zeros(3, np.uint8),
+               False, 0, False, fused.copy())
+
+
 def _remove(folder) -> None:
     import shutil
 
@@ -227,6 +247,8 @@ def _watch_parent(folder) -> None:
 
 def _mesh_side(mesh, mapping, render, lights, renders=True, folder=None) -> None:
     """The child: the renders, exports, mapping, metrics and fusion pictures of a stand-in, in that order.
+
+    (After the two longest kernels of the mapping: see ``_longest_first``.)
 
     Its files go to ``folder``, which the parent made and removes (a
     temporary folder of its own when called without one).
@@ -269,6 +291,7 @@ def _mesh_side(mesh, mapping, render, lights, renders=True, folder=None) -> None
     normals = dict(shading=render.shading, crease_angle=render.crease_angle)
     with contextlib.nullcontext(folder) if folder is not None else tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        _longest_first(fused, labels)
         if renders:
             render_all(textured, lights, dataclasses.replace(render, size=(64, 64)))
         export_obj(textured, folder / "model.obj", **normals)
