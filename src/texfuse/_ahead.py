@@ -150,6 +150,7 @@ def _give_job(job):
         conn.send(job)
         conn.close()
     except (OSError, ValueError):  # it has gone: a new process is started
+        conn.close()
         process.terminate()
         return None
     return process
@@ -158,12 +159,18 @@ def _give_job(job):
 def _wait_for_job(conn) -> None:
     """The child of ``start_early``: get ready to compile, then take the job (``_mesh_side``'s arguments).
 
-    The parent ends it when it has no job for it.
+    The job is read by a thread of its own as soon as it comes, so that the
+    watch on the parent knows the job's folder even while this process is
+    still importing. The parent ends the process when it has no job for it.
     """
     import signal
     import sys
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops this process
+    job = []
+    _watch["reader"] = threading.Thread(target=_read_job, args=(conn, job), daemon=True)
+    _watch["reader"].start()
     _watch_parent(None)
     sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - nothing of this process is shown
     _imports()
@@ -172,14 +179,20 @@ def _wait_for_job(conn) -> None:
 
         cpu_target.target_context.refresh()
         cpu_target.typing_context.refresh()
+    _watch["reader"].join()
+    if job:
+        _mesh_side(*job[0])
+
+
+def _read_job(conn, job: list) -> None:
+    """Append the job from ``conn`` to ``job`` and give the watch its folder (nothing on EOF: no job)."""
     try:
-        job = conn.recv()
+        job.append(conn.recv())
+        _watch["folder"] = job[0][-1]
     except EOFError:  # the parent closed the pipe: no job
-        return
+        pass
     finally:
         conn.close()
-    if job is not None:
-        _mesh_side(*job)
 
 
 def _imports() -> None:
@@ -216,8 +229,9 @@ def _remove(folder) -> None:
     shutil.rmtree(folder, ignore_errors=True)
 
 
-#: the helper's watch on its parent (``_watch_parent``): whether it runs, and the folder it removes
-_watch = {"started": False, "folder": None}
+#: the helper's watch on its parent (``_watch_parent``): whether it runs, the folder it removes, and the
+#: thread reading the job (``_wait_for_job``), which it lets finish first
+_watch = {"started": False, "folder": None, "reader": None}
 
 
 def _watch_parent(folder) -> None:
@@ -238,6 +252,8 @@ def _watch_parent(folder) -> None:
 
     def wait():
         multiprocessing.connection.wait([parent.sentinel])
+        if _watch["reader"] is not None:  # a job sent just before the parent died is still in the pipe
+            _watch["reader"].join(1.0)
         if _watch["folder"] is not None:
             _remove(_watch["folder"])
         os._exit(0)
@@ -248,10 +264,9 @@ def _watch_parent(folder) -> None:
 def _mesh_side(mesh, mapping, render, lights, renders=True, folder=None) -> None:
     """The child: the renders, exports, mapping, metrics and fusion pictures of a stand-in, in that order.
 
-    (After the two longest kernels of the mapping: see ``_longest_first``.)
-
-    Its files go to ``folder``, which the parent made and removes (a
-    temporary folder of its own when called without one).
+    The mapping's two longest kernels come before all of them
+    (``_longest_first``). Its files go to ``folder``, which the parent made
+    and removes (a temporary folder of its own when called without one).
 
     The parent needs them in the opposite order, once it has fused: so the
     two meet in the middle when this process has not finished by then, and
