@@ -9,7 +9,7 @@ done twice: the parent got to a kernel while the other process was still
 compiling it). Nested compiles (a helper inside its kernel, numba's own
 implementations) count in the kernel that called them.
 
-Run:  python bench/compile.py [--top 12] [--src /work/main/src]
+Run:  python bench/compile.py [--top 12] [--src /work/main/src] [--timeline]
 """
 
 from __future__ import annotations
@@ -54,6 +54,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--top", type=int, default=12, help="how many of the longest compiles to list")
     ap.add_argument("--src", default=SRC, help="the source tree to time (default: this checkout's src)")
+    ap.add_argument("--timeline", action="store_true", help="also list each process's compiles in order, with end times")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -78,6 +79,11 @@ def main():
         role = "the CLI" if pid == cli_pid else "compile-ahead"
         print(f"  {role:14s} {len(compiles):3d} kernels, {sum(c for _, c, _ in compiles):5.1f} s CPU compiling, "
               f"last compile ended at {max(e for e, _, _ in compiles):5.1f} s")
+    if args.timeline:
+        for pid, compiles in processes.items():
+            print(f"  timeline of {'the CLI' if pid == cli_pid else 'compile-ahead'} (end s, CPU s):")
+            for end, c, name in sorted(compiles):
+                print(f"    {end:5.1f}  {c:5.2f}  {name.removeprefix('texfuse._kernels.')}")
     longest = sorted(((c, name, pid) for pid, compiles in processes.items() for _, c, name in compiles), reverse=True)
     print(f"the {args.top} longest compiles (CPU s):")
     for c, name, pid in longest[:args.top]:

@@ -203,24 +203,71 @@ def _imports() -> None:
     from . import export, fusion, mapping, mesh, pipeline  # noqa: F401
 
 
-def _longest_first(fused, labels) -> None:
-    """Compile the mapping's two longest kernels, ``blend_seams`` and ``fill_atlas`` (2-2.5 s), before the steps.
+#: the kernels of the default mapping (``segments`` onto ``planar`` charts) and of the metrics, with the
+#: types ``texfuse.mapping`` and ``texfuse.metrics`` call them with, in the opposite order to the run's
+#: (``tests/test_compiles.py`` finds a second signature if a call's types part from these)
+BACKWARDS = [
+    ("mapping", "tile_texels", "int64[::1], float64[:, ::1], float64[:, ::1], int64[:, ::1], int64[:, ::1], "
+                               "float64[:, :, ::1]"),
+    ("mapping", "blend_seams", "int64, int64, int64[::1], float64[:, ::1], float64[:, :, ::1], int64[:, ::1], "
+                               "int64[:, ::1], int64, float64, uint8[:, :, ::1], uint8[:, :, ::1]"),
+    ("mapping", "fill_atlas", "int64, int64, uint8[:, :, ::1], int32[:, ::1], int64[:, ::1], int64[:, ::1], "
+                              "int64[::1], uint8[::1], boolean, int64, boolean, uint8[:, :, ::1]"),
+    ("mapping", "shelf_pack", "int64[::1], int64[::1], int64, int64[:, ::1]"),
+    ("mapping", "cover_cells", "float64[:, :, ::1], int64[::1], int64[::1], int64, int64, int64, int64, "
+                               "float64[:, ::1], float64[:, ::1], int64[::1]"),
+    ("mapping", "move_groups", "float64[:, :, ::1], int64[::1], float64[:, ::1], float64[:, ::1], float64[::1]"),
+    ("mapping", "group_bounds", "int64[::1], float64[:, :, ::1], float64[:, ::1], float64[:, ::1]"),
+    ("mapping", "box_texels", "float64[:, :, ::1], float64[:, ::1], float64[::1], float64, float64[::1], boolean, "
+                              "float64[:, :, ::1]"),
+    ("mapping", "point_bounds", "float64[:, :, ::1], float64[::1], float64[::1]"),
+    ("mapping", "lay_onto", "float64[:, :, ::1], float64, float64[::1], float64[::1], float64[:, ::1], "
+                            "float64[:, ::1], float64[:, ::1]"),
+    ("charts", "footprint", "float64[:, ::1], int64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+                            "float64[:, ::1]"),
+    ("mapping", "cover_islands", "int64[::1], int64[::1], int64[::1], boolean[::1], float64[:, ::1], int64[::1], "
+                                 "int64[::1]"),
+    ("mapping", "min_cost_assignment", "float64[:, ::1], int64[::1]"),
+    ("mapping", "segment_moments", "int32[:, ::1], int64[::1], float64[:, ::1], int64[:, ::1]"),
+    ("charts", "footprint_bounds", "float64[:, :, ::1], int64[::1], float64[:, ::1], float64[:, ::1], "
+                                   "float64[:, ::1], float64[:, ::1], float64[:, ::1]"),
+    ("charts", "chart_axes", "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], "
+                             "float64[::1], float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+                             "float64[:, ::1]"),
+    ("charts", "footprint_moments", "float64[:, :, ::1], float64[::1], int64[::1], float64[:, ::1], "
+                                    "float64[:, ::1], float64[:, ::1], float64[:, ::1]"),
+    ("charts", "chart_frames", "float64[:, ::1], float64[:, ::1], float64[:, ::1]"),
+    ("charts", "chart_sums", "float64[:, :, ::1], float64[:, ::1], float64[::1], int64[::1], float64[::1], "
+                             "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], int64[::1]"),
+    ("charts", "grow_planar_charts", "int64[::1], int64[::1], float64[:, ::1], boolean[::1], float64, int64[::1], "
+                                     "int64[::1]"),
+    ("charts", "link_edges", "int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], int64[::1], int64[::1]"),
+    ("charts", "sort_edges", "int64[:, ::1], int64[::1], int64, int64[::1], int64[::1], int64[::1], int64[::1]"),
+    ("metrics", "gradient_rows", "int64, int64, int64, float64[:, ::1], float64[:, :, ::1], float64[::1], "
+                                 "float64[::1], float64[::1], float64[::1], float64[:, ::1], float64[:, ::1]"),
+    ("pixel_fusion", "luma_rows", "int64, int64, uint8[:, :, ::1], float64, float64[:, ::1]"),
+]
 
-    The run meets this process in the mapping, and at the kernel they meet
-    both compile it: when that is one of these two, near the mapping's end,
-    the run waits as long. Done first, the meeting is at a shorter kernel.
-    The calls fill and blend no tile, with the types of ``texfuse.atlas``'s
-    calls (``tests/test_compiles.py`` finds a second signature if they part).
+
+def _backwards() -> None:
+    """Compile ``BACKWARDS``'s kernels for their types, in its order: the run's order, from its end.
+
+    The run gets to the metrics and the mapping right after it has fused,
+    and it meets this process there when this one has not finished by then.
+    Both compile the kernel where they meet; from there on the run finds the
+    kernels after it compiled, so each does a part of what was left. Run
+    forward, as the stand-in's steps run, this process would be ahead of the
+    run in the same kernels: the two would compile the rest of the step side by
+    side, both of them all of it.
     """
-    import numpy as np
+    import importlib
 
-    from ._kernels.mapping import blend_seams, fill_atlas
+    from numba.core.sigutils import normalize_signature
 
-    none = np.zeros((0, 2), np.int64)
-    blend_seams(0, 0, np.zeros(0, np.int64), np.zeros((0, 6)), np.zeros((0, 2, 3)), np.zeros((0, 4), np.int64), none,
-                0, 1.0, fused, fused.copy())
-    fill_atlas(0, 0, fused, labels, np.zeros((0, 4), np.int64), none, np.zeros(0, np.int64), np.zeros(3, np.uint8),
-               False, 0, False, fused.copy())
+    for module, name, types in BACKWARDS:
+        args, _ = normalize_signature(f"({types})")
+        # a tuple of types, as a call compiles for: the cache's index is keyed by what ``compile`` is given
+        getattr(importlib.import_module(f"._kernels.{module}", __package__), name).compile(tuple(args))
 
 
 def _remove(folder) -> None:
@@ -264,13 +311,15 @@ def _watch_parent(folder) -> None:
 def _mesh_side(mesh, mapping, render, lights, renders=True, folder=None) -> None:
     """The child: the renders, exports, mapping, metrics and fusion pictures of a stand-in, in that order.
 
-    The mapping's two longest kernels come before all of them
-    (``_longest_first``). Its files go to ``folder``, which the parent made
-    and removes (a temporary folder of its own when called without one).
+    With the default mapping, the mapping's and the metrics' kernels are
+    compiled kernel by kernel from the run's end of them (``_backwards``)
+    before the stand-in is mapped. Its files go to ``folder``, which the
+    parent made and removes (a temporary folder of its own when called
+    without one).
 
     The parent needs them in the opposite order, once it has fused: so the
     two meet in the middle when this process has not finished by then, and
-    only the step where they meet can be compiled by both.
+    only the kernel where they meet is compiled by both.
     """
     import dataclasses
     import signal
@@ -306,11 +355,12 @@ def _mesh_side(mesh, mapping, render, lights, renders=True, folder=None) -> None
     normals = dict(shading=render.shading, crease_angle=render.crease_angle)
     with contextlib.nullcontext(folder) if folder is not None else tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        _longest_first(fused, labels)
         if renders:
             render_all(textured, lights, dataclasses.replace(render, size=(64, 64)))
         export_obj(textured, folder / "model.obj", **normals)
         export_glb(textured, folder / "model.glb", **normals)
+        if mapping.mapping == "segments" and mapping.charts == "planar":
+            _backwards()
         map_texture(mesh, result, **mapping.kwargs())
         _metrics([fused, fused], fused)
         write_fusion(folder, result)
