@@ -43,8 +43,6 @@ class Stack:
         self.values = values
         K = len(self.colours)
         self.tables = np.zeros((K, 3, 256)) if tables is None else tables
-        # what the kernels read: a (K, 0, 0) stand-in when the gray stack is not stored
-        self._values = values if values is not None else np.empty((K, 0, 0))
 
     @property
     def shape(self):
@@ -53,7 +51,7 @@ class Stack:
 
     def kernel_args(self):
         """(values, colours, tables), as the gray-reading kernels take them."""
-        return self._values, self.colours, self.tables
+        return self.values, self.colours, self.tables
 
     def colour(self) -> np.ndarray:
         """The (K, H, W, 3) uint8 colour stack (made now)."""
@@ -106,7 +104,7 @@ class PickedGray:
 
     def kernel_args(self):
         """(values, colour, tables, index), as ``_kernels.pixel_fusion.picked_gray_row`` takes them."""
-        return self.stack._values, self.colour, self.stack.tables, self.index
+        return self.stack.values, self.colour, self.stack.tables, self.index
 
     def array(self) -> np.ndarray:
         """The (H, W) float64 image."""
@@ -165,9 +163,9 @@ def gather(colour, index: np.ndarray, lut: np.ndarray | None = None) -> np.ndarr
 
 
 def _check_valid(valid, shape):
-    """The (K, H, W) bool mask as the kernels take it: (K, 0, 0) for None; input 0 always valid."""
+    """The (K, H, W) bool mask as the kernels take it (None stays None); input 0 always valid."""
     if valid is None:
-        return np.empty((shape[0], 0, 0), dtype=np.bool_)
+        return None
     valid = np.asarray(valid)
     if valid.shape != tuple(shape) or valid.dtype != np.bool_:
         raise TexfuseError(f"`valid` must be a {tuple(shape)} bool array, got {valid.dtype} shape {valid.shape}")
@@ -189,12 +187,11 @@ def _scan(stack: Stack, seed: str, valid, chunks: int | None = None, gather: boo
     """
     K, H, W = stack.shape
     source = np.empty((H, W), dtype=np.int32)
-    intermediate = np.empty((H, W, 3) if gather else (0, 0, 3), dtype=np.uint8)
-    use_max = seed == "max"
+    intermediate = np.empty((H, W, 3), dtype=np.uint8) if gather else None
     # default: a band per thread, of at least 64 rows; an explicit count is honoured up to one row a band
     chunks = max(1, min(thread_count(), H // 64) if chunks is None else min(chunks, H))
     bounds = [H * t // chunks for t in range(chunks + 1)]
-    args = (*stack.kernel_args(), valid, use_max)
+    args = (*stack.kernel_args(), valid, _negate(seed == "min"))
 
     def band(t, mend=False):
         return _k.scan_band(*args, bounds[t], bounds[t + 1], mend, source, intermediate)
@@ -202,7 +199,12 @@ def _scan(stack: Stack, seed: str, valid, chunks: int | None = None, gather: boo
     map_tasks(band, range(chunks))
     for t in range(1, chunks):  # mend each band's first rows from the true row above
         band(t, mend=True)
-    return source, (intermediate if gather else None)
+    return source, intermediate
+
+
+def _negate(negate: bool):
+    """The kernels' ``negate``: True, or None (numba then leaves the negating code out)."""
+    return True if negate else None
 
 
 def fuse_inputs(stack: Stack, rule: str = "scan", seed: str = "max", valid=None):
@@ -229,7 +231,7 @@ def fuse_inputs(stack: Stack, rule: str = "scan", seed: str = "max", valid=None)
     if rule == "mean":
         gray = stack.gray()
         colour = stack.colour()
-        if valid.shape[1] == 0:
+        if valid is None:
             mean = np.rint(colour.mean(axis=0, dtype=np.float64)).astype(np.uint8)
             return mean, np.full((H, W), -1, dtype=np.int32), gray.mean(axis=0)
         used = valid.copy()
@@ -244,7 +246,8 @@ def fuse_inputs(stack: Stack, rule: str = "scan", seed: str = "max", valid=None)
         # the seed of the scan is the max (min) rule: the first (lowest) k on ties, as argmax
         source = np.empty((H, W), dtype=np.int32)
         intermediate = np.empty((H, W, 3), dtype=np.uint8)
-        in_parallel(_k.pick_rows, H, *stack.kernel_args(), valid, rule == "max", source, intermediate, min_chunk=8)
+        in_parallel(_k.pick_rows, H, *stack.kernel_args(), valid, _negate(rule == "min"), source, intermediate,
+                    min_chunk=8)
     return intermediate, source, stack.picked(source, intermediate)
 
 

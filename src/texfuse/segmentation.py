@@ -59,10 +59,8 @@ def _ranges(n: int, min_chunk: int = 16) -> list[tuple[int, int]]:
     return [(lo, min(n, lo + chunk)) for lo in range(0, n, chunk)]
 
 
-_NO_PLAIN = np.empty((0, 0))
-_NO_Q = np.empty((0, 0), dtype=np.uint8)
-_NO_PICK = (np.empty((0, 0, 0)), readonly(np.empty((0, 0, 3), dtype=np.uint8)), np.empty((0, 3, 256)),
-            np.empty((0, 0), dtype=np.int32))
+#: what ``smooth_reduce_rows`` is given for the picked gray values when it reads a plain image (not read)
+_NO_PICK = (None, readonly(np.empty((0, 0, 3), dtype=np.uint8)), np.empty((0, 3, 256)), np.empty((0, 0), dtype=np.int32))
 
 
 def _smooth(gray, passes: int, levels: int, reduced: bool = True, smoothed: bool = False):
@@ -73,15 +71,15 @@ def _smooth(gray, passes: int, levels: int, reduced: bool = True, smoothed: bool
     None, smoothed (H, W) float64 or None, the number of non-finite gray values).
     """
     if isinstance(gray, PickedGray):
-        plain, pick = _NO_PLAIN, gray.kernel_args()
+        plain, pick = None, gray.kernel_args()
     else:
         plain, pick = np.ascontiguousarray(gray, dtype=np.float64), _NO_PICK
     H, W = gray.shape
-    q = np.empty((H, W), dtype=np.uint8) if reduced else _NO_Q
-    out = np.empty((H, W)) if smoothed else _NO_PLAIN
+    q = np.empty((H, W), dtype=np.uint8) if reduced else None
+    out = np.empty((H, W)) if smoothed else None
     bad = map_tasks(lambda b: _k.smooth_reduce_rows(b[0], b[1], plain, *pick, passes, float(levels), out, q),
                     _ranges(H))
-    return (q if reduced else None), (out if smoothed else None), int(sum(bad))
+    return q, out, int(sum(bad))
 
 
 def mean_filter(gray: np.ndarray, passes: int = 2) -> np.ndarray:

@@ -238,7 +238,7 @@ def level_rows(lo, hi, values, colours, tables, levels, out):
     """out[i, j, k] = floor(clip(rint(gray_k(i, j)), 0, 255) * levels / 256), rows lo..hi-1.
 
     The K gray images (stored in ``values``, or computed from ``colours``
-    as ``pixel_fusion.gray_row`` does) quantised for the GLCM and written
+    as ``pixel_fusion.gray_row`` does when ``values`` is None) quantised for the GLCM and written
     straight into their interleaved (H, W, K) places. The colours and the
     output are read and written through unsigned flat indices (no
     wraparound test per pixel).
@@ -253,7 +253,7 @@ def level_rows(lo, hi, values, colours, tables, levels, out):
     for i in range(lo, hi):
         for k in range(K):
             at = np.uint64((i * W) * K + k)  # flat[at] = out[i, 0, k], then j by j
-            if values.shape[1] > 0:
+            if values is not None:
                 src = values[k, i]
                 for j in range(W):
                     v = least(most(np.rint(src[j]), 0.0), 255.0)

@@ -12,7 +12,14 @@ makes the products again from the weights ``tables[k, c, 1]``): the same
 products and sums, in the same order, as ``luma``, so the same float64
 values bit for bit. For 16-bit inputs the float64 gray stack is kept
 (``values``) and rows are copied from it. A kernel tells the two apart by
-``values.shape[1] > 0``.
+``values is None``.
+
+Options a kernel may go without are None rather than empty stand-ins: no
+stored gray values, no ``valid`` mask, no ``negate``, no ``intermediate``
+to gather into. numba compiles a kernel once for each combination it is
+called with (each cached), and leaves out the code of the branches that
+combination never takes: for the common case, 8-bit inputs and no mask,
+``gray_row`` is half the code to compile.
 
 Every kernel here is serial and releases the GIL; ``texfuse.pixel_fusion``
 runs them over row ranges or bands on the shared pool (``texfuse._threads``).
@@ -24,17 +31,18 @@ from . import empty, leafjit, llvm_inlined, ngjit
 
 @leafjit
 def gray_row(values, colours, tables, negate, valid, i, out):
-    """out[k, j] = the gray value of input k at (i, j), negated when ``negate`` (out: (K, W)).
+    """out[k, j] = the gray value of input k at (i, j), negated when ``negate`` (True or None; out: (K, W)).
 
-    Where ``valid[k, i, j]`` is False (``valid`` has shape (K, 0, 0) when
+    ``values``: the stored gray images (K, H, W), or None (computed from
+    ``colours``). Where ``valid[k, i, j]`` is False (``valid`` is None when
     every input is valid everywhere) it is -inf: never the seed, never nearest.
     """
     K, W = out.shape
     for k in range(K):
         dst = out[k]
-        if values.shape[1] > 0:
+        if values is not None:
             src = values[k, i]
-            if negate:
+            if negate is not None:
                 for j in range(W):
                     dst[j] = -src[j]
             else:
@@ -47,7 +55,7 @@ def gray_row(values, colours, tables, negate, valid, i, out):
             w1 = tables[k, 1, 1]
             w2 = tables[k, 2, 1]
             rgb = colours[k][i].reshape(3 * W)
-            if negate:  # (-a - b) - c == -((a + b) + c): rounding is symmetric
+            if negate is not None:  # (-a - b) - c == -((a + b) + c): rounding is symmetric
                 for j in range(W):
                     dst[j] = (-(w0 * np.float64(rgb[3 * j])) - w1 * np.float64(rgb[3 * j + 1])) \
                         - w2 * np.float64(rgb[3 * j + 2])
@@ -55,7 +63,7 @@ def gray_row(values, colours, tables, negate, valid, i, out):
                 for j in range(W):
                     dst[j] = (w0 * np.float64(rgb[3 * j]) + w1 * np.float64(rgb[3 * j + 1])) \
                         + w2 * np.float64(rgb[3 * j + 2])
-        if k > 0 and valid.shape[1] > 0:
+        if k > 0 and valid is not None:
             ok = valid[k, i]
             for j in range(W):
                 dst[j] = dst[j] if ok[j] else -np.inf
@@ -223,25 +231,24 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, word, ou
 
 
 @ngjit
-def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, intermediate):
+def scan_band(values, colours, tables, valid, negate, r0, r1, mend, source, intermediate):
     """The scan over rows r0..r1-1, writing ``source`` (H, W) int32 and ``intermediate`` (H, W, 3).
 
-    ``intermediate`` of shape (0, 0, 3) is not written (nor ``colours`` read, for stored gray values).
+    ``intermediate`` None: nothing gathered (nor ``colours`` read, for stored gray values).
     Row r0 - 1 is taken as its seed (a guess, ``mend=False``) or as its final
     value from ``source`` (``mend=True``). With ``mend`` the rows already hold
     a result computed from the guess, and the scan stops at the first row
     that comes out as before: every later row then comes out the same too,
     since a row depends on the rows above only through the row just above
     (the rest it reads is the seed). Returns the row where it stopped, or r1.
-    ``seed="min"`` is ``seed="max"`` on the negated gray values (sums and
-    distances negate exactly). ``valid`` (K, H, W) bool, or (K, 0, 0):
-    where valid[k, i, j] is False input k is not a candidate at (i, j).
+    ``seed="min"`` (``negate`` True; None for ``"max"``) is ``seed="max"``
+    on the negated gray values (sums and distances negate exactly). ``valid``
+    (K, H, W) bool, or None: where valid[k, i, j] is False input k is not a
+    candidate at (i, j).
     """
     K = len(colours)
     ks = colours  # K, known when compiling, for the helpers
     H, W = source.shape
-    gather = intermediate.shape[0] > 0
-    negate = not use_max
     g_cur = empty((K, W), np.float64)
     g_nxt = empty((K, W), np.float64)
     prev = empty(W, np.float64)
@@ -257,7 +264,7 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
     while (1 << bits) < K:
         bits += 1
     word = empty((K + 64 // bits - 1) // (64 // bits) * W, np.uint64)
-    rows = empty((K, 3 * W) if gather else (K, 0), np.uint8)  # the colour rows for gather_row
+    rows = empty((K, 3 * W) if intermediate is not None else (K, 0), np.uint8)  # colour rows for gather_row
     if r0 > 0:
         gray_row(values, colours, tables, negate, valid, r0 - 1, g_nxt)
         if mend:
@@ -284,7 +291,7 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
         src = source[i]
         for j in range(W):
             src[j] = new_s[j]
-        if gather:
+        if intermediate is not None:
             gather_row(colours, i, new_s, rows, intermediate[i])
         prev, new_f = new_f, prev
         g_cur, g_nxt = g_nxt, g_cur
@@ -294,8 +301,8 @@ def scan_band(values, colours, tables, valid, use_max, r0, r1, mend, source, int
 
 
 @ngjit
-def pick_rows(lo, hi, values, colours, tables, valid, use_max, source, intermediate):
-    """Rule ``max`` (``min``: use_max False) over rows lo..hi-1: the seed's input and its colour."""
+def pick_rows(lo, hi, values, colours, tables, valid, negate, source, intermediate):
+    """Rule ``max`` (``min``: ``negate`` True, else None) over rows lo..hi-1: the seed's input and its colour."""
     K = len(colours)
     ks = colours
     W = source.shape[1]
@@ -303,7 +310,7 @@ def pick_rows(lo, hi, values, colours, tables, valid, use_max, source, intermedi
     f = empty(W, np.float64)
     rows = empty((K, 3 * W), np.uint8)
     for i in range(lo, hi):
-        gray_row(values, colours, tables, not use_max, valid, i, g)
+        gray_row(values, colours, tables, negate, valid, i, g)
         seed_row(g, f, source[i], ks)
         gather_row(colours, i, source[i], rows, intermediate[i])
 
@@ -335,12 +342,13 @@ def picked_gray_row(values, colour, tables, index, i, out):
     """out[j] = the gray value of input index[i, j] at (i, j) (the IF image's gray, row i).
 
     colour : (H, W, 3) uint8, the picked pixels' colours (the IF image), for
-    8-bit inputs: the value is made from them by input index[i, j]'s tables,
-    as ``gray_row`` makes it. Stored gray values (16-bit inputs) are read instead.
+    8-bit inputs (``values`` None): the value is made from them by input
+    index[i, j]'s tables, as ``gray_row`` makes it. Stored gray values
+    (16-bit inputs) are read instead.
     """
     W = out.shape[0]
     which = index[i]
-    if values.shape[1] > 0:
+    if values is not None:
         for j in range(W):
             out[j] = values[which[j], i, j]
     else:
@@ -363,9 +371,8 @@ def gray_rows(lo, hi, values, colours, tables, out):
     K = out.shape[0]
     W = out.shape[2]
     row = empty((K, W), np.float64)
-    none = empty((K, 0, 0), np.bool_)
     for i in range(lo, hi):
-        gray_row(values, colours, tables, False, none, i, row)
+        gray_row(values, colours, tables, None, None, i, row)
         for k in range(K):
             dst = out[k, i]
             for j in range(W):

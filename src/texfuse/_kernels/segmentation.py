@@ -41,23 +41,30 @@ def level(v, levels):
 def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, levels, smoothed, q):
     """Rows lo..hi-1 of the gray image smoothed ``passes`` times (eq. 1) and reduced (eq. 2).
 
-    The gray rows are ``plain[i]`` when ``plain`` is not empty, else the
-    gray of the inputs picked by ``index`` (``pixel_fusion.picked_gray_row``).
+    The gray rows are ``plain[i]`` when ``plain`` is not None, else the
+    gray of the inputs picked by ``index`` (``pixel_fusion.picked_gray_row``;
+    ``values`` to ``index`` are not read with ``plain``).
     Each pass is the 3 x 3 mean with replicated borders. The rows stream
     through three-row rings, one per pass, each row computed once: pass p's
     row m is made as soon as pass p - 1's row m + 1 exists. Writes
-    ``smoothed[i]`` (when not empty) and ``q[i]`` (when not empty); returns
-    the number of non-finite gray values read.
+    ``smoothed[i]`` and ``q[i]``, each when it is not None (the code for
+    what is None is left out); returns the number of non-finite gray values
+    read.
     """
-    H = q.shape[0] if q.shape[0] > 0 else smoothed.shape[0]
-    W = q.shape[1] if q.shape[0] > 0 else smoothed.shape[1]
+    # numba leaves out the code under ``if x is not None`` when x is None, and compiles it when x is an
+    # array: so each such branch reads only its own x
+    H = W = 0
+    if smoothed is not None:
+        H, W = smoothed.shape
+    if q is not None:
+        H, W = q.shape
     ring = empty((passes + 1, 3, W), np.float64)
     bad = 0
     first = most(0, lo - passes)
     for r in range(first, hi + passes):
         if r < least(H, hi + passes):  # pass 0: the gray row r
             row = ring[0, r % 3]
-            if plain.shape[0] > 0:
+            if plain is not None:
                 src = plain[r]
                 for j in range(W):
                     row[j] = src[j]
@@ -74,11 +81,11 @@ def smooth_reduce_rows(lo, hi, plain, values, colour, tables, index, passes, lev
         m = r - passes
         if lo <= m < hi:
             row = ring[passes, m % 3]
-            if smoothed.shape[0] > 0:
+            if smoothed is not None:
                 out = smoothed[m]
                 for j in range(W):
                     out[j] = row[j]
-            if q.shape[0] > 0:
+            if q is not None:
                 out_q = q[m]
                 for j in range(W):
                     out_q[j] = level(row[j], levels)
