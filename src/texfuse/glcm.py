@@ -121,8 +121,9 @@ class RegionIndex:
         order = np.argsort(-self.area, kind="stable")
         tasks = [np.ascontiguousarray(order[t::n_tasks]) for t in range(n_tasks)]
         for dr, dc in offs:
+            offset = None if (dr, dc) == (0, 1) else (int(dr), int(dc))  # None: the right neighbour's own code
             map_tasks(lambda regions: _k.region_features(regions, g, self.labels, self.starts, self.run_row,
-                                                         self.run_lo, self.run_hi, dr, dc, levels, c, e), tasks)
+                                                         self.run_lo, self.run_hi, offset, levels, c, e), tasks)
             contrast += c
             entropy += e
         contrast /= len(offs)

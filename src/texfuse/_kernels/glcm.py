@@ -121,11 +121,13 @@ def _term(count, n_pairs, term):
 
 
 @ngjit
-def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc, levels, contrast, entropy):
-    """Contrast and entropy of the GLCM of each region in ``regions``, in each of K images, for (dr, dc).
+def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, offset, levels, contrast, entropy):
+    """Contrast and entropy of the GLCM of each region in ``regions``, in each of K images, for ``offset``.
 
     g : (H, W, K) gray levels, the K images interleaved (as ``level_rows``
-    writes them); contrast, entropy : (K, R) outputs.
+    writes them); contrast, entropy : (K, R) outputs. ``offset``: (dr, dc),
+    or None for (0, 1), the right neighbour (the default: numba then leaves
+    out the code for the other offsets).
     For region r, the matrix counts the pairs (p, p + (dr, dc)) with both
     pixels in r (not symmetric) and is normalised to probabilities P. Then
     contrast = sum (i - j)^2 P(i, j) (the sum of squares in int64, exact)
@@ -167,7 +169,6 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
     shift = np.uint32(BLOCK_SHIFT)
     flat = g.reshape(g.size)
     step = np.uint64(K)
-    right = dr == 0 and dc == 1
     for t in range(regions.shape[0]):
         r = regions[t]
         area = 0
@@ -180,12 +181,9 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
             csum = np.int64(0)  # int64 in Python too (NUMBA_DISABLE_JIT): NumPy 2 keeps 0 + int32 an int32
             for u in range(starts[r], starts[r + 1]):
                 i = run_row[u]
-                ii = i + dr
-                if ii < 0 or ii >= H:
-                    continue
                 j0 = run_lo[u]
                 j1 = run_hi[u]
-                if right:  # the pairs (j - 1, j) of the run
+                if offset is None:  # the right neighbour: the pairs (j - 1, j) of the run
                     n_pairs += j1 - j0 - 1
                     at = np.uint64((i * W + j0) * K + k)  # flat[at] = g[i, j, k]
                     a = np.int32(flat[at])
@@ -196,6 +194,10 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, dr, dc,
                         csum += square
                         a = b
                 else:
+                    dr, dc = offset
+                    ii = i + dr
+                    if ii < 0 or ii >= H:
+                        continue
                     a_row = g[i]
                     b_row = g[ii]
                     lab = labels[ii]
