@@ -12,7 +12,7 @@ import numba
 import numpy as np
 import pytest
 
-from texfuse._kernels import empty, least, most
+from texfuse._kernels import as_bytes, empty, least, most
 
 
 @numba.njit
@@ -98,3 +98,44 @@ def test_empty_compiles_no_function_of_its_own_where_np_empty_does():
     numpys = numba.njit(lambda n: np.empty((n, 2), np.int16))
     assert compiled(ours, 3) == ["<lambda>"]
     assert compiled(numpys, 3) == ["<lambda>", "ol_np_empty.<locals>.impl"]
+
+
+@numba.njit
+def bytes_of(n):
+    words = empty(n, np.uint64)
+    words[:] = 0
+    view = as_bytes(words)
+    view[9] = 5  # byte 1 of word 1
+    return words, view
+
+
+def test_as_bytes_is_the_uint8_view_of_the_same_memory():
+    words, view = bytes_of(3)
+    assert (view.shape, view.dtype, view.strides, view.flags.c_contiguous) == ((24,), np.uint8, (1,), True)
+    assert np.array_equal(view, words.view(np.uint8))
+    assert list(words) == [0, int(np.array([0, 5, 0, 0, 0, 0, 0, 0], np.uint8).view(np.uint64)[0]), 0]
+    del words  # the view keeps the memory alive
+    assert view[9] == 5 and view.sum() == 5
+
+
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="compiles")
+def test_as_bytes_compiles_no_function_of_its_own_where_view_does():
+    from numba.core import event
+
+    names = []
+
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            names.append(ev.data["dispatcher"].py_func.__qualname__)
+
+        def on_end(self, ev):
+            pass
+
+    ours = numba.njit(lambda w: as_bytes(w)[0])
+    numpys = numba.njit(lambda w: w.view(np.uint8)[0])
+    with event.install_listener("numba:compile", Listener()):
+        ours(np.zeros(2, np.uint64))
+    assert [n for n in names if "compatible_view" in n] == []
+    with event.install_listener("numba:compile", Listener()):
+        numpys(np.zeros(2, np.uint64))
+    assert [n for n in names if "compatible_view" in n] == ["ol_compatible_view.<locals>.impl"]

@@ -60,7 +60,8 @@ def _ranges(n: int, min_chunk: int = 16) -> list[tuple[int, int]]:
 
 
 #: what ``smooth_reduce_rows`` is given for the picked gray values when it reads a plain image (not read)
-_NO_PICK = (None, readonly(np.empty((0, 0, 3), dtype=np.uint8)), np.empty((0, 3, 256)), np.empty((0, 0), dtype=np.int32))
+_NO_PICK = (None, readonly(np.empty((0, 0, 3), dtype=np.uint8)), np.empty((0, 3, 256)),
+            np.empty((0, 0), dtype=np.int32))
 
 
 def _smooth(gray, passes: int, levels: int, reduced: bool = True, smoothed: bool = False):

@@ -10,6 +10,7 @@ thread pool (faster to compile, and robust to a busy machine).
 import operator
 
 import numba
+import numba.core.cgutils
 import numba.core.typing
 import numba.extending
 import numpy as np
@@ -114,11 +115,53 @@ def empty(typingctx, shape, dtype):
     return array(shape, dtype), codegen
 
 
+try:  # numba's own array structure (private; another numba without it: ndarray.view, below)
+    from numba.core.imputils import impl_ret_borrowed as _borrowed
+    from numba.np.arrayobj import make_array as _make_array, populate_array as _populate_array
+except ImportError:  # pragma: no cover - numba 0.68 has them
+    _populate_array = None
+
+
+@numba.extending.intrinsic
+def as_bytes(typingctx, words):
+    """``words.view(np.uint8)`` of a writeable 1-D C-contiguous array: the same memory, one element per byte.
+
+    numba's ``view`` calls a check that the view is allowed, compiled as a
+    function of its own (``ol_compatible_view``, 0.25 s in a first run); a
+    1-D C-contiguous array always allows this one, so it is written in place.
+    """
+    if not (isinstance(words, numba.types.Array) and words.ndim == 1 and words.layout == "C" and words.mutable):
+        return None
+    out = numba.types.Array(numba.types.uint8, 1, "C")
+    width = words.dtype.bitwidth // 8
+
+    def codegen(context, builder, sig, args):
+        src = _make_array(sig.args[0])(context, builder, args[0])
+        dst = _make_array(sig.return_type)(context, builder)
+        one = context.get_constant(numba.types.intp, 1)
+        n = builder.mul(builder.extract_value(src.shape, 0), context.get_constant(numba.types.intp, width))
+        _populate_array(dst, data=builder.bitcast(src.data, dst.data.type),
+                        shape=numba.core.cgutils.pack_array(builder, [n]),
+                        strides=numba.core.cgutils.pack_array(builder, [one]),
+                        itemsize=one, meminfo=src.meminfo, parent=src.parent)
+        return _borrowed(context, builder, sig.return_type, dst._getvalue())
+
+    return out(words), codegen
+
+
+def _view_as_bytes(words):
+    return words.view(np.uint8)
+
+
 if _empty_nd_impl is None:  # pragma: no cover
     empty = np.empty  # noqa: F811
 
+if _populate_array is None:  # pragma: no cover
+    as_bytes = numba.njit(_view_as_bytes)  # noqa: F811
+
 if numba.config.DISABLE_JIT:  # the kernels run as plain Python (the coverage pass of .ci/run)
     empty = np.empty  # noqa: F811
+    as_bytes = _view_as_bytes  # noqa: F811
 
     def most(a, b):  # noqa: F811 - Python's max of two
         return b if b > a else a

@@ -8,7 +8,7 @@ and releases the GIL; ``texfuse.glcm`` runs them on the shared pool.
 
 import numpy as np
 
-from . import empty, least, llvm_inlined, most, ngjit
+from . import as_bytes, empty, least, llvm_inlined, most, ngjit
 
 #: counts below this have their entropy term p ln p read from a table made once per region
 TERM_CACHE = 256
@@ -161,7 +161,7 @@ def region_features(regions, g, labels, starts, run_row, run_lo, run_hi, offset,
     hist = empty(n_blocks * BLOCK, np.int32)
     hist[:] = 0
     marked_words = empty((n_blocks + 7) // 8, np.uint64)  # 8 block marks a word: swept 8 at once
-    marked = marked_words.view(np.uint8)
+    marked = as_bytes(marked_words)
     marked_words[:] = 0
     touched = empty(max_area, np.uint32)
     term = empty(TERM_CACHE, np.float64)
