@@ -164,7 +164,7 @@ def choices_after(base, count, g, bits, word, ks):
     K = len(ks)
     W = base.shape[0]
     per = 64 // bits
-    if K <= per:
+    if K <= 16:  # K <= per (one word), written with the constant K: LLVM drops the other branch at once
         for j in range(1, W):
             packed = np.uint64(0)
             for left in range(K):
@@ -217,7 +217,7 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, word, ou
     b = np.uint64(bits)
     w = np.uint64(W)
     cu = np.uint64(c)
-    if n_words == 1:  # K <= 16: a shift and a mask per pixel
+    if K <= 16:  # n_words == 1, written with the constant K (as in choices_after): a shift and a mask per pixel
         for j in range(1, W):  # the serial pass
             cu = (word[j] >> (b * cu)) & mask
             out_s[j] = cu
