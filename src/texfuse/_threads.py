@@ -35,10 +35,10 @@ def thread_count() -> int:
     return int(numba.get_num_threads())
 
 
-def pool() -> ThreadPoolExecutor:
-    """The shared pool, with ``thread_count()`` workers (remade when that count changes)."""
+def pool(threads: int | None = None) -> ThreadPoolExecutor:
+    """The shared pool, with ``threads`` (default ``thread_count()``) workers (remade when that count changes)."""
     global _POOL
-    threads = thread_count()
+    threads = thread_count() if threads is None else threads
     with _LOCK:
         if _POOL is None or _POOL[0] != threads:
             if _POOL is not None:
@@ -56,9 +56,11 @@ def map_tasks(function, items) -> list:
     still writing.
     """
     items = list(items)
-    if thread_count() == 1 or len(items) <= 1:
+    threads = thread_count()  # once: numba.get_num_threads() takes 20-25 us (2 ms of a 33 ms render, per task)
+    if threads == 1 or len(items) <= 1:
         return [function(item) for item in items]
-    futures = [pool().submit(function, item) for item in items]
+    executor = pool(threads)
+    futures = [executor.submit(function, item) for item in items]
     try:
         wait(futures)
     except BaseException:  # Ctrl-C while waiting: drop what has not started, let the running tasks end
