@@ -75,25 +75,27 @@ def test_empty_refuses_a_negative_size_as_np_empty_does():
         empties(-1)
 
 
-@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="compiles")
-def test_empty_compiles_no_function_of_its_own_where_np_empty_does():
+def compiled(fn, *args):
+    """The functions numba compiles for the call ``fn(*args)`` (a lambda by its own name), in order."""
     from numba.core import event
 
-    def compiled(fn, *args):
-        names = []
+    names = []
 
-        class Listener(event.Listener):
-            def on_start(self, ev):
-                names.append(ev.data["dispatcher"].py_func.__qualname__)
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            names.append(ev.data["dispatcher"].py_func.__qualname__)
 
-            def on_end(self, ev):
-                pass
+        def on_end(self, ev):
+            pass
 
-        with event.install_listener("numba:compile", Listener()):
-            fn(*args)
-        return [name.rsplit(".", 1)[-1] if name.endswith("<lambda>") else name
-                for name in names if not name.startswith("_ol_array_allocate")]  # numba's allocator: once a process
+    with event.install_listener("numba:compile", Listener()):
+        fn(*args)
+    return [name.rsplit(".", 1)[-1] if name.endswith("<lambda>") else name
+            for name in names if not name.startswith("_ol_array_allocate")]  # numba's allocator: once a process
 
+
+@pytest.mark.skipif(numba.config.DISABLE_JIT, reason="compiles")
+def test_empty_compiles_no_function_of_its_own_where_np_empty_does():
     ours = numba.njit(lambda n: empty((n, 2), np.int16))
     numpys = numba.njit(lambda n: np.empty((n, 2), np.int16))
     assert compiled(ours, 3) == ["<lambda>"]
@@ -120,22 +122,7 @@ def test_as_bytes_is_the_uint8_view_of_the_same_memory():
 
 @pytest.mark.skipif(numba.config.DISABLE_JIT, reason="compiles")
 def test_as_bytes_compiles_no_function_of_its_own_where_view_does():
-    from numba.core import event
-
-    names = []
-
-    class Listener(event.Listener):
-        def on_start(self, ev):
-            names.append(ev.data["dispatcher"].py_func.__qualname__)
-
-        def on_end(self, ev):
-            pass
-
     ours = numba.njit(lambda w: as_bytes(w)[0])
     numpys = numba.njit(lambda w: w.view(np.uint8)[0])
-    with event.install_listener("numba:compile", Listener()):
-        ours(np.zeros(2, np.uint64))
-    assert [n for n in names if "compatible_view" in n] == []
-    with event.install_listener("numba:compile", Listener()):
-        numpys(np.zeros(2, np.uint64))
-    assert [n for n in names if "compatible_view" in n] == ["ol_compatible_view.<locals>.impl"]
+    assert compiled(ours, np.zeros(2, np.uint64)) == ["<lambda>"]
+    assert compiled(numpys, np.zeros(2, np.uint64)) == ["<lambda>", "ol_compatible_view.<locals>.impl"]
