@@ -3,7 +3,9 @@
 numba compiles a function again for each new argument type, and a literal
 constant is a type of its own (``f(x, 0)`` and ``f(x, j)`` are two compiles):
 each costs a first run 30-150 ms. The demo's fusion and mesh side must not
-compile any of texfuse's kernels twice.
+compile any of texfuse's kernels twice, and the kernels the compile-ahead
+process compiles by their types (``texfuse._ahead.BACKWARDS``) must be
+compiled for the types the run calls them with.
 """
 
 import os
@@ -39,6 +41,12 @@ for info in pkgutil.iter_modules(kernels.__path__):
             used += bool(obj.signatures)
             if len(obj.signatures) > 1:
                 print("TWICE", info.name, name, *obj.signatures, sep="\\n    ")
+from numba.core.sigutils import normalize_signature
+from texfuse._ahead import BACKWARDS
+for module, name, types in BACKWARDS:  # compiled ahead for the types the run then calls them with
+    dispatcher = getattr(importlib.import_module(f"texfuse._kernels.{module}"), name)
+    if dispatcher.signatures != [tuple(normalize_signature(f"({types},)")[0])]:
+        print("NOT AS LISTED", module, name, *dispatcher.signatures, sep="\\n    ")
 print("USED", used)
 """
 
@@ -49,4 +57,5 @@ def test_the_demo_compiles_each_kernel_for_one_signature(tmp_path):
                           env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), NUMBA_CACHE_DIR=str(tmp_path)))
     assert done.returncode == 0, done.stderr
     assert "TWICE" not in done.stdout, done.stdout
+    assert "NOT AS LISTED" not in done.stdout, done.stdout
     assert int(done.stdout.split("USED")[-1]) > 80, done.stdout  # the listing saw the kernels and helpers

@@ -265,9 +265,11 @@ def _backwards() -> None:
     from numba.core.sigutils import normalize_signature
 
     for module, name, types in BACKWARDS:
-        args, _ = normalize_signature(f"({types})")
-        # a tuple of types, as a call compiles for: the cache's index is keyed by what ``compile`` is given
-        getattr(importlib.import_module(f"._kernels.{module}", __package__), name).compile(tuple(args))
+        # a kernel whose types changed is compiled by its call, later (tests/test_compiles.py checks the list)
+        with contextlib.suppress(Exception):
+            args, _ = normalize_signature(f"({types},)")
+            # a tuple of types, as a call compiles for: the cache's index is keyed by what ``compile`` is given
+            getattr(importlib.import_module(f"._kernels.{module}", __package__), name).compile(tuple(args))
 
 
 def _remove(folder) -> None:
