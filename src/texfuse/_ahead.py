@@ -205,7 +205,7 @@ def _imports() -> None:
 
 #: the kernels of the default mapping (``segments`` onto ``planar`` charts) and of the metrics, with the
 #: types ``texfuse.mapping`` and ``texfuse.metrics`` call them with, in the opposite order to the run's
-#: (``tests/test_compiles.py`` finds a second signature if a call's types part from these)
+#: (``tests/test_compiles.py`` fails when a call's types part from these)
 BACKWARDS = [
     ("mapping", "tile_texels", "int64[::1], float64[:, ::1], float64[:, ::1], int64[:, ::1], int64[:, ::1], "
                                "float64[:, :, ::1]"),

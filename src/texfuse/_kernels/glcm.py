@@ -240,10 +240,10 @@ def level_rows(lo, hi, values, colours, tables, levels, out):
     """out[i, j, k] = floor(clip(rint(gray_k(i, j)), 0, 255) * levels / 256), rows lo..hi-1.
 
     The K gray images (stored in ``values``, or computed from ``colours``
-    as ``pixel_fusion.gray_row`` does when ``values`` is None) quantised for the GLCM and written
-    straight into their interleaved (H, W, K) places. The colours and the
-    output are read and written through unsigned flat indices (no
-    wraparound test per pixel).
+    as ``pixel_fusion.gray_row`` does when ``values`` is None) quantised
+    for the GLCM and written straight into their interleaved (H, W, K)
+    places. The colours and the output are read and written through
+    unsigned flat indices (no wraparound test per pixel).
     """
     K = len(colours)
     W = out.shape[1]

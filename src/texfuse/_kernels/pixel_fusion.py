@@ -209,7 +209,6 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, word, ou
     while (1 << bits) < K:
         bits += 1
     per = 64 // bits
-    n_words = (K + per - 1) // per
     choices_after(base, count, g, bits, word, ks)
     out_s[0] = c
     out_f[0] = g[c, 0]
@@ -217,7 +216,7 @@ def scan_row(g, prev, has_prev, cur, cur_s, nxt, has_next, base, count, word, ou
     b = np.uint64(bits)
     w = np.uint64(W)
     cu = np.uint64(c)
-    if K <= 16:  # n_words == 1, written with the constant K (as in choices_after): a shift and a mask per pixel
+    if K <= 16:  # one word a pixel, K <= per, written with the constant K (as in choices_after): a shift and a mask
         for j in range(1, W):  # the serial pass
             cu = (word[j] >> (b * cu)) & mask
             out_s[j] = cu
