@@ -41,11 +41,10 @@ for info in pkgutil.iter_modules(kernels.__path__):
             used += bool(obj.signatures)
             if len(obj.signatures) > 1:
                 print("TWICE", info.name, name, *obj.signatures, sep="\\n    ")
-from numba.core.sigutils import normalize_signature
-from texfuse._ahead import BACKWARDS
+from texfuse._ahead import BACKWARDS, listed_types
 for module, name, types in BACKWARDS:  # compiled ahead for the types the run then calls them with
     dispatcher = getattr(importlib.import_module(f"texfuse._kernels.{module}"), name)
-    if dispatcher.signatures != [tuple(normalize_signature(f"({types},)")[0])]:
+    if dispatcher.signatures != [listed_types(types)]:
         print("NOT AS LISTED", module, name, *dispatcher.signatures, sep="\\n    ")
 print("USED", used)
 """

@@ -262,14 +262,18 @@ def _backwards() -> None:
     """
     import importlib
 
-    from numba.core.sigutils import normalize_signature
-
     for module, name, types in BACKWARDS:
         # a kernel whose types changed is compiled by its call, later (tests/test_compiles.py checks the list)
         with contextlib.suppress(Exception):
-            args, _ = normalize_signature(f"({types},)")
-            # a tuple of types, as a call compiles for: the cache's index is keyed by what ``compile`` is given
-            getattr(importlib.import_module(f"._kernels.{module}", __package__), name).compile(tuple(args))
+            getattr(importlib.import_module(f"._kernels.{module}", __package__), name).compile(listed_types(types))
+
+
+def listed_types(types: str) -> tuple:
+    """A ``BACKWARDS`` entry's types as the tuple a call compiles for (numba keys its cache by what
+    ``compile`` is given: a string would be saved under the string, where the run never looks)."""
+    from numba.core.sigutils import normalize_signature
+
+    return tuple(normalize_signature(f"({types},)")[0])  # the comma: a tuple for one argument too
 
 
 def _remove(folder) -> None:
