@@ -257,6 +257,26 @@ def test_a_later_run_removes_the_leftovers_of_killed_runs(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == [".cache.part", ".other.xyz.part"]
 
 
+def test_the_leftovers_of_an_exited_process_not_yet_reaped_are_removed(tmp_path):
+    # a worker killed in a process pool is a zombie until the pool reaps it: it does not run
+    from texfuse.outputs import _process_start
+
+    zombie = subprocess.Popen([sys.executable, "-c", "pass"])
+    try:
+        deadline = time.monotonic() + 30
+        while Path(f"/proc/{zombie.pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+            assert time.monotonic() < deadline, "the child never exited"
+            time.sleep(0.01)
+        start = Path(f"/proc/{zombie.pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+        leftover = tmp_path / ".out.abc123.part"
+        leftover.mkdir()
+        (leftover / OWNER).write_text(json.dumps({"pid": zombie.pid, "start": start, "reserved": None}))
+        assert _process_start(zombie.pid) is None
+        assert remove_leftovers(tmp_path) == [leftover]
+    finally:
+        zombie.wait()
+
+
 # --------------------------------------------------------------- umask
 
 def test_output_folders_get_the_usual_permissions(tmp_path, photos):

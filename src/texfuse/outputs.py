@@ -47,11 +47,17 @@ def _umask() -> int:
 
 
 def _process_start(pid: int) -> str | None:
-    """The start time of process ``pid`` (field 22 of /proc/PID/stat), None when it does not run."""
+    """The start time of process ``pid`` (field 22 of /proc/PID/stat), None when it does not run.
+
+    A process that has exited but is not yet reaped by its parent (a zombie,
+    state Z or X) does not run: a worker a process pool lost is one until
+    the pool collects it, and its leftovers are to be removed.
+    """
     try:
         with open(f"/proc/{pid}/stat", "rb") as f:
             stat = f.read().decode("ascii", "replace")
-        return stat.rsplit(")", 1)[1].split()[19]
+        fields = stat.rsplit(")", 1)[1].split()
+        return None if fields[0] in ("Z", "X") else fields[19]
     except (OSError, IndexError):
         try:
             os.kill(pid, 0)
